@@ -1,0 +1,431 @@
+"""``uavbench render``: a scenario to a dataset folder, resumable and byte-reproducible.
+
+Order of work: (1) the plan, a pure function of the resolved scenario: camera, flight,
+sensor draws, marker survey; (2) the metadata files (EO, GPS, IMU, truth, survey,
+interchange), written atomically; (3) the frames, in worker processes, each frame's
+image and depth followed by a small completion record; (4) ``manifest.json``, once
+every frame is there. Re-running the same command skips complete frames.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import platform
+import queue as queue_mod
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from . import __version__, camera as camera_mod, dataset as ds, flights, interchange, markers
+from .axes import MOUNTS, C_wc_from_opk, opk_from_C_wc
+from .camera import Camera
+from .earth import Anchor
+from .errors import DatasetError, ScenarioError
+from .progress import Progress
+from .rotations import q_wxyz_from_matrix, rpy_from_C_nb
+from .scenario import Scenario, from_dict, to_dict
+from .scene import SceneModel
+from .sensors import (DEG, ImuErrors, draw_imu_errors, gauss_markov, imu_measurements, navigation_truth,
+                      sensor_rng, true_imu)
+from .terrain import TerrainSpec
+from .trajectory import Wobble
+
+MARKER_PX = 45  # default marker side in pixels at the flight altitude
+
+
+@dataclass(frozen=True)
+class Plan:
+    scenario: Scenario
+    camera: Camera
+    anchor: Anchor
+    flight: flights.Flight
+    C_bc: np.ndarray  # (3, 3) camera mounting
+    C_wc: np.ndarray  # (m, 3, 3) true camera attitudes
+    pos_w: np.ndarray  # (m, 3) true projection centres (m)
+    terrain: TerrainSpec
+    survey: markers.Survey | None
+
+    @property
+    def frames(self) -> int:
+        return len(self.flight.exposure_t)
+
+    def scene(self) -> SceneModel:
+        return SceneModel(self.terrain, self.survey)
+
+
+def make_plan(s: Scenario) -> Plan:
+    c = s.camera
+    cam = camera_mod.preset(c.preset, c.downscale)
+    cam = replace(cam, k1=c.k1, k2=c.k2, p1=c.p1, p2=c.p2)
+    f = s.flight
+    wob = Wobble(tuple(np.radians(f.wobble_deg)), f.wobble_hz)
+    if f.kind == "strips":
+        fl = flights.strips(cam, f.altitude_m, f.strip_count, f.strip_length_m, f.sidelap, f.speed_mps,
+                            f.frame_rate_hz, np.radians(f.azimuth_deg), f.turn_radius_m, f.ramp_m,
+                            f.run_in_m, wob)
+    else:
+        fl = flights.figure_eight(f.altitude_m, f.radius_m, f.laps, f.speed_mps, f.frame_rate_hz,
+                                  np.radians(f.azimuth_deg), f.ramp_m, wob)
+    st = fl.trajectory.at(fl.exposure_t)
+    C_bc = MOUNTS[c.mount]
+    C_wc = st.C_wb @ C_bc
+    pos = st.pos_w + np.einsum("nij,j->ni", st.C_wb, np.asarray(c.lever_arm_m))
+    t = s.terrain
+    spec = TerrainSpec(s.seed, t.texel_m, t.tile_texels, t.dem_cells, t.relief_m, t.relief_cell_m,
+                       t.field_cell_m, tuple(t.class_weights), t.road_count)
+    survey = _survey(s, cam, fl, spec)
+    anchor = Anchor(np.radians(s.anchor.lat_deg), np.radians(s.anchor.lon_deg), s.anchor.h_m)
+    return Plan(s, cam, anchor, fl, C_bc, C_wc, pos, spec, survey)
+
+
+def _survey(s: Scenario, cam: Camera, fl: flights.Flight, spec: TerrainSpec):
+    m = s.markers
+    if m.placement == "none":
+        return None
+    side = m.side_m or MARKER_PX * cam.gsd_m(s.flight.altitude_m)
+    rng = sensor_rng(s.seed, "markers")
+    traj = fl.trajectory
+    if m.placement == "grid":
+        st = traj.at(fl.exposure_t)
+        w, h = cam.sensor_size_m
+        half = 0.5 * max(w, h) * s.flight.altitude_m / cam.focal_m
+        lo, hi = st.pos_w[:, :2].min(0) - half * 0.8, st.pos_w[:, :2].max(0) + half * 0.8
+        cand = markers.grid_candidates(lo[0], hi[0], lo[1], hi[1], m.spacing_m, s.seed)
+    else:
+        n = int(traj.path.length / m.spacing_m)
+        arc = np.sort(rng.uniform(0.0, traj.path.length, n))
+        xy, th, _, _ = traj.path.evaluate(arc)
+        off = rng.uniform(-m.lateral_m, m.lateral_m, n)
+        cand = xy + off[:, None] * np.column_stack([-np.sin(th), np.cos(th)])
+    sv = markers.survey(spec, m.dictionary, side, cand, rng, min_separation_m=max(3 * side, 0.4 * m.spacing_m))
+    if len(sv.ids) == 0:
+        raise ScenarioError("markers: no marker could be placed (every candidate is on water, forest, "
+                            "buildings or roads); change markers.spacing_m or set placement = 'none'")
+    return sv
+
+
+# ----------------------------------------------------------------------------- metadata
+
+def versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version(), "scenegen": __version__}
+    for pkg in ("numpy", "scipy", "opencv-contrib-python-headless", "pyrender", "trimesh", "PyOpenGL", "OpenEXR"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def frame_name(k: int) -> str:
+    return f"{k:06d}"
+
+
+def metadata_files(plan: Plan) -> dict[str, bytes]:
+    """Every non-frame file of the dataset, as bytes keyed by relative path."""
+    s, cam, fl = plan.scenario, plan.camera, plan.flight
+    seed = s.seed
+    files: dict[str, str] = {}
+    names = [f"{frame_name(k)}.png" for k in range(plan.frames)]
+    files["scenario.json"] = ds.json_text(to_dict(s))
+    files["camera.json"] = ds.json_text({
+        "model": camera_mod.camera_to_dict(cam),
+        "pixel_convention": "OpenCV: the centre of the top-left pixel is (0, 0)",
+        "mount": s.camera.mount, "C_bc": plan.C_bc.tolist(), "lever_arm_b_m": list(s.camera.lever_arm_m),
+        "render": {"blur_sigma_px": s.render.blur_sigma_px, "noise_sigma_dn": s.render.noise_sigma_dn},
+    })
+    # exterior orientation, true and measured (GPS/IMU)
+    opk = opk_from_C_wc(plan.C_wc)
+    t = fl.exposure_t
+    se = s.sensors
+    rng = sensor_rng(seed, "eo")
+    dpos = gauss_markov(rng, t, se.eo_position_sigma_m, se.eo_correlation_s, 3)
+    dang = gauss_markov(rng, t, se.eo_attitude_sigma_deg * DEG, se.eo_correlation_s, 3)
+    eo_head = ["image", "t_s", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg", "strip"]
+    true_rows = np.column_stack([t, plan.pos_w, np.degrees(opk), fl.strip])
+    files["eo/true.csv"] = ds.csv_text(eo_head, true_rows, names, int_cols=(7,))
+    sig = np.column_stack([np.full((len(t), 3), se.eo_position_sigma_m),
+                           np.full((len(t), 3), se.eo_attitude_sigma_deg)])
+    meas_rows = np.column_stack([t, plan.pos_w + dpos, np.degrees(opk + dang), fl.strip, sig])
+    files["eo/measured.csv"] = ds.csv_text(
+        eo_head + ["sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg"],
+        meas_rows, names, int_cols=(7,))
+    # dense truth at the IMU rate
+    dt = 1.0 / se.imu_rate_hz
+    n_imu = int(np.floor(fl.trajectory.duration_s / dt + 1e-9)) + 1
+    t_ns = np.arange(n_imu, dtype=np.int64) * int(round(dt * 1e9))
+    ti = t_ns * 1e-9
+    st = fl.trajectory.at(ti)
+    lla, vel_n, C_nb = navigation_truth(plan.anchor, st)
+    q_wb = q_wxyz_from_matrix(st.C_wb)
+    files["truth/trajectory.csv"] = ds.csv_text(
+        ["t_s", "X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps", "aX_mps2", "aY_mps2", "aZ_mps2",
+         "qw_wb", "qx_wb", "qy_wb", "qz_wb", "wx_wb_b_radps", "wy_wb_b_radps", "wz_wb_b_radps",
+         "lat_deg", "lon_deg", "h_m", "vN_mps", "vE_mps", "vD_mps", "roll_n_deg", "pitch_n_deg", "yaw_n_deg"],
+        np.column_stack([st.pos_w, st.vel_w, st.acc_w, q_wb, st.omega_wb_b, np.degrees(lla[:, :2]), lla[:, 2],
+                         vel_n, np.degrees(rpy_from_C_nb(C_nb))]), [repr(float(x)) for x in ti])
+    files["truth/trajectory_tum.txt"] = interchange.tum_text(ti, st.pos_w, st.C_wb)
+    files["truth/cameras_tum.txt"] = interchange.tum_text(t, plan.pos_w, plan.C_wc)
+    # IMU (EuRoC), truth and measured
+    f_b, w_b = true_imu(plan.anchor, st)
+    err = draw_imu_errors(sensor_rng(seed, "imu"), se.accel_bias_mg, se.accel_vrw_mps_rthr, se.gyro_bias_dph,
+                          se.gyro_arw_deg_rthr)
+    fa, wg = imu_measurements(sensor_rng(seed, "imu", 1), f_b, w_b, dt, err)
+    files["imu/truth.csv"] = interchange.euroc_imu_text(t_ns, w_b, f_b)
+    files["imu/data.csv"] = interchange.euroc_imu_text(t_ns, wg, fa)
+    align = sensor_rng(seed, "align").normal(0.0, 1.0, 3) * np.radians(se.align_sigma_deg)
+    rpy0 = rpy_from_C_nb(C_nb[0])
+    files["imu/errors.json"] = ds.json_text(_imu_errors_json(err, se, dt, align, rpy0, lla[0], vel_n[0]))
+    # GPS fixes
+    gdt = 1.0 / se.gps_rate_hz
+    tg = np.arange(int(np.floor(fl.trajectory.duration_s / gdt + 1e-9)) + 1) * gdt
+    sg = fl.trajectory.at(tg)
+    grng = sensor_rng(seed, "gps")
+    gp = sg.pos_w + grng.standard_normal((len(tg), 3)) * se.gps_position_sigma_m
+    gv = sg.vel_w + grng.standard_normal((len(tg), 3)) * se.gps_velocity_sigma_mps
+    glla = plan.anchor.lla_from_w(gp)
+    files["gps/fixes.csv"] = ds.csv_text(
+        ["t_s", "lat_deg", "lon_deg", "h_m", "X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps",
+         "sigma_pos_m", "sigma_vel_mps"],
+        np.column_stack([np.degrees(glla[:, :2]), glla[:, 2], gp, gv, np.full(len(tg), se.gps_position_sigma_m),
+                         np.full(len(tg), se.gps_velocity_sigma_mps)]), [repr(float(x)) for x in tg])
+    # markers
+    if plan.survey is not None:
+        sv = plan.survey
+        rows = [[int(i), c, *sv.corners_w[k, c]] for k, i in enumerate(sv.ids) for c in range(4)]
+        files["markers/survey.csv"] = ds.csv_text(["id", "corner", "X_m", "Y_m", "Z_m"],
+                                                  np.array(rows)[:, 1:], [str(r[0]) for r in rows], int_cols=(0,))
+        files["markers/survey.json"] = ds.json_text({
+            "dictionary": sv.dictionary, "side_m": sv.side_m, "count": len(sv.ids),
+            "corner_order": "ArUco: top-left, top-right, bottom-right, bottom-left of the marker image",
+            "frame": "w (map ENU, m)"})
+    # interchange
+    files["colmap/cameras.txt"] = interchange.colmap_cameras_text(cam)
+    files["colmap/images.txt"] = interchange.colmap_images_text(names, plan.C_wc, plan.pos_w)
+    files["colmap/points3D.txt"] = interchange.colmap_points_text()
+    files["anchor.json"] = ds.json_text({
+        "lat_deg": s.anchor.lat_deg, "lon_deg": s.anchor.lon_deg, "h_m": s.anchor.h_m,
+        "map_frame": "w: east-north-up tangent plane at the anchor, metres; Earth-fixed",
+        "ellipsoid": "WGS-84"})
+    return {k: v.encode("utf-8") for k, v in files.items()}
+
+
+def _imu_errors_json(err: ImuErrors, se, dt, align, rpy0, lla0, vel0) -> dict:
+    return {
+        "frame": "b (body FRD); EuRoC columns of imu/data.csv are w (rad/s) then a (m/s^2) in b",
+        "rate_hz": 1.0 / dt,
+        "accel_bias_b_mps2": err.accel_bias_b.tolist(), "gyro_bias_b_radps": err.gyro_bias_b.tolist(),
+        "accel_noise_density_mps_rts": err.accel_noise_density, "gyro_noise_density_rad_rts": err.gyro_noise_density,
+        "spec": {"accel_bias_mg": se.accel_bias_mg, "accel_vrw_mps_rthr": se.accel_vrw_mps_rthr,
+                 "gyro_bias_dph": se.gyro_bias_dph, "gyro_arw_deg_rthr": se.gyro_arw_deg_rthr,
+                 "align_sigma_deg": list(se.align_sigma_deg)},
+        "initial_truth": {"lat_deg": float(np.degrees(lla0[0])), "lon_deg": float(np.degrees(lla0[1])),
+                          "h_m": float(lla0[2]), "vel_n_mps": vel0.tolist(),
+                          "rpy_n_deg": np.degrees(rpy0).tolist()},
+        "initial_alignment_error_deg": np.degrees(align).tolist(),
+        "initial_ins_rpy_n_deg": np.degrees(rpy0 + align).tolist(),
+    }
+
+
+# ----------------------------------------------------------------------------- frames
+
+class FrameRenderer:
+    """Renders the plan's frames, applying lens distortion, blur and sensor noise."""
+
+    def __init__(self, plan: Plan):
+        from .render import Renderer
+
+        self.plan = plan
+        cam = plan.camera
+        self.maps = None
+        pin = replace(cam, k1=0.0, k2=0.0, p1=0.0, p2=0.0)
+        if cam.has_distortion:
+            pin, self.maps = _oversized_pinhole(cam)
+        alt = plan.scenario.flight.altitude_m
+        zr = plan.scene().z_range
+        far = 4.0 * (alt - zr[0]) + 100.0
+        near = max(0.5, 0.25 * (alt - zr[1]))
+        self.renderer = Renderer(plan.scene(), pin, znear_m=near, zfar_m=far, max_range_m=far)
+
+    def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k])
+        if self.maps is not None:
+            mx, my = self.maps
+            rgb = cv2.remap(rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            depth = cv2.remap(depth, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        r = self.plan.scenario.render
+        if r.blur_sigma_px > 0 or r.noise_sigma_dn > 0:
+            img = rgb.astype(np.float32)
+            if r.blur_sigma_px > 0:
+                img = cv2.GaussianBlur(img, (0, 0), r.blur_sigma_px)
+            if r.noise_sigma_dn > 0:
+                rng = sensor_rng(self.plan.scenario.seed, "render", k)
+                img = img + rng.standard_normal(img.shape, dtype=np.float32) * np.float32(r.noise_sigma_dn)
+            rgb = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        return rgb, depth
+
+
+def _oversized_pinhole(cam: Camera):
+    """A pinhole camera that covers the distorted view, and the remap tables into it."""
+    u, v = np.meshgrid(np.arange(cam.width_px, dtype=float), np.arange(cam.height_px, dtype=float))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    rays = camera_mod.rays_c(cam, uv)
+    f = cam.f_px
+    px = rays[:, 0] * f
+    py = rays[:, 1] * f
+    cx = float(np.ceil(-px.min())) + 2
+    cy = float(np.ceil(-py.min())) + 2
+    w = int(np.ceil(px.max() + cx)) + 3
+    h = int(np.ceil(py.max() + cy)) + 3
+    pin = Camera(cam.name + "/pinhole", w, h, cam.pixel_pitch_m, cam.focal_m, cx, cy)
+    mx = (px + cx).reshape(cam.height_px, cam.width_px).astype(np.float32)
+    my = (py + cy).reshape(cam.height_px, cam.width_px).astype(np.float32)
+    return pin, (mx, my)
+
+
+def frame_record_path(root: Path, k: int) -> Path:
+    return root / "frames" / f"{frame_name(k)}.json"
+
+
+def frame_done(root: Path, k: int) -> dict | None:
+    """The completion record of frame k if it exists and its files match it, else None."""
+    rec = frame_record_path(root, k)
+    if not rec.is_file():
+        return None
+    try:
+        r = json.loads(rec.read_text())
+        ok = all((root / rel).is_file() and ds.sha256_file(root / rel) == h for rel, h in r["files"].items())
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
+        return None
+    return r if ok else None
+
+
+def write_frame(root: Path, k: int, rgb: np.ndarray, depth: np.ndarray) -> dict:
+    img_rel, dep_rel = f"images/{frame_name(k)}.png", f"depth/{frame_name(k)}.exr"
+    ds.atomic_write_bytes(root / img_rel, ds.encode_png(rgb))
+    ds.write_depth_exr(root / dep_rel, depth)
+    rec = {"frame": k, "files": {img_rel: ds.sha256_file(root / img_rel), dep_rel: ds.sha256_file(root / dep_rel)}}
+    ds.atomic_write_text(frame_record_path(root, k), ds.json_text(rec))
+    return rec
+
+
+_WORKER = {}
+
+
+def _worker_init(scenario_dict, root, queue, parent_pid):
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    _WORKER["plan"] = make_plan(from_dict(scenario_dict))
+    _WORKER["root"] = Path(root)
+    _WORKER["queue"] = queue
+    _WORKER["parent"] = parent_pid
+    _WORKER["fr"] = None
+
+
+def _worker_run(frames: list[int]) -> int:
+    if _WORKER["fr"] is None:
+        _WORKER["fr"] = FrameRenderer(_WORKER["plan"])
+    for k in frames:
+        if os.getppid() != _WORKER["parent"]:  # the parent was killed: stop writing
+            os._exit(1)
+        rgb, depth = _WORKER["fr"].render(k)
+        _WORKER["queue"].put(write_frame(_WORKER["root"], k, rgb, depth))
+    return len(frames)
+
+
+def _parse_frames(spec: str | None, total: int) -> range:
+    if spec is None:
+        return range(total)
+    try:
+        a, b = spec.split(":")
+        lo = int(a) if a else 0
+        hi = int(b) if b else total
+    except ValueError:
+        raise ScenarioError(f"--frames: expected A:B with integers, got {spec!r}") from None
+    if not (0 <= lo < hi <= total):
+        raise ScenarioError(f"--frames: expected 0 <= A < B <= {total}, got {spec!r}")
+    return range(lo, hi)
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    root: Path
+    frames_total: int
+    frames_rendered: int
+    complete: bool
+
+
+def render_dataset(s: Scenario, out, frames: str | None = None, workers: int | None = None,
+                   progress_stream=None) -> RenderResult:
+    """Render (or resume) the dataset of scenario ``s`` into ``out``."""
+    root = Path(out)
+    plan = make_plan(s)
+    meta = metadata_files(plan)
+    existing = root / "scenario.json"
+    if existing.is_file() and existing.read_bytes() != meta["scenario.json"]:
+        raise DatasetError(f"{root}: holds a dataset of another scenario or seed; choose another --out "
+                           f"or delete the folder")
+    if (root / ds.MANIFEST).is_file():
+        (root / ds.MANIFEST).unlink()  # re-validated and re-written at the end
+    for stale in root.rglob(".*.tmp*"):  # left by a killed run
+        stale.unlink()
+    for rel, data in meta.items():
+        p = root / rel
+        if not (p.is_file() and p.read_bytes() == data):
+            ds.atomic_write_bytes(p, data)
+    want = _parse_frames(frames, plan.frames)
+    records: dict[int, dict] = {}
+    for k in want:
+        r = frame_done(root, k)
+        if r is not None:
+            records[k] = r
+    todo = [k for k in want if k not in records]
+    n_workers = workers or s.render.workers or os.cpu_count() or 1
+    n_workers = max(1, min(n_workers, len(todo)))
+    if todo:
+        prog = Progress("render frames", len(todo), progress_stream)
+        ctx = mp.get_context("spawn")
+        queue = ctx.Queue()
+        chunks = [[int(k) for k in c] for c in np.array_split(np.array(todo), n_workers) if len(c)]
+        with ctx.Pool(n_workers, initializer=_worker_init,
+                      initargs=(to_dict(s), str(root), queue, os.getpid())) as pool:
+            result = pool.map_async(_worker_run, chunks)
+            while len(records) < len(want):
+                try:
+                    rec = queue.get(timeout=1.0)
+                except queue_mod.Empty:
+                    if result.ready():
+                        result.get()  # re-raises a worker's exception
+                        break
+                    continue
+                records[rec["frame"]] = rec
+                prog.update()
+            result.get()
+    for k in range(plan.frames):
+        if k not in records:
+            r = frame_done(root, k)
+            if r is not None:
+                records[k] = r
+    complete = len(records) == plan.frames
+    if complete:
+        write_manifest(root, s, records)
+    return RenderResult(root, plan.frames, len(todo), complete)
+
+
+def write_manifest(root: Path, s: Scenario, records: dict[int, dict]) -> dict:
+    """Write ``manifest.json``; frame files take their hashes from their verified records."""
+    known = {rel: h for r in records.values() for rel, h in r["files"].items()}
+    files = {}
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root).as_posix()
+        if p.is_file() and rel != ds.MANIFEST and not p.name.startswith("."):
+            files[rel] = {"sha256": known.get(rel) or ds.sha256_file(p), "bytes": p.stat().st_size}
+    m = {"format": ds.FORMAT, "format_version": ds.FORMAT_VERSION, "scenario": to_dict(s), "seed": s.seed,
+         "versions": versions(), "frames": len(records), "files": files,
+         "units": "SI and radians unless a column name says _deg; see docs/dataset.md"}
+    ds.atomic_write_text(root / ds.MANIFEST, ds.json_text(m))
+    return m

@@ -1,0 +1,169 @@
+"""3D objects on the terrain: buildings (boxes with flat or gable roofs) and trees.
+
+Objects are placed on global jittered lattices (hash of the lattice index), assigned to
+the terrain tile that contains their base point, and avoid exclusion discs (markers).
+Each object group comes as a :class:`MeshPart` with unshared vertices and baked,
+per-vertex sun shading (the renderer draws unlit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .noise import hash_unit
+from .terrain import FOREST, MEADOW, URBAN, TerrainSpec, _salt, landcover_points, surface_height
+
+SUN_W = np.array([-0.5, -0.5, np.sqrt(0.5)])  # direction to the sun in w (unit)
+LOT_M = 24.0  # building lot lattice (m)
+TREE_M = 4.5  # tree lattice (m)
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """A renderable triangle group in frame w (renderer-agnostic)."""
+
+    name: str
+    vertices: np.ndarray  # (k, 3) m, frame w
+    faces: np.ndarray  # (t, 3) vertex indices
+    uv: np.ndarray  # (k, 2) texture coordinates, v up (row 0 of a texture is v = 1)
+    texture: str  # key into the scene's texture table
+    colors: np.ndarray | None = None  # (k, 3) per-vertex multiplier in [0, 1]
+    repeat: bool = False  # texture wraps (True) or clamps to its edge (False)
+
+
+def shade(normals) -> np.ndarray:
+    """Lambert shading with ambient light, (k, 3) unit normals -> (k, 3) multipliers."""
+    lam = np.clip(np.asarray(normals) @ SUN_W, 0.0, 1.0)
+    return np.repeat((0.5 + 0.5 * lam)[:, None], 3, axis=1)
+
+
+def _in_tile(spec, i, j, px, py):
+    S = spec.tile_m
+    return (px >= i * S) & (px < (i + 1) * S) & (py >= j * S) & (py < (j + 1) * S)
+
+
+def _lattice(spec, i, j, cell, salt):
+    S = spec.tile_m
+    a = np.arange(int(np.floor(i * S / cell)) - 1, int(np.floor((i + 1) * S / cell)) + 1)
+    b = np.arange(int(np.floor(j * S / cell)) - 1, int(np.floor((j + 1) * S / cell)) + 1)
+    A, B = np.meshgrid(a, b)
+    A, B = A.ravel(), B.ravel()
+    px = (A + 0.5 + 0.6 * (hash_unit(A, B, salt) - 0.5)) * cell
+    py = (B + 0.5 + 0.6 * (hash_unit(A, B, salt + 1) - 0.5)) * cell
+    keep = _in_tile(spec, i, j, px, py)
+    return A[keep], B[keep], px[keep], py[keep]
+
+
+def _clear(px, py, radius, exclusions):
+    ok = np.ones(len(px), dtype=bool)
+    for ex, ey, er in exclusions:
+        ok &= np.hypot(px - ex, py - ey) > er + radius
+    return ok
+
+
+def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
+    s = _salt(spec, 211)
+    A, B, px, py = _lattice(spec, i, j, LOT_M, s)
+    if len(px) == 0:
+        return []
+    urban = (landcover_points(spec, px, py) == URBAN) & (hash_unit(A, B, s + 2) < 0.8)
+    urban &= _clear(px, py, 0.6 * LOT_M, exclusions)
+    walls_v, walls_uv, walls_c, roofs_v, roofs_uv, roofs_c = [], [], [], [], [], []
+    for a, b, x, y in zip(A[urban], B[urban], px[urban], py[urban]):
+        r = [hash_unit(a, b, s + k) for k in range(3, 9)]
+        L, W = 8 + 7 * r[0], 7 + 6 * r[1]
+        height = 3.5 + 10 * r[2] ** 2
+        ang = r[3] * np.pi
+        gable = r[4] < 0.6
+        c, sn = np.cos(ang), np.sin(ang)
+        loc = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2]])
+        xy = np.column_stack([x + c * loc[:, 0] - sn * loc[:, 1], y + sn * loc[:, 0] + c * loc[:, 1]])
+        g = surface_height(spec, xy[:, 0], xy[:, 1])
+        z0, z1 = g.min() - 0.5, g.max() + height
+        for k in range(4):
+            p, q = xy[k], xy[(k + 1) % 4]
+            quad = np.array([[*p, z0], [*q, z0], [*q, z1], [*p, z1]])
+            edge = np.hypot(*(q - p))
+            walls_v.append(quad[[0, 1, 2, 0, 2, 3]])
+            walls_uv.append(np.array([[0, z0], [edge, z0], [edge, z1], [0, z0], [edge, z1], [0, z1]]) / 4.0)
+            n = np.array([q[1] - p[1], -(q[0] - p[0]), 0.0]) / edge
+            walls_c.append(shade(np.repeat(n[None], 6, axis=0)))
+        if gable:
+            ridge = 0.35 * W
+            mid = np.array([[x + c * (-L / 2), y + sn * (-L / 2)], [x + c * (L / 2), y + sn * (L / 2)]])
+            P = lambda v, z: np.array([v[0], v[1], z])  # noqa: E731
+            r0, r1 = P(mid[0], z1 + ridge), P(mid[1], z1 + ridge)
+            c0, c1, c2, c3 = (P(xy[k], z1) for k in range(4))
+            tris = [(c0, c1, r1), (c0, r1, r0), (c2, c3, r0), (c2, r0, r1), (c1, c2, r1), (c3, c0, r0)]
+        else:
+            c0, c1, c2, c3 = (np.array([*xy[k], z1]) for k in range(4))
+            tris = [(c0, c1, c2), (c0, c2, c3)]
+        for tri in tris:
+            t = np.array(tri)
+            n = np.cross(t[1] - t[0], t[2] - t[0])
+            n = n / np.linalg.norm(n)
+            roofs_v.append(t)
+            roofs_uv.append(t[:, :2] / 6.0)
+            roofs_c.append(shade(np.repeat(n[None], 3, axis=0)))
+    if not walls_v:
+        return []
+    out = []
+    for name, v, uv, col, tex in (("walls", walls_v, walls_uv, walls_c, "wall"),
+                                  ("roofs", roofs_v, roofs_uv, roofs_c, "roof")):
+        V = np.concatenate(v)
+        out.append(MeshPart(f"{name}_{i}_{j}", V, np.arange(len(V)).reshape(-1, 3),
+                            np.concatenate(uv), tex, np.concatenate(col), repeat=True))
+    return out
+
+
+def _ellipsoid_template():
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    return np.asarray(ico.vertices), np.asarray(ico.faces)
+
+
+_TEMPLATE = None
+
+
+def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
+    global _TEMPLATE
+    if _TEMPLATE is None:
+        _TEMPLATE = _ellipsoid_template()
+    tv, tf = _TEMPLATE
+    s = _salt(spec, 307)
+    A, B, px, py = _lattice(spec, i, j, TREE_M, s)
+    if len(px) == 0:
+        return []
+    cls = landcover_points(spec, px, py)
+    r = hash_unit(A, B, s + 2)
+    keep = ((cls == FOREST) & (r < 0.8)) | (((cls == MEADOW) | (cls == URBAN)) & (r < 0.03))
+    keep &= _clear(px, py, 4.0, exclusions)
+    if not np.any(keep):
+        return []
+    A, B, px, py = A[keep], B[keep], px[keep], py[keep]
+    radius = 1.6 + 1.8 * hash_unit(A, B, s + 3)
+    tall = 5 + 11 * hash_unit(A, B, s + 4)
+    ground = surface_height(spec, px, py)
+    rz = radius * (1.0 + 0.6 * hash_unit(A, B, s + 5))
+    spin = hash_unit(A, B, s + 6) * 2 * np.pi
+    n = len(px)
+    cs, sn = np.cos(spin), np.sin(spin)
+    lx = tv[None, :, 0] * cs[:, None] - tv[None, :, 1] * sn[:, None]
+    ly = tv[None, :, 0] * sn[:, None] + tv[None, :, 1] * cs[:, None]
+    V = np.stack([px[:, None] + radius[:, None] * lx,
+                  py[:, None] + radius[:, None] * ly,
+                  (ground + tall)[:, None] + rz[:, None] * tv[None, :, 2]], axis=-1)
+    # flat faces: unshared vertices, normals of the scaled ellipsoid at each vertex
+    F = tf[None, :, :] + (np.arange(n) * len(tv))[:, None, None]
+    Vf = V.reshape(-1, 3)[F.reshape(-1)]
+    nrm = np.stack([lx / radius[:, None], ly / radius[:, None],
+                    np.broadcast_to(tv[None, :, 2], lx.shape) / rz[:, None]], axis=-1).reshape(-1, 3)
+    nrm = nrm[F.reshape(-1)]
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    # seamless planar mapping in metres: one texture repeat per 6 m (2.3 cm per texel)
+    uv = np.column_stack([Vf[:, 0] + 0.7 * Vf[:, 2], Vf[:, 1] - 0.7 * Vf[:, 2]]) / 6.0
+    return [MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage",
+                     shade(nrm), repeat=True)]

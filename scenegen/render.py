@@ -1,0 +1,142 @@
+"""The pyrender / OSMesa adapter: the only module that touches OpenGL.
+
+:class:`Renderer` keeps one off-screen context and a cache of uploaded tiles; each
+frame holds exactly the tiles its view needs, so the result does not depend on which
+frames were rendered before. Output per frame: 8-bit RGB and **z-depth** (distance
+along the optical axis, m, float32; ``inf`` where no surface was hit).
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+from collections import OrderedDict
+
+import numpy as np
+
+from .axes import gl_pose_from_cv
+from .camera import Camera
+from .errors import RenderError
+from .objects import MeshPart
+from .scene import SceneModel
+
+_GL = None
+
+
+def _import_pyrender():
+    """Import pyrender on OSMesa, or raise a one-line :class:`RenderError` saying what to install."""
+    global _GL
+    if _GL is not None:
+        return _GL
+    if os.environ.get("PYOPENGL_PLATFORM", "osmesa") != "osmesa":
+        raise RenderError(f"PYOPENGL_PLATFORM={os.environ['PYOPENGL_PLATFORM']}: expected osmesa (or unset)")
+    os.environ["PYOPENGL_PLATFORM"] = "osmesa"
+    if ctypes.util.find_library("OSMesa") is None:
+        raise RenderError("libOSMesa not found: install Debian's libosmesa6 (apt-get install libosmesa6)")
+    try:
+        from OpenGL import osmesa
+    except Exception as e:  # pragma: no cover - depends on the machine
+        raise RenderError(f"PyOpenGL cannot load OSMesa ({e}); install libosmesa6 and PyOpenGL==3.1.10")
+    if not hasattr(osmesa, "OSMesaCreateContextAttribs"):
+        import OpenGL
+
+        raise RenderError(f"PyOpenGL {OpenGL.__version__} lacks OSMesaCreateContextAttribs: "
+                          "pip install --no-deps PyOpenGL==3.1.10")
+    import pyrender
+
+    _GL = pyrender
+    return pyrender
+
+
+class Renderer:
+    """Off-screen renderer of a :class:`SceneModel` through an undistorted pinhole camera."""
+
+    def __init__(self, scene: SceneModel, cam: Camera, znear_m: float, zfar_m: float,
+                 max_range_m: float, cache_tiles: int = 48):
+        if cam.has_distortion:
+            raise ValueError("cam: the renderer takes an undistorted camera; remap afterwards")
+        pr = _import_pyrender()
+        self._pr = pr
+        self.model = scene
+        self.cam = cam
+        self.max_range_m = max_range_m
+        self._scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
+        # pyrender's cx, cy put the top-left pixel's corner at 0: OpenCV centre + 0.5
+        self._camera = pr.IntrinsicsCamera(cam.f_px, cam.f_px, cam.cx_px + 0.5, cam.cy_px + 0.5,
+                                           znear=znear_m, zfar=zfar_m)
+        self._cam_node = self._scene.add(self._camera, pose=np.eye(4))
+        try:
+            self._r = pr.OffscreenRenderer(cam.width_px, cam.height_px)
+        except Exception as e:
+            raise RenderError(f"cannot create an OSMesa context: {e}") from e
+        self._shared = {}
+        self._cache: OrderedDict = OrderedDict()
+        self._cache_tiles = cache_tiles
+        self._in_scene: dict = {}
+        for part in scene.marker_parts:
+            self._scene.add(self._mesh(part, scene.textures[part.texture]))
+
+    def _texture(self, key, image, repeat):
+        pr = self._pr
+        from OpenGL.GL import GL_CLAMP_TO_EDGE, GL_LINEAR, GL_LINEAR_MIPMAP_LINEAR, GL_REPEAT
+
+        wrap = GL_REPEAT if repeat else GL_CLAMP_TO_EDGE
+        sampler = pr.Sampler(magFilter=GL_LINEAR, minFilter=GL_LINEAR_MIPMAP_LINEAR, wrapS=wrap, wrapT=wrap)
+        return pr.Texture(name=key, source=image, source_channels="RGB", sampler=sampler)
+
+    def _material(self, part: MeshPart, image):
+        key = (part.texture, part.repeat)
+        if key in self._shared:
+            return self._shared[key]
+        mat = self._pr.MetallicRoughnessMaterial(
+            baseColorTexture=self._texture(part.texture, image, part.repeat),
+            baseColorFactor=np.ones(4), metallicFactor=0.0, roughnessFactor=1.0)
+        if not part.texture.startswith("tile_"):
+            self._shared[key] = mat
+        return mat
+
+    def _mesh(self, part: MeshPart, image):
+        pr = self._pr
+        colors = None
+        if part.colors is not None:
+            colors = np.column_stack([part.colors, np.ones(len(part.colors))]).astype(np.float32)
+        prim = pr.Primitive(positions=part.vertices.astype(np.float32),
+                            texcoord_0=part.uv.astype(np.float32), color_0=colors,
+                            indices=part.faces.astype(np.uint32), material=self._material(part, image))
+        return pr.Mesh([prim], name=part.name)
+
+    def _tile_meshes(self, ij):
+        if ij in self._cache:
+            self._cache.move_to_end(ij)
+            return self._cache[ij]
+        parts, tex = self.model.tile_parts(*ij)
+        meshes = [self._mesh(p, tex if p.texture.startswith("tile_") else self.model.textures[p.texture])
+                  for p in parts]
+        self._cache[ij] = meshes
+        while len(self._cache) > self._cache_tiles:
+            old, _ = self._cache.popitem(last=False)
+            for node in self._in_scene.pop(old, []):
+                self._scene.remove_node(node)
+        return meshes
+
+    def render(self, C_wc, pos_w) -> tuple[np.ndarray, np.ndarray]:
+        """RGB uint8 (h, w, 3) and z-depth float32 (h, w) (m, inf = nothing) of a view.
+
+        ``C_wc`` (3, 3): OpenCV camera to w; ``pos_w`` (3,): projection centre (m).
+        """
+        need = self.model.tiles_in_view(self.cam, C_wc, pos_w, self.max_range_m)
+        for ij in list(self._in_scene):
+            if ij not in need:
+                for node in self._in_scene.pop(ij):
+                    self._scene.remove_node(node)
+        for ij in need:
+            meshes = self._tile_meshes(ij)
+            if ij not in self._in_scene:
+                self._in_scene[ij] = [self._scene.add(m) for m in meshes]
+        self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
+        color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
+        depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
+        return np.ascontiguousarray(color[..., :3]), depth
+
+    def close(self):
+        self._r.delete()

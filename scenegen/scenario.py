@@ -1,0 +1,288 @@
+"""Scenario configuration: frozen dataclasses loaded from TOML, unknown keys rejected.
+
+A scenario is a name (one of :func:`named`) or a TOML file. A file may start from a
+named scenario with ``extends = "NAME"`` and override any field; every field not given
+keeps its default. Each field's unit is in its comment and in its name.
+"""
+
+import dataclasses
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from .errors import ScenarioError
+
+
+@dataclass(frozen=True)
+class AnchorConfig:
+    lat_deg: float = 37.5838  # geodetic latitude of the map origin (deg, WGS-84)
+    lon_deg: float = 127.0587  # longitude (deg)
+    h_m: float = 40.0  # ellipsoidal height of the map datum (m)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    preset: str = "gd155000c-17mm"  # gd155000c-17mm | paper-b-vision
+    downscale: float = 1.0  # >= 1: fewer pixels, same field of view
+    k1: float = 0.0  # Brown distortion on normalised coordinates (OpenCV model)
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    mount: str = "nadir"  # nadir | forward (see scenegen.axes.MOUNTS)
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # camera centre in body FRD (m)
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    kind: str = "strips"  # strips | figure8
+    altitude_m: float = 200.0  # above the map datum (m)
+    speed_mps: float = 10.0  # ground speed (m/s)
+    frame_rate_hz: float = 2.0  # exposures per second (Hz)
+    azimuth_deg: float = 90.0  # heading of the first strip / of the figure-eight axis (deg from north)
+    ramp_m: float = 10.0  # clothoid length into and out of every turn (m)
+    wobble_deg: tuple[float, float, float] = (0.5, 0.5, 0.3)  # roll, pitch, yaw wobble amplitude (deg)
+    wobble_hz: tuple[float, float, float] = (0.13, 0.11, 0.07)  # wobble frequencies (Hz)
+    strip_count: int = 1  # strips: number of parallel strips
+    strip_length_m: float = 800.0  # strips: ground length each strip's footprints cover (m)
+    sidelap: float = 0.2  # strips: side overlap between neighbouring strips (fraction)
+    turn_radius_m: float = 25.0  # strips: radius of the U-turns (m)
+    run_in_m: float = 30.0  # strips: straight flight before the first and after the last exposure (m)
+    radius_m: float = 150.0  # figure8: loop radius (m)
+    laps: int = 1  # figure8: number of laps
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    texel_m: float = 0.03  # texture texel on the ground (m); keep it <= the GSD
+    tile_texels: int = 1024  # texels along a tile side
+    dem_cells: int = 32  # DEM cells along a tile side
+    relief_m: float = 30.0  # amplitude of the relief (m)
+    relief_cell_m: float = 400.0  # longest relief wavelength (m)
+    field_cell_m: float = 70.0  # mean land-cover parcel size (m)
+    class_weights: tuple[float, float, float, float, float, float] = (0.04, 0.34, 0.2, 0.1, 0.17, 0.15)
+    # ^ relative frequency of water, crop, meadow, bare soil, forest, urban parcels
+    road_count: int = 3  # straight roads crossing the block
+
+
+@dataclass(frozen=True)
+class MarkerConfig:
+    placement: str = "grid"  # grid | path | none
+    dictionary: str = "DICT_4X4_250"  # OpenCV ArUco dictionary
+    side_m: float = 0.0  # black-border side (m); 0: 45 pixels at the flight altitude
+    spacing_m: float = 60.0  # grid spacing, or mean spacing along the path (m)
+    lateral_m: float = 40.0  # path: largest offset from the ground track (m)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    eo_position_sigma_m: float = 2.25  # GPS/IMU EO position error per axis (m, 1 sigma)
+    eo_attitude_sigma_deg: float = 2.0  # GPS/IMU EO error per angle omega, phi, kappa (deg)
+    eo_correlation_s: float = 0.0  # 0: independent per image; > 0: Gauss-Markov time constant (s)
+    gps_rate_hz: float = 4.0  # GPS fixes per second (Hz)
+    gps_position_sigma_m: float = 2.25  # GPS position error per axis (m)
+    gps_velocity_sigma_mps: float = 0.1  # GPS velocity error per axis (m/s)
+    imu_rate_hz: float = 100.0  # IMU samples per second (Hz)
+    accel_bias_mg: float = 5.0  # accelerometer bias, per axis (milli-g, 1 sigma random constant)
+    accel_vrw_mps_rthr: float = 0.1  # velocity random walk (m/s/sqrt(h))
+    gyro_bias_dph: float = 100.0  # gyro bias, per axis (deg/h, 1 sigma random constant)
+    gyro_arw_deg_rthr: float = 0.5  # angle random walk (deg/sqrt(h))
+    align_sigma_deg: tuple[float, float, float] = (0.1, 0.1, 5.0)  # initial roll, pitch, yaw error (deg)
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    image_format: str = "png"  # png (lossless 8-bit RGB)
+    blur_sigma_px: float = 0.0  # optical blur, Gaussian sigma (px)
+    noise_sigma_dn: float = 0.0  # sensor noise, Gaussian sigma (8-bit digital numbers)
+    workers: int = 0  # render processes; 0: one per core
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    seed: int = 1  # one seed for everything; sensors get child generators
+    description: str = ""
+    anchor: AnchorConfig = field(default_factory=AnchorConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    markers: MarkerConfig = field(default_factory=MarkerConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+
+CHOICES = {
+    "camera.preset": ("gd155000c-17mm", "paper-b-vision"),
+    "camera.mount": ("nadir", "forward"),
+    "flight.kind": ("strips", "figure8"),
+    "markers.placement": ("grid", "path", "none"),
+    "render.image_format": ("png",),
+}
+
+
+def _coerce(path: str, hint, value):
+    origin = typing.get_origin(hint)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{path}: expected a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{path}: expected a string, got {value!r}")
+        allowed = CHOICES.get(path)
+        if allowed and value not in allowed:
+            raise ScenarioError(f"{path}: expected one of {', '.join(allowed)}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ScenarioError(f"{path}: expected a list of {len(args)} numbers, got {value!r}")
+        return tuple(_coerce(f"{path}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, path)
+    raise TypeError(hint)  # pragma: no cover
+
+
+def _build(cls, data, path: str):
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: expected a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kwargs = {}
+    for key, value in data.items():
+        full = f"{path}.{key}" if path else key
+        if key not in hints:
+            raise ScenarioError(f"{full}: unknown key; allowed: {', '.join(names)}")
+        kwargs[key] = _coerce(full, hints[key], value)
+    try:
+        return cls(**kwargs)
+    except TypeError as e:
+        raise ScenarioError(f"{path or 'scenario'}: {e}") from None
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _check_range(path, value, lo=None, hi=None, lo_open=False, hi_open=False):
+    bad = (lo is not None and (value < lo or (lo_open and value == lo))) or \
+          (hi is not None and (value > hi or (hi_open and value == hi)))
+    if bad:
+        a = "(" if lo_open else "["
+        b = ")" if hi_open else "]"
+        raise ScenarioError(f"{path}: expected a value in {a}{lo if lo is not None else '-inf'}, "
+                            f"{hi if hi is not None else 'inf'}{b}, got {value!r}")
+
+
+def validate(s: Scenario) -> Scenario:
+    """Range checks that the types alone cannot express; returns ``s``."""
+    _check_range("anchor.lat_deg", s.anchor.lat_deg, -89.0, 89.0)
+    _check_range("anchor.lon_deg", s.anchor.lon_deg, -180.0, 180.0)
+    _check_range("camera.downscale", s.camera.downscale, 1.0, 64.0)
+    f = s.flight
+    _check_range("flight.altitude_m", f.altitude_m, 0.0, 10000.0, lo_open=True)
+    _check_range("flight.speed_mps", f.speed_mps, 0.0, 300.0, lo_open=True)
+    _check_range("flight.frame_rate_hz", f.frame_rate_hz, 0.0, 100.0, lo_open=True)
+    _check_range("flight.ramp_m", f.ramp_m, 0.0)
+    _check_range("flight.strip_count", f.strip_count, 1, 100)
+    _check_range("flight.strip_length_m", f.strip_length_m, 0.0, lo_open=True)
+    _check_range("flight.sidelap", f.sidelap, 0.0, 0.9, hi_open=True)
+    _check_range("flight.turn_radius_m", f.turn_radius_m, 0.0, lo_open=True)
+    _check_range("flight.run_in_m", f.run_in_m, 0.0)
+    _check_range("flight.radius_m", f.radius_m, 0.0, lo_open=True)
+    _check_range("flight.laps", f.laps, 1, 100)
+    t = s.terrain
+    _check_range("terrain.texel_m", t.texel_m, 0.0, 10.0, lo_open=True)
+    _check_range("terrain.tile_texels", t.tile_texels, 64, 4096)
+    _check_range("terrain.dem_cells", t.dem_cells, 1, 1024)
+    _check_range("terrain.relief_m", t.relief_m, 0.0, 1000.0)
+    _check_range("terrain.relief_cell_m", t.relief_cell_m, 0.0, lo_open=True)
+    _check_range("terrain.field_cell_m", t.field_cell_m, 5.0)
+    if min(t.class_weights) < 0 or sum(t.class_weights) <= 0:
+        raise ScenarioError(f"terrain.class_weights: expected non-negative weights with a positive sum, "
+                            f"got {list(t.class_weights)}")
+    _check_range("terrain.road_count", t.road_count, 0, 100)
+    _check_range("markers.side_m", s.markers.side_m, 0.0)
+    _check_range("markers.spacing_m", s.markers.spacing_m, 1.0)
+    _check_range("markers.lateral_m", s.markers.lateral_m, 0.0)
+    se = s.sensors
+    for name in ("eo_position_sigma_m", "eo_attitude_sigma_deg", "eo_correlation_s", "gps_position_sigma_m",
+                 "gps_velocity_sigma_mps", "accel_bias_mg", "accel_vrw_mps_rthr", "gyro_bias_dph",
+                 "gyro_arw_deg_rthr"):
+        _check_range(f"sensors.{name}", getattr(se, name), 0.0)
+    _check_range("sensors.gps_rate_hz", se.gps_rate_hz, 0.0, 100.0, lo_open=True)
+    _check_range("sensors.imu_rate_hz", se.imu_rate_hz, 1.0, 2000.0)
+    if min(se.align_sigma_deg) < 0:
+        raise ScenarioError(f"sensors.align_sigma_deg: expected non-negative angles, got {list(se.align_sigma_deg)}")
+    _check_range("render.blur_sigma_px", s.render.blur_sigma_px, 0.0, 10.0)
+    _check_range("render.noise_sigma_dn", s.render.noise_sigma_dn, 0.0, 50.0)
+    _check_range("render.workers", s.render.workers, 0, 256)
+    _check_range("seed", s.seed, 0, 2**63 - 1)
+    return s
+
+
+def _named_dir():
+    return resources.files("scenegen") / "scenarios"
+
+
+def names() -> list[str]:
+    return sorted(p.name[:-5] for p in _named_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def _read_toml(text: str, where: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{where}: not valid TOML ({e})") from None
+
+
+def _raw(name_or_path: str, depth: int = 0) -> dict:
+    if depth > 8:
+        raise ScenarioError("extends: chain longer than 8 (a cycle?)")
+    p = Path(name_or_path)
+    if name_or_path in names():
+        data = _read_toml((_named_dir() / f"{name_or_path}.toml").read_text(), name_or_path)
+        data.setdefault("name", name_or_path)
+    elif p.suffix == ".toml" and p.is_file():
+        data = _read_toml(p.read_text(), str(p))
+        data.setdefault("name", p.stem)
+    else:
+        raise ScenarioError(f"scenario: expected a TOML file or one of {', '.join(names())}, got {name_or_path!r}")
+    base = data.pop("extends", None)
+    if base is not None:
+        if not isinstance(base, str):
+            raise ScenarioError(f"extends: expected a scenario name, got {base!r}")
+        data = _merge(_raw(base, depth + 1), data)
+    return data
+
+
+def load(name_or_path: str, seed: int | None = None) -> Scenario:
+    """The resolved, validated scenario; ``seed`` overrides the file's."""
+    data = _raw(str(name_or_path))
+    if seed is not None:
+        data["seed"] = seed
+    return validate(_build(Scenario, data, ""))
+
+
+def from_dict(data: dict) -> Scenario:
+    return validate(_build(Scenario, data, ""))
+
+
+def to_dict(s: Scenario) -> dict:
+    def conv(v):
+        if isinstance(v, tuple):
+            return list(v)
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        return v
+
+    return conv(dataclasses.asdict(s))

@@ -1,0 +1,119 @@
+"""The renderer-agnostic scene: terrain tiles, their objects, markers and textures.
+
+The renderer adapter (:mod:`scenegen.render`) asks for the tiles a view needs and
+turns :class:`~scenegen.objects.MeshPart` records into its own objects; nothing here
+knows about OpenGL.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import objects, terrain
+from .camera import Camera, rays_c
+from .markers import Survey, marker_parts
+from .noise import fbm_grid
+from .objects import MeshPart
+
+OBJECT_MARGIN_M = 12.0  # objects may overhang their tile by this much (m)
+MAX_OBJECT_HEIGHT_M = 30.0  # tallest object above the terrain (m)
+
+
+def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
+    """Small seamless (periodic) textures for repeated materials, uint8 (n, n, 3)."""
+    xs = np.arange(n, dtype=float)
+    # periodic noise: F(x) = f(x) (1 - x/n) + f(x - n) x/n, so F(0) = F(n)
+    def periodic(cell, salt):
+        a = fbm_grid(xs, xs, cell, 3, 0.55, salt)
+        b = fbm_grid(xs - n, xs, cell, 3, 0.55, salt)
+        c = fbm_grid(xs, xs - n, cell, 3, 0.55, salt)
+        d = fbm_grid(xs - n, xs - n, cell, 3, 0.55, salt)
+        wx = (xs / n)[None, :]
+        wy = (xs / n)[:, None]
+        return (a * (1 - wx) * (1 - wy) + b * wx * (1 - wy) + c * (1 - wx) * wy + d * wx * wy)
+
+    s = seed * 7919
+    if kind == "roof":
+        tiles = ((np.arange(n) // 8) % 2)[:, None] * 0.06
+        v = 1 + 0.25 * periodic(32, s + 1) + 0.15 * periodic(4, s + 2) + tiles
+        rgb = np.array([150.0, 82, 62])
+    elif kind == "wall":
+        win = (((np.arange(n) % 64) > 20) & ((np.arange(n) % 64) < 44))
+        windows = (win[:, None] & win[None, :]) * -0.55
+        v = 1 + 0.1 * periodic(16, s + 3) + 0.08 * periodic(2, s + 4) + windows
+        rgb = np.array([200.0, 192, 178])
+    elif kind == "foliage":
+        leaves = np.clip((periodic(5, s + 6) + 0.1) * 3, -1, 1)
+        v = 1 + 0.3 * periodic(24, s + 5) + 0.35 * leaves
+        rgb = np.array([48.0, 82, 38])
+    else:
+        raise KeyError(kind)
+    return np.clip(rgb * v[..., None], 0, 255).astype(np.uint8)
+
+
+class SceneModel:
+    """Terrain, objects and markers of one scenario; tiles are built on demand."""
+
+    def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None):
+        self.spec = spec
+        self.survey = markers
+        self.exclusions = []
+        self.marker_parts: list[MeshPart] = []
+        self.textures: dict[str, np.ndarray] = {k: _material_texture(k, spec.seed)
+                                                for k in ("roof", "wall", "foliage")}
+        if markers is not None and len(markers.ids):
+            parts, tex = marker_parts(spec, markers)
+            self.marker_parts = parts
+            self.textures.update(tex)
+            r = markers.side_m * 0.75 + 1.0
+            self.exclusions = [(x, y, r) for x, y in markers.centres_w[:, :2]]
+
+    @property
+    def z_range(self) -> tuple[float, float]:
+        """Bounds of every surface's height in w (m)."""
+        r = self.spec.relief_m + 1.0
+        return -r, r + MAX_OBJECT_HEIGHT_M
+
+    def tile_parts(self, i: int, j: int) -> tuple[list[MeshPart], np.ndarray]:
+        """The terrain part of tile (i, j), its objects, and the tile's texture."""
+        v, f, uv = terrain.tile_mesh(self.spec, i, j)
+        parts = [MeshPart(f"terrain_{i}_{j}", v, f, uv, f"tile_{i}_{j}")]
+        parts += objects.buildings(self.spec, i, j, self.exclusions)
+        parts += objects.trees(self.spec, i, j, self.exclusions)
+        return parts, terrain.tile_texture(self.spec, i, j)
+
+    def tiles_in_view(self, cam: Camera, C_wc, pos_w, max_range_m: float) -> list[tuple[int, int]]:
+        """Tiles whose (margin-grown) extent meets the view frustum, sorted.
+
+        The frustum's image-border rays are cut by the planes bounding the scene's
+        heights (or at ``max_range_m``); the tiles under the bounding box of those
+        points are returned.
+        """
+        w, h = cam.width_px, cam.height_px
+        t = np.linspace(0, 1, 9)
+        border = np.concatenate([
+            np.column_stack([t * (w - 1), np.zeros_like(t)]),
+            np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
+            np.column_stack([np.zeros_like(t), t * (h - 1)]),
+            np.column_stack([np.full_like(t, w - 1), t * (h - 1)]),
+        ])
+        d_w = rays_c(cam, border) @ np.asarray(C_wc).T
+        d_w /= np.linalg.norm(d_w, axis=1, keepdims=True)
+        pos_w = np.asarray(pos_w, dtype=float)
+        pts = [pos_w[None, :]]
+        z_lo, z_hi = self.z_range
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_lo = (z_lo - pos_w[2]) / d_w[:, 2]
+            s_hi = (z_hi - pos_w[2]) / d_w[:, 2]
+        # every ray ends on the lowest surface height, or at max_range if it never gets there
+        s_lo = np.where((s_lo > 0) & np.isfinite(s_lo), np.minimum(s_lo, max_range_m), max_range_m)
+        pts.append(pos_w + s_lo[:, None] * d_w)
+        # and enters the height band at the highest one (if it starts above it)
+        hit = (s_hi > 0) & np.isfinite(s_hi) & (s_hi < s_lo)
+        pts.append(pos_w + s_hi[hit, None] * d_w[hit])
+        P = np.concatenate(pts)
+        m = OBJECT_MARGIN_M
+        S = self.spec.tile_m
+        i0, i1 = int(np.floor((P[:, 0].min() - m) / S)), int(np.floor((P[:, 0].max() + m) / S))
+        j0, j1 = int(np.floor((P[:, 1].min() - m) / S)), int(np.floor((P[:, 1].max() + m) / S))
+        return [(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]

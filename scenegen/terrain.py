@@ -1,0 +1,277 @@
+"""Procedural terrain: relief (DEM), land cover and a texture with detail at the GSD.
+
+Everything is a pure function of map coordinates (frame w, metres) and the scenario
+seed (:mod:`scenegen.noise`), evaluated per tile on demand, so a block of any size
+fits in memory and tiles are seamless. A tile ``(i, j)`` covers
+``x in [i S, (i+1) S]``, ``y in [j S, (j+1) S]`` with ``S = tile_texels * texel_m``;
+its mesh has ``dem_cells + 1`` vertices a side and its texture ``tile_texels`` texels
+a side, stored in image orientation (row 0 is the north edge).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .noise import fbm_grid, fbm_points, hash_unit
+
+WATER, CROP, MEADOW, SOIL, FOREST, URBAN = range(6)
+CLASS_NAMES = ("water", "crop", "meadow", "soil", "forest", "urban")
+
+_SALT_DEM, _SALT_SITE, _SALT_CLASS, _SALT_WARP = 11, 23, 37, 41
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    seed: int  # scenario seed (the terrain's own salt is derived from it)
+    texel_m: float  # texture texel size on the ground (m); <= the flight's GSD
+    tile_texels: int = 1024  # texels along a tile side
+    dem_cells: int = 32  # DEM cells along a tile side (mesh resolution)
+    relief_m: float = 30.0  # amplitude of the large-scale relief (m)
+    relief_cell_m: float = 400.0  # wavelength of the largest relief octave (m)
+    field_cell_m: float = 70.0  # mean size of a land-cover parcel (m)
+    class_weights: tuple[float, ...] = (0.04, 0.34, 0.2, 0.1, 0.17, 0.15)  # per class
+    road_count: int = 3  # straight roads through the block
+    road_extent_m: float = 500.0  # roads cross within this distance of the origin (m)
+
+    @property
+    def tile_m(self) -> float:
+        return self.tile_texels * self.texel_m
+
+
+def _salt(spec: TerrainSpec, k: int) -> int:
+    return (spec.seed * 1_000_003 + k) & 0x7FFFFFFFFFFFFFFF
+
+
+# ----------------------------------------------------------------------------- relief
+
+def height_points(spec: TerrainSpec, x, y) -> np.ndarray:
+    """The continuous relief (m, above the anchor's datum) at points (m)."""
+    s = _salt(spec, _SALT_DEM)
+    big = fbm_points(x, y, spec.relief_cell_m, 5, 0.45, s)
+    small = fbm_points(x, y, 12.0, 2, 0.5, s + 7)
+    return spec.relief_m * big + 0.3 * small
+
+
+def height_grid(spec: TerrainSpec, xs, ys) -> np.ndarray:
+    s = _salt(spec, _SALT_DEM)
+    big = fbm_grid(xs, ys, spec.relief_cell_m, 5, 0.45, s)
+    small = fbm_grid(xs, ys, 12.0, 2, 0.5, s + 7)
+    return spec.relief_m * big + 0.3 * small
+
+
+def surface_height(spec: TerrainSpec, x, y) -> np.ndarray:
+    """Height of the rendered (triangulated) terrain surface at points (m).
+
+    Matches :func:`tile_mesh` exactly: each DEM cell is split along its
+    (x0, y0)-(x1, y1) diagonal.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    d = spec.tile_m / spec.dem_cells
+    ix, iy = np.floor(x / d), np.floor(y / d)
+    fx, fy = x / d - ix, y / d - iy
+    x0, y0 = ix * d, iy * d
+    h00 = height_points(spec, x0, y0)
+    h11 = height_points(spec, x0 + d, y0 + d)
+    h10 = height_points(spec, x0 + d, y0)
+    h01 = height_points(spec, x0, y0 + d)
+    lower = fx >= fy  # triangle (00, 10, 11)
+    return np.where(lower, h00 + fx * (h10 - h00) + fy * (h11 - h10),
+                    h00 + fy * (h01 - h00) + fx * (h11 - h01))
+
+
+def tile_mesh(spec: TerrainSpec, i: int, j: int):
+    """Vertices (k, 3) in w, triangles (t, 3) counter-clockwise seen from above, uv (k, 2)."""
+    n = spec.dem_cells + 1
+    S = spec.tile_m
+    u = np.linspace(0.0, 1.0, n)
+    xs, ys = i * S + u * S, j * S + u * S
+    h = height_grid(spec, xs, ys)  # rows: y, cols: x
+    X, Y = np.meshgrid(xs, ys)
+    verts = np.column_stack([X.ravel(), Y.ravel(), h.ravel()])
+    U, V = np.meshgrid(u, u)
+    uv = np.column_stack([U.ravel(), V.ravel()])
+    idx = np.arange(n * n).reshape(n, n)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()  # (x0,y0), (x1,y0)
+    c, d = idx[1:, 1:].ravel(), idx[1:, :-1].ravel()  # (x1,y1), (x0,y1)
+    faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    return verts, faces, uv
+
+
+# ----------------------------------------------------------------------------- land cover
+
+def _sites(spec: TerrainSpec, gx, gy):
+    s = _salt(spec, _SALT_SITE)
+    C = spec.field_cell_m
+    sx = (gx + 0.1 + 0.8 * hash_unit(gx, gy, s)) * C
+    sy = (gy + 0.1 + 0.8 * hash_unit(gx, gy, s + 1)) * C
+    return sx, sy
+
+
+def _cell_class(spec: TerrainSpec, gx, gy):
+    w = np.asarray(spec.class_weights, dtype=float)
+    cum = np.cumsum(w / w.sum())
+    r = hash_unit(gx, gy, _salt(spec, _SALT_CLASS))
+    return np.minimum(np.searchsorted(cum, r, side="right"), len(w) - 1)
+
+
+def _warp(spec: TerrainSpec, x, y, grid: bool):
+    s = _salt(spec, _SALT_WARP)
+    if grid:
+        wx = fbm_grid(x, y, 45.0, 3, 0.5, s)
+        wy = fbm_grid(x, y, 45.0, 3, 0.5, s + 1)
+        X, Y = np.meshgrid(x, y)
+        return X + 5.0 * wx, Y + 5.0 * wy
+    return x + 5.0 * fbm_points(x, y, 45.0, 3, 0.5, s), y + 5.0 * fbm_points(x, y, 45.0, 3, 0.5, s + 1)
+
+
+def _voronoi(spec: TerrainSpec, X, Y):
+    """Nearest parcel (gx, gy), its class, and the distance to the parcel's edge (m)."""
+    C = spec.field_cell_m
+    gx0, gx1 = int(np.floor(X.min() / C)) - 1, int(np.floor(X.max() / C)) + 1
+    gy0, gy1 = int(np.floor(Y.min() / C)) - 1, int(np.floor(Y.max() / C)) + 1
+    GX, GY = np.meshgrid(np.arange(gx0, gx1 + 1), np.arange(gy0, gy1 + 1))
+    GX, GY = GX.ravel(), GY.ravel()
+    SX, SY = _sites(spec, GX, GY)
+    best = np.full(X.shape, np.inf)
+    second = np.full(X.shape, np.inf)
+    ib = np.zeros(X.shape, dtype=np.int64)
+    i2 = np.zeros(X.shape, dtype=np.int64)
+    for k in range(len(GX)):
+        d2 = (X - SX[k]) ** 2 + (Y - SY[k]) ** 2
+        closer = d2 < best
+        sec = ~closer & (d2 < second)
+        second = np.where(closer, best, np.where(sec, d2, second))
+        i2 = np.where(closer, ib, np.where(sec, k, i2))
+        best = np.where(closer, d2, best)
+        ib = np.where(closer, k, ib)
+    sep = np.hypot(SX[i2] - SX[ib], SY[i2] - SY[ib])
+    edge = (second - best) / (2 * np.maximum(sep, 1e-9))
+    gx, gy = GX[ib], GY[ib]
+    return gx, gy, _cell_class(spec, gx, gy), edge
+
+
+def landcover_points(spec: TerrainSpec, x, y) -> np.ndarray:
+    """Land-cover class (see CLASS_NAMES) at points, roads not included."""
+    X, Y = _warp(spec, np.asarray(x, dtype=float), np.asarray(y, dtype=float), grid=False)
+    return _voronoi(spec, X, Y)[2]
+
+
+def roads(spec: TerrainSpec) -> np.ndarray:
+    """Road centre lines as (point x, point y, direction angle) rows, (road_count, 3)."""
+    k = np.arange(spec.road_count)
+    s = _salt(spec, 53)
+    px = (hash_unit(k, 0, s) * 2 - 1) * spec.road_extent_m
+    py = (hash_unit(k, 1, s) * 2 - 1) * spec.road_extent_m
+    ang = hash_unit(k, 2, s) * np.pi
+    return np.column_stack([px, py, ang])
+
+
+def road_distance(spec: TerrainSpec, X, Y) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m) to the nearest road centre line and the position along that road (m)."""
+    dist = np.full(np.shape(X), np.inf)
+    along = np.zeros(np.shape(X))
+    for px, py, a in roads(spec):
+        c, s = np.cos(a), np.sin(a)
+        dx, dy = X - px, Y - py
+        d = np.abs(-s * dx + c * dy)
+        closer = d < dist
+        dist = np.where(closer, d, dist)
+        along = np.where(closer, c * dx + s * dy, along)
+    return dist, along
+
+
+# ----------------------------------------------------------------------------- texture
+
+def _smoothstep(e0, e1, x):
+    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
+    """RGB texture of tile (i, j), uint8 ``(N, N, 3)``, row 0 at the north edge.
+
+    Texel (r, c) is evaluated at its centre ``x = x0 + (c + 0.5) t``,
+    ``y = y0 + S - (r + 0.5) t``.
+    """
+    N, t, S = spec.tile_texels, spec.texel_m, spec.tile_m
+    xs = i * S + (np.arange(N) + 0.5) * t
+    ys = j * S + S - (np.arange(N) + 0.5) * t
+    X, Y = np.meshgrid(xs, ys)
+    base = _salt(spec, 97)
+    # parcels on a 4x coarser grid (edges are hidden under 0.9 m hedges), upsampled
+    q = 4 if N % 4 == 0 else 1
+    WX, WY = _warp(spec, xs[q // 2::q], ys[q // 2::q], grid=True)
+    gx, gy, cls, edge = _voronoi(spec, WX, WY)
+    if q > 1:
+        up = lambda a: np.repeat(np.repeat(a, q, axis=0), q, axis=1)  # noqa: E731
+        gx, gy, cls = up(gx), up(gy), up(cls)
+        edge = cv2.resize(edge.astype(np.float32), (N, N), interpolation=cv2.INTER_LINEAR)
+    # noise layers, coarse to fine
+    n_big = fbm_grid(xs, ys, 9.0, 3, 0.5, base + 1)
+    n_mid = fbm_grid(xs, ys, 1.2, 3, 0.55, base + 2)
+    n_fine = fbm_grid(xs, ys, 4 * t, 2, 0.6, base + 3)
+    grain = hash_unit(np.round(X / t).astype(np.int64), np.round(Y / t).astype(np.int64), base + 4) * 2 - 1
+    cell_r = hash_unit(gx, gy, base + 5)  # per-parcel variation in [0, 1)
+    cell_a = hash_unit(gx, gy, base + 6) * np.pi
+    out = np.zeros(X.shape + (3,))
+
+    def put(mask, rgb):
+        np.copyto(out, rgb, where=mask[..., None])
+
+    # micro-structure at 2-10 texels: clumps (light) and pits/shadows (dark)
+    clumps = _smoothstep(0.05, 0.45, fbm_grid(xs, ys, 5 * t, 2, 0.5, base + 8))
+    pits = _smoothstep(0.15, 0.5, -fbm_grid(xs, ys, 3 * t, 2, 0.5, base + 9))
+    detail = 0.25 * clumps - 0.32 * pits + 0.12 * n_fine + 0.06 * grain
+    present = set(np.unique(cls).tolist())
+    jitter = (0.85 + 0.3 * cell_r)[..., None]
+
+    def tex(rgb, big=0.0, mid=0.0, det=1.0):
+        return np.asarray(rgb, dtype=float) * (1 + big * n_big + mid * n_mid + det * detail)[..., None]
+
+    if WATER in present:
+        put(cls == WATER, tex([38.0, 66, 84], big=0.03, det=0.04))
+    if CROP in present:
+        period = 0.55 + 0.5 * cell_r
+        phase = (X * np.cos(cell_a) + Y * np.sin(cell_a)) / period
+        row = 0.5 + 0.5 * np.cos(2 * np.pi * phase)
+        plants = _smoothstep(0.35, 0.75, row + 0.45 * n_mid + 0.3 * clumps - 0.3 * pits)
+        soil = tex([122.0, 98, 72], mid=0.1, det=0.7)
+        green = tex([72.0, 112, 44], mid=0.2, det=1.0)
+        put(cls == CROP, (soil * (1 - plants[..., None]) + green * plants[..., None]) * jitter)
+    if MEADOW in present:
+        flowers = _smoothstep(0.55, 0.7, fbm_grid(xs, ys, 3 * t, 1, 0.5, base + 10))[..., None]
+        c = tex([96.0, 124, 62], big=0.18, mid=0.2, det=1.0) * jitter
+        put(cls == MEADOW, c * (1 - flowers) + np.array([205.0, 195, 120]) * flowers)
+    if SOIL in present:
+        stones = _smoothstep(0.5, 0.7, fbm_grid(xs, ys, 6 * t, 2, 0.5, base + 7))[..., None]
+        c = tex([142.0, 116, 86], big=0.15, mid=0.25, det=1.2) * jitter
+        put(cls == SOIL, c * (1 - stones) + np.array([190.0, 185, 175]) * stones)
+    if FOREST in present:
+        put(cls == FOREST, tex([52.0, 66, 36], mid=0.3, det=1.1))
+    if URBAN in present:
+        slabs = (np.floor(X / 2.5) + np.floor(Y / 2.5)) % 2
+        c = np.asarray([128.0, 126, 120]) * (1 + 0.04 * slabs + 0.1 * n_mid + 0.5 * detail)[..., None]
+        put(cls == URBAN, c * jitter)
+    # hedges and tracks along parcel edges
+    hedge = (edge < 0.9) & (cls != WATER) & (cls != URBAN)
+    hedge_c = np.array([44.0, 68, 34]) * (1 + 0.35 * n_mid + 1.1 * detail)[..., None]
+    put(hedge, hedge_c)
+    # roads: asphalt, white edge lines and a dashed centre line
+    rd, ra = road_distance(spec, X, Y)
+    asphalt = rd < 3.2
+    put(asphalt, np.array([78.0, 78, 82]) * (1 + 0.05 * n_mid + 0.4 * detail)[..., None])
+    edge_line = (rd > 2.8) & (rd < 2.95)
+    dash = (rd < 0.07) & ((ra % 9.0) < 3.0)
+    put(edge_line | dash, np.array([225.0, 225, 220]) * (1 + 0.03 * grain)[..., None])
+    # hillshade from the relief, sun from the south-west, 45 degrees up
+    H = height_grid(spec, xs, ys)
+    dzdy, dzdx = np.gradient(H, -t, t)
+    nrm = np.stack([-dzdx, -dzdy, np.ones_like(H)], axis=-1)
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    sun = np.array([-0.5, -0.5, np.sqrt(0.5)])
+    shade = 0.55 + 0.45 * np.clip(nrm @ sun / sun[2], 0.0, 1.3)
+    out *= shade[..., None]
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8)

@@ -1,0 +1,54 @@
+"""Paper A's four configurations: footprints, overlaps, image counts, strip layout."""
+
+import numpy as np
+import pytest
+
+from scenegen import scenario
+from scenegen.camera import preset
+from scenegen.errors import ScenarioError
+from scenegen.flights import strip_geometry
+from scenegen.generate import make_plan
+
+
+@pytest.mark.parametrize("alt,along,across,overlap", [(200, 99.7, 83.5, 0.9498), (400, 199.4, 167.1, 0.9749)])
+def test_footprints_and_overlap(alt, along, across, overlap):
+    g = strip_geometry(preset("gd155000c-17mm"), alt, 800, 0.2, 10.0, 2.0)
+    assert abs(g.footprint_along_m - along) < 0.05 and abs(g.footprint_across_m - across) < 0.05
+    assert abs(g.forward_overlap - overlap) < 1e-4
+    assert g.base_m == 5.0
+    assert np.isclose(g.spacing_m, 0.8 * g.footprint_across_m)
+
+
+@pytest.mark.parametrize("name,images,strips", [
+    ("paper-a-200m-1x800", 141, 1), ("paper-a-200m-2x500", 162, 2),
+    ("paper-a-400m-1x800", 121, 1), ("paper-a-400m-2x500", 122, 2)])
+def test_paper_configurations(name, images, strips):
+    p = make_plan(scenario.load(name))
+    assert p.frames == images
+    assert len(set(p.flight.strip.tolist())) == strips
+    cam, alt = p.camera, p.scenario.flight.altitude_m
+    g = strip_geometry(cam, alt, p.scenario.flight.strip_length_m, 0.2, 10, 2)
+    # every exposure at the flight altitude, 5 m apart along its strip, footprints inside the strip length
+    assert np.allclose(p.pos_w[:, 2], alt)
+    for s in range(strips):
+        pos = p.pos_w[p.flight.strip == s]
+        steps = np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1)
+        assert np.allclose(steps, 5.0, atol=1e-6)
+        span = np.linalg.norm(pos[-1, :2] - pos[0, :2]) + g.footprint_along_m
+        assert span <= p.scenario.flight.strip_length_m + 1e-6
+    if strips == 2:
+        a, b = p.pos_w[p.flight.strip == 0], p.pos_w[p.flight.strip == 1]
+        assert np.isclose(abs(a[0, 1] - b[0, 1]), g.spacing_m, atol=1e-6)
+        # alternating direction: kappa differs by 180 deg
+        from scenegen.axes import opk_from_C_wc
+
+        k = np.degrees(opk_from_C_wc(p.C_wc)[:, 2])
+        dk = (np.median(k[p.flight.strip == 0]) - np.median(k[p.flight.strip == 1])) % 360
+        assert abs(dk - 180) < 3
+
+
+def test_turn_too_wide_for_strip_spacing():
+    s = scenario.load("ci-at")
+    bad = scenario.from_dict({**scenario.to_dict(s), "flight": {**scenario.to_dict(s)["flight"], "turn_radius_m": 30.0}})
+    with pytest.raises(ScenarioError, match="flight.turn_radius_m"):
+        make_plan(bad)
