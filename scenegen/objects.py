@@ -163,7 +163,13 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
                     np.broadcast_to(tv[None, :, 2], lx.shape) / rz[:, None]], axis=-1).reshape(-1, 3)
     nrm = nrm[F.reshape(-1)]
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    # seamless planar mapping in metres: one texture repeat per 6 m (2.3 cm per texel)
-    uv = np.column_stack([Vf[:, 0] + 0.7 * Vf[:, 2], Vf[:, 1] - 0.7 * Vf[:, 2]]) / 6.0
+    # per face, project the texture along the face's dominant normal axis (no stretching
+    # on the steep sides); one repeat per 6 m, 2.3 cm per texel
+    fn = np.cross(Vf[1::3] - Vf[0::3], Vf[2::3] - Vf[0::3])
+    axis = np.repeat(np.argmax(np.abs(fn), axis=1), 3)
+    uv = np.where((axis == 2)[:, None], Vf[:, [0, 1]], np.where((axis == 1)[:, None], Vf[:, [0, 2]], Vf[:, [1, 2]]))
+    uv = uv / 6.0
+    # crowns darken towards their underside (self-shadowing)
+    occl = (0.55 + 0.45 * (nrm[:, 2] + 1) / 2)[:, None]
     return [MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage",
-                     shade(nrm), repeat=True)]
+                     shade(nrm) * occl, repeat=True)]

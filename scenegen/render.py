@@ -42,10 +42,35 @@ def _import_pyrender():
 
         raise RenderError(f"PyOpenGL {OpenGL.__version__} lacks OSMesaCreateContextAttribs: "
                           "pip install --no-deps PyOpenGL==3.1.10")
+    _stable_context_keys()
     import pyrender
 
     _GL = pyrender
     return pyrender
+
+
+def _stable_context_keys():
+    """PyOpenGL 3.1.10 returns a new ctypes pointer object for the current OSMesa context
+    on every ``getContext()`` call, and both PyOpenGL's per-context storage and pyrender's
+    shader cache key on it: every draw of every frame then compiles a new shader program
+    (about 1 MB each, never freed, and slow). Key contexts by their address instead."""
+    import ctypes
+
+    import OpenGL.contextdata as cd
+
+    if getattr(cd.getContext, "_uavbench", False):
+        return
+    original = cd.getContext
+
+    def getContext(context=None):  # noqa: N802 - PyOpenGL's name
+        c = original(context)
+        try:
+            return ctypes.cast(c, ctypes.c_void_p).value or c
+        except (TypeError, ctypes.ArgumentError):
+            return c
+
+    getContext._uavbench = True
+    cd.getContext = getContext
 
 
 class Renderer:
@@ -140,3 +165,56 @@ class Renderer:
 
     def close(self):
         self._r.delete()
+
+
+def render_orthophoto(scene: SceneModel, x0: float, x1: float, y0: float, y1: float, gsd_m: float) -> np.ndarray:
+    """An orthographic view from above of the rectangle [x0, x1] x [y0, y1] of w (m), RGB uint8,
+    one pixel per ``gsd_m``, north up."""
+    pr = _import_pyrender()
+    w, h = int(round((x1 - x0) / gsd_m)), int(round((y1 - y0) / gsd_m))
+    sc = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
+    zr = scene.z_range
+    top = zr[1] + 10.0
+    cam = pr.OrthographicCamera(xmag=(x1 - x0) / 2, ymag=(y1 - y0) / 2, znear=1.0, zfar=top - zr[0] + 10.0)
+    pose = np.eye(4)
+    pose[:3, 3] = [(x0 + x1) / 2, (y0 + y1) / 2, top]  # OpenGL camera looking down -z, y north
+    sc.add(cam, pose=pose)
+    helper = Renderer.__new__(Renderer)
+    helper._pr, helper._shared, helper.model = pr, {}, scene
+    S = scene.spec.tile_m
+    for i in range(int(np.floor(x0 / S)), int(np.floor(x1 / S)) + 1):
+        for j in range(int(np.floor(y0 / S)), int(np.floor(y1 / S)) + 1):
+            parts, tex = scene.tile_parts(i, j)
+            for p in parts:
+                sc.add(helper._mesh(p, tex if p.texture.startswith("tile_") else scene.textures[p.texture]))
+    for p in scene.marker_parts:
+        sc.add(helper._mesh(p, scene.textures[p.texture]))
+    r = pr.OffscreenRenderer(w, h)
+    try:
+        color, _ = r.render(sc, flags=pr.RenderFlags.FLAT)
+    finally:
+        r.delete()
+    return np.ascontiguousarray(color[..., :3])
+
+
+def check_offscreen() -> str:
+    """Render a 64 x 64 frame off-screen; return the GL renderer string or raise RenderError."""
+    pr = _import_pyrender()
+    try:
+        r = pr.OffscreenRenderer(64, 64)
+        sc = pr.Scene(bg_color=[0.2, 0.4, 0.6, 1.0])
+        sc.add(pr.IntrinsicsCamera(50, 50, 32, 32), pose=np.eye(4))
+        color, _ = r.render(sc, flags=pr.RenderFlags.FLAT)
+        from OpenGL.GL import GL_RENDERER, glGetString
+
+        name = glGetString(GL_RENDERER).decode()
+        r.delete()
+    except Exception as e:
+        raise RenderError(f"off-screen rendering failed: {e}") from e
+    if abs(int(color[0, 0, 2]) - 153) > 2:
+        raise RenderError(f"off-screen rendering returned wrong pixels: {color[0, 0].tolist()}")
+    return name
+
+
+if __name__ == "__main__":
+    print(f"off-screen rendering works: {check_offscreen()}")

@@ -43,8 +43,10 @@ def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
         v = 1 + 0.1 * periodic(16, s + 3) + 0.08 * periodic(2, s + 4) + windows
         rgb = np.array([200.0, 192, 178])
     elif kind == "foliage":
-        leaves = np.clip((periodic(5, s + 6) + 0.1) * 3, -1, 1)
-        v = 1 + 0.3 * periodic(24, s + 5) + 0.35 * leaves
+        # leaf clusters (about 10 cm) with dark gaps between them, on a coarser mottling
+        leaves = np.clip((periodic(5, s + 6) + 0.05) * 4, -1, 1)
+        gaps = np.clip((periodic(9, s + 7) - 0.25) * 4, 0, 1)
+        v = 1 + 0.25 * periodic(32, s + 5) + 0.35 * leaves - 0.45 * gaps
         rgb = np.array([48.0, 82, 38])
     else:
         raise KeyError(kind)

@@ -237,9 +237,9 @@ def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
         period = 0.55 + 0.5 * cell_r
         phase = (X * np.cos(cell_a) + Y * np.sin(cell_a)) / period
         row = 0.5 + 0.5 * np.cos(2 * np.pi * phase)
-        plants = _smoothstep(0.35, 0.75, row + 0.45 * n_mid + 0.3 * clumps - 0.3 * pits)
-        soil = tex([122.0, 98, 72], mid=0.1, det=0.7)
-        green = tex([72.0, 112, 44], mid=0.2, det=1.0)
+        plants = _smoothstep(0.35, 0.75, row + 0.45 * n_mid + 0.45 * clumps - 0.45 * pits)
+        soil = tex([122.0, 98, 72], mid=0.1, det=1.1)
+        green = tex([72.0, 112, 44], mid=0.2, det=1.3)
         put(cls == CROP, (soil * (1 - plants[..., None]) + green * plants[..., None]) * jitter)
     if MEADOW in present:
         flowers = _smoothstep(0.55, 0.7, fbm_grid(xs, ys, 3 * t, 1, 0.5, base + 10))[..., None]
@@ -250,7 +250,7 @@ def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
         c = tex([142.0, 116, 86], big=0.15, mid=0.25, det=1.2) * jitter
         put(cls == SOIL, c * (1 - stones) + np.array([190.0, 185, 175]) * stones)
     if FOREST in present:
-        put(cls == FOREST, tex([52.0, 66, 36], mid=0.3, det=1.1))
+        put(cls == FOREST, tex([46.0, 58, 32], mid=0.35, det=1.4))
     if URBAN in present:
         slabs = (np.floor(X / 2.5) + np.floor(Y / 2.5)) % 2
         c = np.asarray([128.0, 126, 120]) * (1 + 0.04 * slabs + 0.1 * n_mid + 0.5 * detail)[..., None]

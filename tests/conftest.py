@@ -1,0 +1,36 @@
+"""Shared fixtures: one small rendered dataset per test session."""
+
+import numpy as np
+import pytest
+
+from scenegen import scenario
+from scenegen.generate import render_dataset
+
+TINY = {
+    "extends": "ci-at",
+    "name": "tiny",
+    "flight": {"strip_count": 1, "strip_length_m": 40.0},
+    "markers": {"spacing_m": 12.0},
+}
+
+
+def tiny_scenario(**over) -> scenario.Scenario:
+    d = scenario._merge(scenario._raw("ci-at"), {k: v for k, v in TINY.items() if k != "extends"})
+    d = scenario._merge(d, over)
+    return scenario.from_dict(d)
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    from scenegen.dataset import Dataset
+
+    s = tiny_scenario()
+    out = tmp_path_factory.mktemp("tiny") / "ds"
+    res = render_dataset(s, out, workers=2)
+    assert res.complete
+    return Dataset(out)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

@@ -1,0 +1,142 @@
+"""The dataset on disk: validation, interchange round trips, resumable byte-identical runs."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenegen import dataset as ds, interchange, scenario
+from scenegen.axes import C_wc_from_opk
+from scenegen.errors import DatasetError
+from scenegen.generate import make_plan, render_dataset
+
+from conftest import TINY
+
+
+def test_reader_validates_and_reads(tiny_dataset):
+    m = tiny_dataset.manifest
+    assert m["frames"] == 5 and m["seed"] == 1
+    assert "images/000004.png" in m["files"] and "depth/000004.exr" in m["files"]
+    assert tiny_dataset.image(0).shape == (514, 614, 3)
+    header, names, v = tiny_dataset.csv("eo/true.csv")
+    assert header[:2] == ["image", "t_s"] and names[0] == "000000.png" and v.shape == (5, 8)
+
+
+def test_depth_exr_round_trip(tmp_path):
+    d = np.random.default_rng(0).uniform(1, 300, (37, 53)).astype(np.float32)
+    d[3, 4] = np.inf
+    ds.write_depth_exr(tmp_path / "d.exr", d)
+    assert np.array_equal(ds.read_depth_exr(tmp_path / "d.exr"), d)
+
+
+def _copy(src, dst):
+    shutil.copytree(src.root, dst)
+    return dst
+
+
+def test_reader_refuses_corruption_and_escaping_paths(tiny_dataset, tmp_path):
+    bad = _copy(tiny_dataset, tmp_path / "a")
+    p = bad / "eo" / "true.csv"
+    p.write_text(p.read_text().replace("0.0", "0.1", 1))
+    with pytest.raises(DatasetError, match="sha256|bytes"):
+        ds.Dataset(bad)
+    esc = _copy(tiny_dataset, tmp_path / "b")
+    m = json.loads((esc / "manifest.json").read_text())
+    m["files"]["../outside.txt"] = {"sha256": "0" * 64, "bytes": 1}
+    (esc / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match="leaves the dataset folder"):
+        ds.Dataset(esc)
+    link = _copy(tiny_dataset, tmp_path / "c")
+    (tmp_path / "secret.txt").write_text("x")
+    os.symlink(tmp_path / "secret.txt", link / "eo" / "evil.txt")
+    m = json.loads((link / "manifest.json").read_text())
+    m["files"]["eo/evil.txt"] = {"sha256": ds.sha256_file(tmp_path / "secret.txt"), "bytes": 1}
+    (link / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match="resolves outside"):
+        ds.Dataset(link)
+    schema = _copy(tiny_dataset, tmp_path / "d")
+    m = json.loads((schema / "manifest.json").read_text())
+    m["frames"] = "five"
+    (schema / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match="field 'frames' must be int"):
+        ds.Dataset(schema)
+    with pytest.raises(DatasetError, match="no manifest.json"):
+        ds.Dataset(tmp_path)
+
+
+def test_colmap_and_tum_exports_read_back_to_the_true_poses(tiny_dataset):
+    _, names, eo = tiny_dataset.csv("eo/true.csv")
+    pos, opk = eo[:, 1:4], np.radians(eo[:, 4:7])
+    C_wc = C_wc_from_opk(opk)
+    col = interchange.read_colmap_images(tiny_dataset.path("colmap/images.txt"))
+    assert col.names == names
+    assert np.allclose(col.pos_w, pos, atol=1e-9) and np.allclose(col.C_wc, C_wc, atol=1e-12)
+    cam = interchange.read_colmap_camera(tiny_dataset.path("colmap/cameras.txt"))
+    plan = make_plan(scenario.from_dict(tiny_dataset.manifest["scenario"]))
+    assert np.isclose(cam.cx_px, plan.camera.cx_px) and np.isclose(cam.f_px, plan.camera.f_px)
+    t, p, C = interchange.read_tum(tiny_dataset.path("truth/cameras_tum.txt"))
+    assert np.allclose(t, eo[:, 0]) and np.allclose(p, pos) and np.allclose(C, C_wc, atol=1e-12)
+    # the truth trajectory at an exposure time equals the camera pose (nadir mount, no lever arm)
+    tb, pb, Cb = interchange.read_tum(tiny_dataset.path("truth/trajectory_tum.txt"))
+    k = np.argmin(np.abs(tb - t[2]))
+    assert np.isclose(tb[k], t[2]) and np.allclose(pb[k], pos[2]) and np.allclose(Cb[k], C_wc[2], atol=1e-12)
+
+
+def test_euroc_imu_round_trip_and_truth(tiny_dataset):
+    t, w, f = interchange.read_euroc_imu(tiny_dataset.path("imu/data.csv"))
+    tt, wt, ft = interchange.read_euroc_imu(tiny_dataset.path("imu/truth.csv"))
+    assert t.dtype == np.int64 and np.array_equal(t, tt) and np.all(np.diff(t) == 10_000_000)
+    # level flight: specific force about -g along body z
+    assert np.allclose(np.median(ft[:, 2]), -9.80, atol=0.02)
+    err = tiny_dataset.json("imu/errors.json")
+    assert np.allclose(np.mean(f - ft, axis=0), err["accel_bias_b_mps2"], atol=0.02)
+
+
+def test_interrupted_run_resumes_to_identical_bytes(tiny_dataset, tmp_path):
+    s = scenario.from_dict(tiny_dataset.manifest["scenario"])
+    out = tmp_path / "resumed"
+    part = render_dataset(s, out, frames="1:3", workers=1)
+    assert not part.complete and not (out / "manifest.json").exists()
+    (out / "images" / "000002.png").write_bytes(b"truncated")  # a damaged frame is redone
+    full = render_dataset(s, out, workers=2)
+    assert full.complete and full.frames_rendered == 4
+    assert (out / "manifest.json").read_bytes() == (tiny_dataset.root / "manifest.json").read_bytes()
+
+
+def test_killed_process_resumes_to_identical_bytes(tiny_dataset, tmp_path):
+    (tmp_path / "tiny.toml").write_text(
+        'extends = "ci-at"\nname = "tiny"\n[flight]\nstrip_count = 1\nstrip_length_m = 40.0\n'
+        '[markers]\nspacing_m = 12.0\n')
+    assert TINY["flight"]["strip_length_m"] == 40.0
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "benchmarks.cli", "render", str(tmp_path / "tiny.toml"), "--out", str(out),
+           "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                            cwd=Path(__file__).parents[1])
+    deadline = time.time() + 120
+    while time.time() < deadline:  # kill it once the first frame is complete
+        if (out / "frames").is_dir() and any((out / "frames").glob("*.json")):
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "manifest.json").exists()
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).parents[1])
+    assert r.returncode == 0, r.stderr
+    assert (out / "manifest.json").read_bytes() == (tiny_dataset.root / "manifest.json").read_bytes()
+    assert not list(out.rglob(".*.tmp*"))
+
+
+def test_other_scenario_in_folder_is_refused(tiny_dataset, tmp_path):
+    out = tmp_path / "x"
+    shutil.copytree(tiny_dataset.root, out)
+    s = scenario.from_dict({**tiny_dataset.manifest["scenario"], "seed": 2})
+    with pytest.raises(DatasetError, match="another scenario or seed"):
+        render_dataset(s, out)

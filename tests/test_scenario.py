@@ -1,0 +1,63 @@
+import subprocess
+import sys
+
+import pytest
+
+from scenegen import scenario
+from scenegen.errors import ScenarioError
+
+
+def test_every_named_scenario_loads():
+    names = scenario.names()
+    for n in ("paper-a-200m-1x800", "paper-a-200m-2x500", "paper-a-400m-1x800", "paper-a-400m-2x500",
+              "paper-b-figure8", "ci-at", "ci-nav"):
+        assert n in names
+        assert scenario.load(n).name == n
+
+
+def test_round_trip_through_dict():
+    s = scenario.load("paper-b-figure8", seed=9)
+    assert s.seed == 9
+    assert scenario.from_dict(scenario.to_dict(s)) == s
+
+
+@pytest.mark.parametrize("text,match", [
+    ('[flight]\naltitude = 100\n', r"flight.altitude: unknown key; allowed: kind, altitude_m"),
+    ('[flight]\nsidelap = 1.2\n', r"flight.sidelap: expected a value in \[0.0, 0.9\), got 1.2"),
+    ('[flight]\nkind = "spiral"\n', r"flight.kind: expected one of strips, figure8, got 'spiral'"),
+    ('[camera]\ndownscale = "x"\n', r"camera.downscale: expected a number, got 'x'"),
+    ('[flight]\nlaps = 1.5\n', r"flight.laps: expected an integer, got 1.5"),
+    ('[sensors]\nalign_sigma_deg = [1, 2]\n', r"sensors.align_sigma_deg: expected a list of 3 numbers"),
+    ('colour = 3\n', r"colour: unknown key"),
+    ('[flight\n', r"not valid TOML"),
+    ('extends = "nope"\n', r"scenario: expected a TOML file or one of"),
+])
+def test_bad_scenario_files_name_the_field(tmp_path, text, match):
+    p = tmp_path / "s.toml"
+    p.write_text('extends = "ci-at"\n' + text if not text.startswith("extends") else text)
+    with pytest.raises(ScenarioError, match=match):
+        scenario.load(str(p))
+
+
+def test_extends_overrides_only_what_it_names(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text('extends = "paper-a-200m-1x800"\nseed = 4\n[flight]\naltitude_m = 250.0\n')
+    s = scenario.load(str(p))
+    base = scenario.load("paper-a-200m-1x800")
+    assert s.name == "mine" and s.seed == 4 and s.flight.altitude_m == 250.0
+    assert s.flight.strip_length_m == base.flight.strip_length_m and s.terrain == base.terrain
+
+
+def test_cli_reports_one_line_and_exit_1(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('extends = "ci-at"\n[markers]\nplacement = "random"\n')
+    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "render", str(p), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert r.returncode == 1
+    assert r.stderr.strip().count("\n") == 0
+    assert "markers.placement: expected one of grid, path, none, got 'random'" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "render", "ci-at", "--out", str(tmp_path / "o"),
+                        "--frames", "9:3"], capture_output=True, text=True)
+    assert r.returncode == 1 and "--frames: expected 0 <= A < B <=" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "info", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 1 and "no manifest.json" in r.stderr
