@@ -412,18 +412,23 @@ def render_dataset(s: Scenario, out, frames: str | None = None, workers: int | N
                 records[k] = r
     complete = len(records) == plan.frames
     if complete:
-        write_manifest(root, s, records)
+        write_manifest(root, s, records, sorted(meta))
     return RenderResult(root, plan.frames, len(todo), complete)
 
 
-def write_manifest(root: Path, s: Scenario, records: dict[int, dict]) -> dict:
-    """Write ``manifest.json``; frame files take their hashes from their verified records."""
-    known = {rel: h for r in records.values() for rel, h in r["files"].items()}
+def write_manifest(root: Path, s: Scenario, records: dict[int, dict], meta: list[str]) -> dict:
+    """Write ``manifest.json`` over the dataset's own files (metadata ``meta``, frames and
+    their records; anything else in the folder is not part of it). Frame files take their
+    hashes from their verified records."""
     files = {}
-    for p in sorted(root.rglob("*")):
-        rel = p.relative_to(root).as_posix()
-        if p.is_file() and rel != ds.MANIFEST and not p.name.startswith("."):
-            files[rel] = {"sha256": known.get(rel) or ds.sha256_file(p), "bytes": p.stat().st_size}
+    for rel in meta:
+        files[rel] = {"sha256": ds.sha256_file(root / rel), "bytes": (root / rel).stat().st_size}
+    for k in sorted(records):
+        for rel, h in sorted(records[k]["files"].items()):
+            files[rel] = {"sha256": h, "bytes": (root / rel).stat().st_size}
+        rel = frame_record_path(root, k).relative_to(root).as_posix()
+        files[rel] = {"sha256": ds.sha256_file(root / rel), "bytes": (root / rel).stat().st_size}
+    files = dict(sorted(files.items()))
     m = {"format": ds.FORMAT, "format_version": ds.FORMAT_VERSION, "scenario": to_dict(s), "seed": s.seed,
          "versions": versions(), "frames": len(records), "files": files,
          "units": "SI and radians unless a column name says _deg; see docs/dataset.md"}

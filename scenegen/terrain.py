@@ -252,8 +252,15 @@ def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
     if FOREST in present:
         put(cls == FOREST, tex([46.0, 58, 32], mid=0.35, det=1.4))
     if URBAN in present:
-        slabs = (np.floor(X / 2.5) + np.floor(Y / 2.5)) % 2
-        c = np.asarray([128.0, 126, 120]) * (1 + 0.04 * slabs + 0.1 * n_mid + 0.5 * detail)[..., None]
+        # concrete slabs with dark joints, stains and the usual micro-structure
+        a = cell_a
+        u = (X * np.cos(a) + Y * np.sin(a)) / 3.0
+        v = (-X * np.sin(a) + Y * np.cos(a)) / 3.0
+        joints = ((u - np.floor(u)) < 0.035) | ((v - np.floor(v)) < 0.035)
+        stains = _smoothstep(0.25, 0.6, fbm_grid(xs, ys, 0.9, 3, 0.5, base + 11))
+        slab = 1 + 0.06 * hash_unit(np.floor(u).astype(np.int64), np.floor(v).astype(np.int64), base + 12)
+        c = np.asarray([132.0, 129, 122]) * (slab * (1 - 0.3 * joints) * (1 - 0.3 * stains)
+                                            + 0.1 * n_mid + 1.0 * detail)[..., None]
         put(cls == URBAN, c * jitter)
     # hedges and tracks along parcel edges
     hedge = (edge < 0.9) & (cls != WATER) & (cls != URBAN)

@@ -4,7 +4,7 @@
 
 Renders SCENARIO (default ``paper-a-200m-1x800``, full size) from scratch, then counts
 OpenCV-default SIFT keypoints on every frame: the median per image, and the minimum
-over a 5 x 5 grid of image cells. Writes ``bench_render.json`` into DIR and, with
+over a 5 x 5 grid of image cells. Writes ``DIR.bench_render.json`` beside DIR and, with
 ``--docs``, a downscaled frame and the scene's orthophoto as PNGs.
 """
 
@@ -64,6 +64,7 @@ def main(argv=None) -> int:
     sift_s = time.perf_counter() - t1
     per_image = np.array([c[0] for c in counts])
     cell_min = np.array([min(c[1]) for c in counts])
+    water_cells, dry_min = _attribute_sparse_cells(s, d, counts)
     bytes_total = sum(e["bytes"] for e in d.manifest["files"].values())
     report = {
         "scenario": s.name, "frames": d.frames, "frames_rendered": res.frames_rendered,
@@ -76,14 +77,49 @@ def main(argv=None) -> int:
         "sift_per_image_max": int(per_image.max()),
         "sift_cell5x5_min_over_flight": int(cell_min.min()), "sift_cell5x5_min_median": float(np.median(cell_min)),
         "images_with_an_empty_cell": int((cell_min == 0).sum()),
+        "sparse_cells_lt20_mostly_water": water_cells[0], "sparse_cells_lt20_total": water_cells[1],
+        "sift_cell5x5_min_over_flight_cells_under_half_water": dry_min,
         "sift_seconds_per_image": sift_s / d.frames * (a.workers or os.cpu_count()),
     }
-    (out / "bench_render.json").write_text(json.dumps(report, indent=1))
+    (out.parent / f"{out.name}.bench_render.json").write_text(json.dumps(report, indent=1))
     if a.docs:
         _docs(s, d, Path(a.docs))
     for k, v in report.items():
         print(f"{k:32s} {v}")
     return 0
+
+
+def _attribute_sparse_cells(s, d, counts, sparse: int = 20):
+    """For every 5 x 5 cell with fewer than ``sparse`` keypoints, the fraction of its ground
+    (back-projected through the rendered depth and the true pose) that is water; returns
+    ((sparse cells mostly water, sparse cells), min keypoints over cells under half water)."""
+    from scenegen.generate import make_plan
+    from scenegen.terrain import WATER, landcover_points
+
+    plan = make_plan(s)
+    cam = plan.camera
+    u = (np.arange(10) + 0.5) / 10
+    water, total, dry_min = 0, 0, None
+    for k, (_, cells) in enumerate(counts):
+        depth = None
+        for c, n in enumerate(cells):
+            cy, cx = divmod(c, 5)
+            if n >= sparse:
+                frac = 0.0
+            else:
+                if depth is None:
+                    depth = d.depth(k)
+                U, V = np.meshgrid((cx + u) / 5 * cam.width_px, (cy + u) / 5 * cam.height_px)
+                uv = np.column_stack([U.ravel(), V.ravel()])
+                z = depth[uv[:, 1].astype(int), uv[:, 0].astype(int)].astype(float)
+                xy1 = np.column_stack([(uv - [cam.cx_px, cam.cy_px]) / cam.f_px, np.ones(len(uv))])
+                X = plan.pos_w[k] + (z[:, None] * xy1) @ plan.C_wc[k].T
+                frac = float(np.mean(landcover_points(plan.terrain, X[:, 0], X[:, 1]) == WATER))
+                total += 1
+                water += frac >= 0.5
+            if frac < 0.5:
+                dry_min = n if dry_min is None else min(dry_min, n)
+    return (water, total), dry_min
 
 
 def _docs(s, d, folder: Path) -> None:
