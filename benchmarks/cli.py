@@ -32,6 +32,25 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _cmd_match(args) -> int:
+    from matching.config import MatchConfig
+    from matching.pipeline import match_dataset
+
+    over = {k: v for k, v in (("detector", args.detector), ("max_features", args.max_features),
+                              ("cap_per_image", args.cap)) if v is not None}
+    s = match_dataset(args.dir, MatchConfig(**over), workers=args.workers)
+    e = s["true_error_px"]
+    print(f"matching: {args.dir}/matching  ({s['images']} images, {s['pairs_verified']}/{s['pairs']} pairs verified, "
+          f"{s['cross_strip_pairs']} across strips)")
+    print(f"  tracks {s['tracks']}, observations {s['observations']}, tie points per image "
+          f"{s['tiepoints_per_image']['median']:.0f} (median), cross-strip tracks {s['cross_strip_tracks']}")
+    print(f"  true image error: median {e['median']:.3f} px, RMS {e['rms']:.3f} px; true outliers "
+          f"{100 * s['true_outlier_fraction']:.2f} % (> {s['true_outlier_threshold_px']} px)")
+    print(f"  landmark detections {s['landmark_detections']}, corner error median "
+          f"{s['landmark_corner_error_px']['median']} px")
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from scenegen import scenario
 
@@ -60,6 +79,13 @@ def main(argv=None) -> int:
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--workers", type=int, help="render processes (default: one per core)")
     r.set_defaults(func=_cmd_render)
+    m = sub.add_parser("match", help="tie points and landmark detections of a rendered dataset")
+    m.add_argument("dir", help="a dataset folder made by 'uavbench render'")
+    m.add_argument("--detector", choices=["sift", "orb", "akaze"])
+    m.add_argument("--max-features", type=int, dest="max_features", help="features per image (default 8000)")
+    m.add_argument("--cap", type=int, help="at most this many tie points per image, evenly spread")
+    m.add_argument("--workers", type=int)
+    m.set_defaults(func=_cmd_match)
     s = sub.add_parser("scenarios", help="list the named scenarios")
     s.set_defaults(func=_cmd_scenarios)
     i = sub.add_parser("info", help="validate a dataset folder and summarise it")

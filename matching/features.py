@@ -1,0 +1,77 @@
+"""Feature extraction with grid bucketing, and the per-image feature cache.
+
+Keypoints are ``xy (n, 2)`` float32 pixels (OpenCV convention), ``size (n,)``,
+``angle (n,)`` deg, ``response (n,)`` and descriptors ``(n, d)`` (float32 for SIFT,
+uint8 for the binary ORB and AKAZE).
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .config import MatchConfig
+
+
+@dataclass(frozen=True)
+class Features:
+    xy: np.ndarray  # (n, 2) px
+    size: np.ndarray  # (n,) px
+    angle: np.ndarray  # (n,) deg
+    response: np.ndarray  # (n,)
+    desc: np.ndarray  # (n, d)
+
+    def __len__(self):
+        return len(self.xy)
+
+
+def _detector(name: str):
+    if name == "sift":
+        return cv2.SIFT_create()
+    if name == "orb":
+        return cv2.ORB_create(nfeatures=100_000, fastThreshold=5)
+    return cv2.AKAZE_create(threshold=1e-4)
+
+
+def bucket(xy: np.ndarray, response: np.ndarray, width: int, height: int, grid: int, quota: int) -> np.ndarray:
+    """Indices of at most ``quota`` strongest points per cell of a ``grid x grid`` partition."""
+    cx = np.minimum((xy[:, 0] / width * grid).astype(int), grid - 1)
+    cy = np.minimum((xy[:, 1] / height * grid).astype(int), grid - 1)
+    cell = cy * grid + cx
+    order = np.lexsort((-response, cell))
+    sorted_cells = cell[order]
+    start = np.searchsorted(sorted_cells, np.arange(grid * grid))
+    rank = np.arange(len(order)) - start[sorted_cells]
+    return np.sort(order[rank < quota])
+
+
+def extract(gray: np.ndarray, cfg: MatchConfig) -> Features:
+    """Detect on the whole image, keep the strongest per grid cell, describe the kept ones."""
+    det = _detector(cfg.detector)
+    kps = det.detect(gray, None)
+    if not kps:
+        return Features(np.zeros((0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.float32),
+                        np.zeros(0, np.float32), np.zeros((0, 128 if cfg.detector == "sift" else 32), np.uint8))
+    xy = np.array([k.pt for k in kps], np.float32)
+    resp = np.array([k.response for k in kps], np.float32)
+    h, w = gray.shape
+    quota = max(1, cfg.max_features // (cfg.grid * cfg.grid))
+    keep = bucket(xy, resp, w, h, cfg.grid, quota)
+    kps, desc = det.compute(gray, [kps[i] for i in keep])
+    return Features(np.array([k.pt for k in kps], np.float32).reshape(-1, 2),
+                    np.array([k.size for k in kps], np.float32), np.array([k.angle for k in kps], np.float32),
+                    np.array([k.response for k in kps], np.float32), desc)
+
+
+def to_bytes(f: Features) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, xy=f.xy, size=f.size, angle=f.angle, response=f.response, desc=f.desc)
+    return buf.getvalue()
+
+
+def from_bytes(data: bytes) -> Features:
+    with np.load(io.BytesIO(data)) as z:
+        return Features(z["xy"], z["size"], z["angle"], z["response"], z["desc"])

@@ -1,0 +1,108 @@
+"""Two-view matching: ratio test, mutual check, RANSAC on the essential matrix."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from scenegen.camera import Camera
+
+from .config import MatchConfig
+from .features import Features
+
+
+def putative(fa: Features, fb: Features, cfg: MatchConfig) -> np.ndarray:
+    """Matches (m, 2) of feature indices passing the ratio test both ways and the mutual check."""
+    if len(fa) < 2 or len(fb) < 2:
+        return np.zeros((0, 2), int)
+    norm = cv2.NORM_L2 if fa.desc.dtype == np.float32 else cv2.NORM_HAMMING
+    bf = cv2.BFMatcher(norm)
+
+    def one_way(a, b):
+        knn = bf.knnMatch(a, b, k=2)
+        best = np.full(len(a), -1)
+        for m in knn:
+            if len(m) == 2 and m[0].distance < cfg.ratio * m[1].distance:
+                best[m[0].queryIdx] = m[0].trainIdx
+        return best
+
+    ab = one_way(fa.desc, fb.desc)
+    ba = one_way(fb.desc, fa.desc)
+    i = np.nonzero(ab >= 0)[0]
+    mutual = ba[ab[i]] == i
+    return np.column_stack([i[mutual], ab[i[mutual]]])
+
+
+def normalised(cam: Camera, xy: np.ndarray) -> np.ndarray:
+    """Undistorted normalised image coordinates (n, 2) of pixels."""
+    pts = cv2.undistortPoints(xy.reshape(-1, 1, 2).astype(np.float64), cam.K, cam.dist)
+    return pts.reshape(-1, 2)
+
+
+def verify(cam: Camera, xa: np.ndarray, xb: np.ndarray, cfg: MatchConfig, rng_seed: int = 0):
+    """RANSAC essential matrix on matched pixels; returns (inlier mask (m,), E or None)."""
+    if len(xa) < max(8, cfg.min_inliers):
+        return np.zeros(len(xa), bool), None
+    na, nb = normalised(cam, xa), normalised(cam, xb)
+    cv2.setRNGSeed(rng_seed)
+    E, mask = cv2.findEssentialMat(na, nb, np.eye(3), method=cv2.RANSAC, prob=0.99999,
+                                   threshold=cfg.ransac_px / cam.f_px, maxIters=5000)
+    if E is None or mask is None:
+        return np.zeros(len(xa), bool), None
+    return mask.ravel().astype(bool), E[:3]
+
+
+def _sampson_px(R, t, na, nb, f_px):
+    """Sampson distances (px) of normalised correspondences under E = [t]x R."""
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    E = tx @ R
+    a = np.column_stack([na, np.ones(len(na))])
+    b = np.column_stack([nb, np.ones(len(nb))])
+    Ea = a @ E.T
+    Etb = b @ E
+    num = np.sum(b * Ea, axis=1)
+    den = np.sqrt(Ea[:, 0] ** 2 + Ea[:, 1] ** 2 + Etb[:, 0] ** 2 + Etb[:, 1] ** 2)
+    return f_px * num / np.maximum(den, 1e-15)
+
+
+def _refine(R0, t0, na, nb, f_px):
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    t0 = t0 / np.linalg.norm(t0)
+    # t on the sphere: t = rot(t0 -> z) applied to (sin a cos b, sin a sin b, cos a)
+    def t_of(p):
+        dt = np.array([p[3], p[4], 0.0])
+        axis = np.cross([0, 0, 1.0], t0)
+        s = np.linalg.norm(axis)
+        base = np.eye(3) if s < 1e-12 else Rotation.from_rotvec(axis / s * np.arctan2(s, t0[2])).as_matrix()
+        v = base @ (np.array([0, 0, 1.0]) + dt)
+        return v / np.linalg.norm(v)
+
+    def res(p):
+        return _sampson_px(Rotation.from_rotvec(p[:3]).as_matrix() @ R0, t_of(p), na, nb, f_px)
+
+    r = least_squares(res, np.zeros(5), loss="soft_l1", f_scale=1.0, x_scale=1e-3)
+    return Rotation.from_rotvec(r.x[:3]).as_matrix() @ R0, t_of(r.x), float(np.sum(r.fun**2))
+
+
+def relative_pose(cam: Camera, xa, xb, E):
+    """(R_ba, t_b) of image b relative to a (x_b = R x_a + t, |t| = 1) from inlier pixels.
+
+    The essential matrix of a minimal-sample RANSAC is poorly conditioned for the small
+    bases and near-planar ground of aerial strips (rotation trades against translation),
+    so the pose is refined by least squares on the Sampson distances of all inliers,
+    started from the decomposition of ``E`` and from a least-median-of-squares estimate;
+    the lower cost wins."""
+    na, nb = normalised(cam, xa), normalised(cam, xb)
+    starts = [E]
+    E2, _ = cv2.findEssentialMat(na, nb, np.eye(3), method=cv2.LMEDS, prob=0.99999)
+    if E2 is not None:
+        starts.append(E2[:3])
+    best = None
+    for Es in starts:
+        _, R, t, _ = cv2.recoverPose(Es, na, nb, np.eye(3))
+        cand = _refine(R, t.ravel(), na, nb, cam.f_px)
+        if best is None or cand[2] < best[2]:
+            best = cand
+    return best[0], best[1]

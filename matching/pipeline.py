@@ -1,0 +1,302 @@
+"""``uavbench match DIR``: features, pairs, matches, tracks, landmarks and their truth.
+
+Reads a dataset made by ``uavbench render`` (images, camera, measured EO; the true EO
+and depth only for the truth files) and writes ``DIR/matching/`` (docs/matching.md).
+Work per image and per pair runs in a process pool; images are loaded per task.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from scenegen import dataset as ds
+from scenegen.axes import C_wc_from_opk
+from scenegen.camera import camera_from_dict, photo_mm_from_px
+from scenegen.errors import UavBenchError
+from scenegen.progress import Progress
+
+from . import features as feat
+from .config import MatchConfig
+from .landmarks import detect_markers
+from .match import putative, verify
+from .tracks import build_tracks, cap_per_image
+from .truth import backproject, depth_at, project_w
+
+OUT = "matching"
+
+
+class MatchingError(UavBenchError):
+    """The block cannot be matched (no pairs, no tracks)."""
+
+
+@dataclass(frozen=True)
+class Block:
+    """What the matching reads from a dataset (measured EO for pairs; truth for scoring)."""
+
+    root: Path
+    camera: object
+    names: list[str]
+    strip: np.ndarray
+    C_wc_meas: np.ndarray
+    pos_meas: np.ndarray
+    C_wc_true: np.ndarray
+    pos_true: np.ndarray
+    dictionary: str | None
+    survey: dict[int, np.ndarray]
+
+
+def load_block(d: ds.Dataset) -> Block:
+    cam = camera_from_dict(d.json("camera.json")["model"])
+    _, names, meas = d.csv("eo/measured.csv")
+    _, _, true = d.csv("eo/true.csv")
+    dictionary, survey = None, {}
+    if "markers/survey.json" in d.manifest["files"]:
+        dictionary = d.json("markers/survey.json")["dictionary"]
+        _, ids, rows = d.csv("markers/survey.csv")
+        for mid, r in zip(ids, rows):
+            survey.setdefault(int(mid), np.zeros((4, 3)))[int(r[0])] = r[1:4]
+    return Block(d.root, cam, names, meas[:, 7].astype(int), C_wc_from_opk(np.radians(meas[:, 4:7])),
+                 meas[:, 1:4], C_wc_from_opk(np.radians(true[:, 4:7])), true[:, 1:4], dictionary, survey)
+
+
+# ----------------------------------------------------------------------------- worker tasks
+
+def _gray(root: Path, name: str) -> np.ndarray:
+    img = cv2.imread(str(root / "images" / name), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise MatchingError(f"{root}: cannot read images/{name}")
+    return img
+
+
+def _feature_path(root: Path, k: int) -> Path:
+    return root / OUT / "features" / f"{k:06d}.npz"
+
+
+def _extract_task(args):
+    root, k, name, cfg, dictionary = args
+    gray = _gray(root, name)
+    path = _feature_path(root, k)
+    if not path.is_file():
+        ds.atomic_write_bytes(path, feat.to_bytes(feat.extract(gray, cfg)))
+    marks = detect_markers(gray, dictionary) if dictionary else {}
+    return k, marks
+
+
+def _match_task(args):
+    root, i, j, cam, cfg = args
+    fa = feat.from_bytes(_feature_path(root, i).read_bytes())
+    fb = feat.from_bytes(_feature_path(root, j).read_bytes())
+    m = putative(fa, fb, cfg)
+    if len(m) == 0:
+        return i, j, 0, np.zeros((0, 2), int)
+    inl, _ = verify(cam, fa.xy[m[:, 0]], fb.xy[m[:, 1]], cfg, rng_seed=i * 100003 + j)
+    good = m[inl] if inl.sum() >= cfg.min_inliers else np.zeros((0, 2), int)
+    return i, j, len(m), good
+
+
+def _truth_task(args):
+    root, k, cam, C_wc, pos, uv = args
+    depth = ds.read_depth_exr(root / "depth" / f"{k:06d}.exr")
+    z = depth_at(depth, uv)
+    return k, backproject(cam, C_wc, pos, uv, z)
+
+
+# ----------------------------------------------------------------------------- pipeline
+
+def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = None, progress_stream=None) -> dict:
+    """Run the matching stage on a rendered dataset; returns the summary (also written)."""
+    from .pairs import select_pairs
+
+    d = ds.Dataset(root, verify=False)
+    b = load_block(d)
+    root = d.root
+    out = root / OUT
+    cfg_path = out / "features" / "config.json"
+    fkey = ds.json_text(cfg.feature_key())
+    if cfg_path.is_file() and cfg_path.read_text() != fkey:
+        for p in (out / "features").glob("*.npz"):  # other feature settings: recompute
+            p.unlink()
+    ds.atomic_write_text(cfg_path, fkey)
+    n = len(b.names)
+    workers = workers or os.cpu_count() or 1
+    cam = b.camera
+    marks: dict[int, dict] = {}
+    clock = {"t0": time.perf_counter()}
+    with ProcessPoolExecutor(workers) as pool:
+        prog = Progress("match: features", n, progress_stream)
+        for k, mk in pool.map(_extract_task, [(root, k, b.names[k], cfg, b.dictionary) for k in range(n)]):
+            marks[k] = mk
+            prog.update()
+        clock["features"] = time.perf_counter()
+        pairs = select_pairs(cam, b.C_wc_meas, b.pos_meas, b.strip, cfg.ground_height_m, cfg.min_overlap,
+                             cfg.neighbours, cfg.cross_neighbours)
+        if not pairs:
+            raise MatchingError(f"{root}: no image pairs overlap by {cfg.min_overlap:.0%} or more")
+        prog = Progress("match: pairs", len(pairs), progress_stream)
+        matches, pair_rows = {}, []
+        overlap = {(i, j): o for i, j, o in pairs}
+        for i, j, n_put, good in pool.map(_match_task, [(root, i, j, cam, cfg) for i, j, _ in pairs], chunksize=4):
+            pair_rows.append([i, j, overlap[(i, j)], n_put, len(good)])
+            if len(good):
+                matches[(i, j)] = good
+            prog.update()
+        clock["pairs"] = time.perf_counter()
+        feats = [feat.from_bytes(_feature_path(root, k).read_bytes()) for k in range(n)]
+        tracks, conflicts = build_tracks([len(f) for f in feats], matches, cfg.min_track)
+        tracks = cap_per_image(tracks, lambda im: feats[im].xy, cam.width_px, cam.height_px, cfg.cap_per_image,
+                               cfg.cap_grid, cfg.min_track)
+        if not tracks:
+            raise MatchingError(f"{root}: no tracks of {cfg.min_track} or more observations")
+        # truth: every track's point from the image where it is nearest the principal point
+        best = []
+        for t in tracks:
+            xy = np.array([feats[im].xy[ft] for im, ft in t])
+            r = np.hypot(xy[:, 0] - cam.cx_px, xy[:, 1] - cam.cy_px)
+            best.append(t[np.argmin(r)])
+        best = np.array(best)
+        X = np.full((len(tracks), 3), np.nan)
+        tasks = []
+        for k in np.unique(best[:, 0]):
+            sel = np.nonzero(best[:, 0] == k)[0]
+            uv = feats[k].xy[best[sel, 1]].astype(float)
+            tasks.append((root, int(k), cam, b.C_wc_true[k], b.pos_true[k], uv, sel))
+        for (k, Xk), task in zip(pool.map(_truth_task, [t[:6] for t in tasks]), tasks):
+            X[task[6]] = Xk
+        clock["tracks"] = time.perf_counter()
+    summary = _write_outputs(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts)
+    clock["write"] = time.perf_counter()
+    summary["wall_s"] = {"features_and_landmarks": clock["features"] - clock["t0"],
+                         "pairs": clock["pairs"] - clock["features"],
+                         "tracks_and_truth": clock["tracks"] - clock["pairs"], "write": clock["write"] - clock["tracks"],
+                         "workers": workers}
+    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
+    return summary
+
+
+def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts) -> dict:
+    cam = b.camera
+    obs_rows, truth_rows, names = [], [], []
+    for tid, t in enumerate(tracks):
+        for im, ft in t:
+            uv = feats[im].xy[ft].astype(float)
+            names.append(b.names[im])
+            obs_rows.append([tid, *uv, *photo_mm_from_px(cam, uv)])
+    obs = np.array(obs_rows)
+    tid = obs[:, 0].astype(int)
+    img_idx = np.array([int(n.split(".")[0]) for n in names])
+    proj = np.full((len(obs), 2), np.nan)
+    for k in np.unique(img_idx):
+        sel = img_idx == k
+        proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]])
+    err = obs[:, 1:3] - proj
+    bad = ~np.all(np.isfinite(err), axis=1) | (np.linalg.norm(np.nan_to_num(err, nan=1e9), axis=1) > cfg.outlier_px)
+    ds.atomic_write_text(out / "tiepoints.csv", ds.csv_text(["image", "track", "u_px", "v_px", "x_mm", "y_mm"],
+                                                            obs, names, int_cols=(0,)))
+    ds.atomic_write_text(out / "tiepoints_truth.csv", ds.csv_text(
+        ["image", "track", "err_u_px", "err_v_px", "outlier"], np.column_stack([tid, err, bad]), names,
+        int_cols=(0, 3)))
+    ds.atomic_write_text(out / "tracks_truth.csv", ds.csv_text(
+        ["track", "X_m", "Y_m", "Z_m", "best_image"], np.column_stack([X, best[:, 0]]),
+        [str(i) for i in range(len(tracks))], int_cols=(3,)))
+    pair_lines = ["image_a,image_b,overlap,putative,verified"] + [
+        f"{b.names[int(i)]},{b.names[int(j)]},{o!r},{int(p)},{int(v)}" for i, j, o, p, v in pair_rows]
+    ds.atomic_write_text(out / "pairs.csv", "\n".join(pair_lines) + "\n")
+    # landmarks
+    lm_rows, lm_truth, lm_names = [], [], []
+    for k in sorted(marks):
+        for mid, c in sorted(marks[k].items()):
+            if mid not in b.survey:
+                continue
+            pr = project_w(cam, b.C_wc_true[k], b.pos_true[k], b.survey[mid])
+            for corner in range(4):
+                lm_names.append(b.names[k])
+                lm_rows.append([mid, corner, *c[corner], *photo_mm_from_px(cam, c[corner])])
+                lm_truth.append([mid, corner, *(c[corner] - pr[corner])])
+    lm_head = ["image", "marker", "corner"]
+    ds.atomic_write_text(out / "landmarks.csv", ds.csv_text(lm_head + ["u_px", "v_px", "x_mm", "y_mm"],
+                                                            np.array(lm_rows).reshape(-1, 6), lm_names, int_cols=(0, 1)))
+    ds.atomic_write_text(out / "landmarks_truth.csv", ds.csv_text(lm_head + ["err_u_px", "err_v_px"],
+                                                                  np.array(lm_truth).reshape(-1, 4), lm_names,
+                                                                  int_cols=(0, 1)))
+    _write_colmap(out / "colmap", b, feats, tracks)
+    e = np.linalg.norm(err[np.all(np.isfinite(err), axis=1)], axis=1)
+    lens = np.array([len(t) for t in tracks])
+    strips_of = [set(b.strip[t[:, 0]].tolist()) for t in tracks]
+    per_image = np.bincount(img_idx, minlength=len(b.names))
+    lm_e = np.linalg.norm(np.array(lm_truth).reshape(-1, 4)[:, 2:], axis=1) if lm_truth else np.zeros(0)
+    summary = {
+        "config": cfg.to_dict(), "images": len(b.names), "pairs": len(pair_rows),
+        "pairs_verified": int(sum(1 for r in pair_rows if r[4] > 0)),
+        "cross_strip_pairs": int(sum(1 for r in pair_rows if b.strip[int(r[0])] != b.strip[int(r[1])])),
+        "tracks": len(tracks), "observations": int(len(obs)), "conflicting_tracks_dropped": int(conflicts),
+        "tiepoints_per_image": {"median": float(np.median(per_image)), "min": int(per_image.min()),
+                                "max": int(per_image.max())},
+        "track_length": {"median": float(np.median(lens)), "mean": float(lens.mean()), "max": int(lens.max()),
+                         "histogram": {str(k): int(v) for k, v in zip(*np.unique(np.minimum(lens, 20),
+                                                                                    return_counts=True))}},
+        "cross_strip_tracks": int(sum(len(s) > 1 for s in strips_of)),
+        "true_error_px": {"median": float(np.median(e)), "rms": float(np.sqrt(np.mean(e**2))),
+                          "rms_inliers": float(np.sqrt(np.mean(e[e <= cfg.outlier_px] ** 2))),
+                          "p95": float(np.percentile(e, 95))},
+        "true_outlier_fraction": float(bad.mean()), "true_outlier_threshold_px": cfg.outlier_px,
+        "landmark_detections": len(lm_truth) // 4,
+        "landmark_corner_error_px": {"median": float(np.median(lm_e)) if len(lm_e) else None,
+                                     "max": float(lm_e.max()) if len(lm_e) else None},
+    }
+    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
+    return summary
+
+
+def _write_colmap(folder: Path, b: Block, feats, tracks) -> None:
+    """COLMAP text import: one keypoint file per image (``NAME.txt``: ``N 128`` then
+    ``x y scale orientation`` and 128 descriptor bytes per line, COLMAP pixel convention)
+    holding the features in tracks, and ``matches.txt`` (``NAME1 NAME2``, index pairs,
+    a blank line) of the verified matches between them, for ``colmap feature_importer``
+    and ``colmap matches_importer --match_type inliers``."""
+    used: dict[int, dict[int, int]] = {}
+    for t in tracks:
+        for im, ft in t:
+            used.setdefault(int(im), {})[int(ft)] = 0
+    for im, m in used.items():
+        order = sorted(m)
+        for new, old in enumerate(order):
+            m[old] = new
+        f = feats[im]
+        desc = f.desc[order]
+        if desc.dtype == np.float32 and desc.shape[1] == 128:  # OpenCV SIFT: already scaled to 0..255
+            desc = np.clip(np.rint(desc), 0, 255).astype(np.uint8)
+        else:
+            desc = np.zeros((len(order), 128), np.uint8)  # binary descriptors: COLMAP cannot use them
+        lines = [f"{len(order)} 128"]
+        for r, old in enumerate(order):
+            x, y = f.xy[old] + 0.5
+            lines.append(f"{x:.3f} {y:.3f} {f.size[old] / 2:.3f} {np.radians(f.angle[old]):.5f} "
+                         + " ".join(map(str, desc[r])))
+        ds.atomic_write_text(folder / "features" / f"{b.names[im]}.txt", "\n".join(lines) + "\n")
+    pairs: dict[tuple[int, int], list] = {}
+    for t in tracks:
+        for a in range(len(t)):
+            for c in range(a + 1, len(t)):
+                i, j = int(t[a, 0]), int(t[c, 0])
+                pairs.setdefault((i, j), []).append((used[i][int(t[a, 1])], used[j][int(t[c, 1])]))
+    out = []
+    for (i, j), lst in sorted(pairs.items()):
+        out.append(f"{b.names[i]} {b.names[j]}")
+        out += [f"{p} {q}" for p, q in lst]
+        out.append("")
+    ds.atomic_write_text(folder / "matches.txt", "\n".join(out) + "\n")
+
+
+def read_summary(root) -> dict:
+    p = Path(root) / OUT / "summary.json"
+    if not p.is_file():
+        raise MatchingError(f"{root}: no {OUT}/summary.json; run 'uavbench match {root}' first")
+    return json.loads(p.read_text())

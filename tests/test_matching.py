@@ -1,0 +1,117 @@
+"""The matching stage end to end on the small rendered dataset, checked against the truth
+and against an independent triangulation."""
+
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from matching.config import MatchConfig
+from matching.features import extract
+from matching.match import putative, relative_pose, verify
+from matching.pipeline import load_block, match_dataset
+from scenegen.rotations import angle_between
+
+
+@pytest.fixture(scope="module")
+def matched(tiny_dataset, tmp_path_factory):
+    root = tmp_path_factory.mktemp("m") / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    summary = match_dataset(root, MatchConfig(), workers=2)
+    return root, summary
+
+
+def _csv(path):
+    lines = path.read_text().splitlines()
+    return lines[0].split(","), [ln.split(",") for ln in lines[1:]]
+
+
+def test_relative_pose_from_two_rendered_frames(tiny_dataset):
+    b = load_block(tiny_dataset)
+    cfg = MatchConfig()
+    fa = extract(cv2.cvtColor(tiny_dataset.image(0), cv2.COLOR_RGB2GRAY), cfg)
+    fb = extract(cv2.cvtColor(tiny_dataset.image(2), cv2.COLOR_RGB2GRAY), cfg)
+    m = putative(fa, fb, cfg)
+    inl, E = verify(b.camera, fa.xy[m[:, 0]], fb.xy[m[:, 1]], cfg)
+    assert inl.sum() > 200 and inl.mean() > 0.9
+    R, t = relative_pose(b.camera, fa.xy[m[inl, 0]], fb.xy[m[inl, 1]], E)
+    R_true = b.C_wc_true[2].T @ b.C_wc_true[0]
+    t_true = b.C_wc_true[2].T @ (b.pos_true[0] - b.pos_true[2])
+    t_true /= np.linalg.norm(t_true)
+    assert np.degrees(angle_between(R, R_true)) < 0.05
+    assert np.degrees(np.arccos(np.clip(t @ t_true, -1, 1))) < 1.0
+
+
+def test_summary_meets_the_error_targets(matched):
+    _, s = matched
+    assert s["tracks"] > 300 and s["pairs_verified"] >= 0.9 * s["pairs"]
+    assert s["true_error_px"]["median"] <= 0.3
+    assert s["true_outlier_fraction"] <= 0.01
+    assert s["track_length"]["max"] >= 4
+
+
+def test_truth_agrees_with_an_independent_triangulation(matched, tiny_dataset):
+    root, _ = matched
+    b = load_block(tiny_dataset)
+    cam = b.camera
+    _, obs = _csv(root / "matching" / "tiepoints.csv")
+    _, tr = _csv(root / "matching" / "tracks_truth.csv")
+    X_truth = np.array([[float(v) for v in r[1:4]] for r in tr])
+    by_track = {}
+    for r in obs:
+        by_track.setdefault(int(r[1]), []).append((int(r[0].split(".")[0]), float(r[2]), float(r[3])))
+    long = [t for t, o in by_track.items() if len(o) >= 4][:200]
+    errs = []
+    for t in long:  # linear triangulation (DLT) from the true poses, written here
+        A = []
+        for k, u, v in by_track[t]:
+            P = cam.K @ np.hstack([b.C_wc_true[k].T, -b.C_wc_true[k].T @ b.pos_true[k][:, None]])
+            A += [u * P[2] - P[0], v * P[2] - P[1]]
+        X = np.linalg.svd(np.array(A))[2][-1]
+        errs.append(np.linalg.norm(X[:3] / X[3] - X_truth[t]))
+    assert len(errs) > 50
+    assert np.median(errs) < 0.02
+
+
+def test_every_marker_inside_a_frame_is_detected_with_sub_half_pixel_error(matched, tiny_dataset):
+    root, _ = matched
+    b = load_block(tiny_dataset)
+    cam = b.camera
+    _, rows = _csv(root / "matching" / "landmarks.csv")
+    found = {(r[0], int(r[1])) for r in rows}
+    _, truth = _csv(root / "matching" / "landmarks_truth.csv")
+    err = np.array([[float(r[3]), float(r[4])] for r in truth])
+    assert np.linalg.norm(err, axis=1).max() < 0.5
+    inside_total = 0
+    for k, name in enumerate(b.names):
+        for mid, corners in b.survey.items():
+            Xc = (corners - b.pos_true[k]) @ b.C_wc_true[k]
+            uv = Xc[:, :2] / Xc[:, 2:] * cam.f_px + [cam.cx_px, cam.cy_px]
+            if (uv > 3).all() and (uv[:, 0] < cam.width_px - 4).all() and (uv[:, 1] < cam.height_px - 4).all():
+                inside_total += 1
+                assert (name, mid) in found, f"{name}: marker {mid} not detected"
+    assert inside_total >= 5
+
+
+def test_features_are_cached_and_outputs_consistent(matched):
+    root, s = matched
+    f = root / "matching" / "features" / "000000.npz"
+    before = f.stat().st_mtime_ns
+    s2 = match_dataset(root, MatchConfig(), workers=2)
+    assert f.stat().st_mtime_ns == before and s2["tracks"] == s["tracks"]
+    # the COLMAP export refers to existing keypoints
+    counts = {}
+    for p in (root / "matching" / "colmap" / "features").glob("*.txt"):
+        counts[p.name[:-4]] = int(p.read_text().split()[0])
+    blocks = (root / "matching" / "colmap" / "matches.txt").read_text().strip().split("\n\n")
+    for blk in blocks:
+        lines = blk.splitlines()
+        a, c = lines[0].split()
+        idx = np.array([[int(x) for x in ln.split()] for ln in lines[1:]])
+        assert idx[:, 0].max() < counts[a] and idx[:, 1].max() < counts[c]
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match="detector: expected one of sift, orb, akaze"):
+        MatchConfig(detector="surf")
