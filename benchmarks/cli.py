@@ -21,14 +21,18 @@ def _cmd_render(args) -> int:
 
         d = Dataset(res.root, verify=False)
         print(f"dataset: {res.root}  ({s.name}, seed {s.seed})")
-        print(f"  frames: {d.frames} ({res.frames_rendered} rendered now), "
-              f"camera {s.camera.preset} x1/{s.camera.downscale:g}")
+        print(
+            f"  frames: {d.frames} ({res.frames_rendered} rendered now), "
+            f"camera {s.camera.preset} x1/{s.camera.downscale:g}"
+        )
         n = len(d.manifest["files"])
         size = sum(e["bytes"] for e in d.manifest["files"].values())
         print(f"  files: {n}, {size / 1e6:.1f} MB; layout in docs/dataset.md")
     else:
-        print(f"partial dataset: {res.root}: {res.frames_rendered} frames rendered now; "
-              f"run without --frames (or cover every range) to complete it")
+        print(
+            f"partial dataset: {res.root}: {res.frames_rendered} frames rendered now; "
+            f"run without --frames (or cover every range) to complete it"
+        )
     return 0
 
 
@@ -36,18 +40,29 @@ def _cmd_match(args) -> int:
     from matching.config import MatchConfig
     from matching.pipeline import match_dataset
 
-    over = {k: v for k, v in (("detector", args.detector), ("max_features", args.max_features),
-                              ("cap_per_image", args.cap)) if v is not None}
+    over = {
+        k: v
+        for k, v in (("detector", args.detector), ("max_features", args.max_features), ("cap_per_image", args.cap))
+        if v is not None
+    }
     s = match_dataset(args.dir, MatchConfig(**over), workers=args.workers)
     e = s["true_error_px"]
-    print(f"matching: {args.dir}/matching  ({s['images']} images, {s['pairs_verified']}/{s['pairs']} pairs verified, "
-          f"{s['cross_strip_pairs']} across strips)")
-    print(f"  tracks {s['tracks']}, observations {s['observations']}, tie points per image "
-          f"{s['tiepoints_per_image']['median']:.0f} (median), cross-strip tracks {s['cross_strip_tracks']}")
-    print(f"  true image error: median {e['median']:.3f} px, RMS {e['rms']:.3f} px; true outliers "
-          f"{100 * s['true_outlier_fraction']:.2f} % (> {s['true_outlier_threshold_px']} px)")
-    print(f"  landmark detections {s['landmark_detections']}, corner error median "
-          f"{s['landmark_corner_error_px']['median']} px")
+    print(
+        f"matching: {args.dir}/matching  ({s['images']} images, {s['pairs_verified']}/{s['pairs']} pairs verified, "
+        f"{s['cross_strip_pairs']} across strips)"
+    )
+    print(
+        f"  tracks {s['tracks']}, observations {s['observations']}, tie points per image "
+        f"{s['tiepoints_per_image']['median']:.0f} (median), cross-strip tracks {s['cross_strip_tracks']}"
+    )
+    print(
+        f"  true image error: median {e['median']:.3f} px, RMS {e['rms']:.3f} px; true outliers "
+        f"{100 * s['true_outlier_fraction']:.2f} % (> {s['true_outlier_threshold_px']} px)"
+    )
+    print(
+        f"  landmark detections {s['landmark_detections']}, corner error median "
+        f"{s['landmark_corner_error_px']['median']} px"
+    )
     return 0
 
 
@@ -64,8 +79,10 @@ def _cmd_info(args) -> int:
 
     d = Dataset(args.dir, verify=not args.quick)
     m = d.manifest
-    print(f"{args.dir}: {m['scenario']['name']}, seed {m['seed']}, {m['frames']} frames, "
-          f"{len(m['files'])} files verified" + (" (sizes only)" if args.quick else " (sha256)"))
+    print(
+        f"{args.dir}: {m['scenario']['name']}, seed {m['seed']}, {m['frames']} frames, "
+        f"{len(m['files'])} files verified" + (" (sizes only)" if args.quick else " (sha256)")
+    )
     return 0
 
 
@@ -82,7 +99,7 @@ def main(argv=None) -> int:
     m = sub.add_parser("match", help="tie points and landmark detections of a rendered dataset")
     m.add_argument("dir", help="a dataset folder made by 'uavbench render'")
     m.add_argument("--detector", choices=["sift", "orb", "akaze"])
-    m.add_argument("--max-features", type=int, dest="max_features", help="features per image (default 8000)")
+    m.add_argument("--max-features", type=int, dest="max_features", help="features per image (default 4000)")
     m.add_argument("--cap", type=int, help="at most this many tie points per image, evenly spread")
     m.add_argument("--workers", type=int)
     m.set_defaults(func=_cmd_match)

@@ -11,7 +11,7 @@ DETECTORS = ("sift", "orb", "akaze")
 @dataclass(frozen=True)
 class MatchConfig:
     detector: str = "sift"  # sift | orb | akaze
-    max_features: int = 8000  # features kept per image after grid bucketing
+    max_features: int = 4000  # features kept per image after grid bucketing
     grid: int = 8  # bucketing grid: grid x grid cells, max_features / grid^2 strongest per cell
     ground_height_m: float = 0.0  # plane the footprints are predicted on (m, frame w)
     min_overlap: float = 0.08  # pair if the predicted footprints overlap by this fraction of the smaller

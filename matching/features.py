@@ -53,17 +53,26 @@ def extract(gray: np.ndarray, cfg: MatchConfig) -> Features:
     det = _detector(cfg.detector)
     kps = det.detect(gray, None)
     if not kps:
-        return Features(np.zeros((0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.float32),
-                        np.zeros(0, np.float32), np.zeros((0, 128 if cfg.detector == "sift" else 32), np.uint8))
+        return Features(
+            np.zeros((0, 2), np.float32),
+            np.zeros(0, np.float32),
+            np.zeros(0, np.float32),
+            np.zeros(0, np.float32),
+            np.zeros((0, 128 if cfg.detector == "sift" else 32), np.uint8),
+        )
     xy = np.array([k.pt for k in kps], np.float32)
     resp = np.array([k.response for k in kps], np.float32)
     h, w = gray.shape
     quota = max(1, cfg.max_features // (cfg.grid * cfg.grid))
     keep = bucket(xy, resp, w, h, cfg.grid, quota)
     kps, desc = det.compute(gray, [kps[i] for i in keep])
-    return Features(np.array([k.pt for k in kps], np.float32).reshape(-1, 2),
-                    np.array([k.size for k in kps], np.float32), np.array([k.angle for k in kps], np.float32),
-                    np.array([k.response for k in kps], np.float32), desc)
+    return Features(
+        np.array([k.pt for k in kps], np.float32).reshape(-1, 2),
+        np.array([k.size for k in kps], np.float32),
+        np.array([k.angle for k in kps], np.float32),
+        np.array([k.response for k in kps], np.float32),
+        desc,
+    )
 
 
 def to_bytes(f: Features) -> bytes:

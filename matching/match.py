@@ -45,8 +45,9 @@ def verify(cam: Camera, xa: np.ndarray, xb: np.ndarray, cfg: MatchConfig, rng_se
         return np.zeros(len(xa), bool), None
     na, nb = normalised(cam, xa), normalised(cam, xb)
     cv2.setRNGSeed(rng_seed)
-    E, mask = cv2.findEssentialMat(na, nb, np.eye(3), method=cv2.RANSAC, prob=0.99999,
-                                   threshold=cfg.ransac_px / cam.f_px, maxIters=5000)
+    E, mask = cv2.findEssentialMat(
+        na, nb, np.eye(3), method=cv2.RANSAC, prob=0.99999, threshold=cfg.ransac_px / cam.f_px, maxIters=5000
+    )
     if E is None or mask is None:
         return np.zeros(len(xa), bool), None
     return mask.ravel().astype(bool), E[:3]
@@ -70,6 +71,7 @@ def _refine(R0, t0, na, nb, f_px):
     from scipy.spatial.transform import Rotation
 
     t0 = t0 / np.linalg.norm(t0)
+
     # t on the sphere: t = rot(t0 -> z) applied to (sin a cos b, sin a sin b, cos a)
     def t_of(p):
         dt = np.array([p[3], p[4], 0.0])

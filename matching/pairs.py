@@ -15,8 +15,14 @@ def footprint(cam: Camera, C_wc, pos_w, ground_m: float, samples: int = 4) -> np
     """Ground polygon (k, 2) of one image on the plane z = ground_m, counter-clockwise."""
     w, h = cam.width_px - 1, cam.height_px - 1
     t = np.linspace(0, 1, samples, endpoint=False)
-    border = np.concatenate([np.column_stack([t * w, np.zeros_like(t)]), np.column_stack([np.full_like(t, w), t * h]),
-                             np.column_stack([w - t * w, np.full_like(t, h)]), np.column_stack([np.zeros_like(t), h - t * h])])
+    border = np.concatenate(
+        [
+            np.column_stack([t * w, np.zeros_like(t)]),
+            np.column_stack([np.full_like(t, w), t * h]),
+            np.column_stack([w - t * w, np.full_like(t, h)]),
+            np.column_stack([np.zeros_like(t), h - t * h]),
+        ]
+    )
     d = rays_c(cam, border) @ np.asarray(C_wc).T
     s = (ground_m - pos_w[2]) / np.where(d[:, 2] < -1e-6, d[:, 2], -1e-6)
     poly = pos_w[:2] + s[:, None] * d[:, :2]
@@ -38,10 +44,11 @@ def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
         if len(out) == 0:
             break
         inp, out = out, []
-        side = lambda p: (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])  # noqa: E731
+        ex, ey = b[0] - a[0], b[1] - a[1]
         for j in range(len(inp)):
             p, q = inp[j], inp[(j + 1) % len(inp)]
-            sp, sq = side(p), side(q)
+            sp = ex * (p[1] - a[1]) - ey * (p[0] - a[0])  # > 0: left of the edge a -> b (inside)
+            sq = ex * (q[1] - a[1]) - ey * (q[0] - a[0])
             if sp >= 0:
                 out.append(p)
             if (sp >= 0) != (sq >= 0):
@@ -57,8 +64,9 @@ def overlap(pa: np.ndarray, pb: np.ndarray) -> float:
     return inter / max(min(polygon_area(pa), polygon_area(pb)), 1e-12)
 
 
-def select_pairs(cam: Camera, C_wc, pos_w, strip, ground_m: float, min_overlap: float, neighbours: int,
-                 cross_neighbours: int) -> list[tuple[int, int, float]]:
+def select_pairs(
+    cam: Camera, C_wc, pos_w, strip, ground_m: float, min_overlap: float, neighbours: int, cross_neighbours: int
+) -> list[tuple[int, int, float]]:
     """Pairs ``(i, j, overlap)`` with i < j: for every image its ``neighbours`` largest
     overlaps within its strip and ``cross_neighbours`` with other strips, all at least
     ``min_overlap``."""

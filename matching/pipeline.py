@@ -63,11 +63,22 @@ def load_block(d: ds.Dataset) -> Block:
         _, ids, rows = d.csv("markers/survey.csv")
         for mid, r in zip(ids, rows):
             survey.setdefault(int(mid), np.zeros((4, 3)))[int(r[0])] = r[1:4]
-    return Block(d.root, cam, names, meas[:, 7].astype(int), C_wc_from_opk(np.radians(meas[:, 4:7])),
-                 meas[:, 1:4], C_wc_from_opk(np.radians(true[:, 4:7])), true[:, 1:4], dictionary, survey)
+    return Block(
+        d.root,
+        cam,
+        names,
+        meas[:, 7].astype(int),
+        C_wc_from_opk(np.radians(meas[:, 4:7])),
+        meas[:, 1:4],
+        C_wc_from_opk(np.radians(true[:, 4:7])),
+        true[:, 1:4],
+        dictionary,
+        survey,
+    )
 
 
 # ----------------------------------------------------------------------------- worker tasks
+
 
 def _gray(root: Path, name: str) -> np.ndarray:
     img = cv2.imread(str(root / "images" / name), cv2.IMREAD_GRAYSCALE)
@@ -111,6 +122,7 @@ def _truth_task(args):
 
 # ----------------------------------------------------------------------------- pipeline
 
+
 def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = None, progress_stream=None) -> dict:
     """Run the matching stage on a rendered dataset; returns the summary (also written)."""
     from .pairs import select_pairs
@@ -125,6 +137,7 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
         for p in (out / "features").glob("*.npz"):  # other feature settings: recompute
             p.unlink()
     ds.atomic_write_text(cfg_path, fkey)
+    (out / "summary.json").unlink(missing_ok=True)  # written last: its presence marks a complete stage
     n = len(b.names)
     workers = workers or os.cpu_count() or 1
     cam = b.camera
@@ -136,8 +149,16 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
             marks[k] = mk
             prog.update()
         clock["features"] = time.perf_counter()
-        pairs = select_pairs(cam, b.C_wc_meas, b.pos_meas, b.strip, cfg.ground_height_m, cfg.min_overlap,
-                             cfg.neighbours, cfg.cross_neighbours)
+        pairs = select_pairs(
+            cam,
+            b.C_wc_meas,
+            b.pos_meas,
+            b.strip,
+            cfg.ground_height_m,
+            cfg.min_overlap,
+            cfg.neighbours,
+            cfg.cross_neighbours,
+        )
         if not pairs:
             raise MatchingError(f"{root}: no image pairs overlap by {cfg.min_overlap:.0%} or more")
         prog = Progress("match: pairs", len(pairs), progress_stream)
@@ -151,8 +172,9 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
         clock["pairs"] = time.perf_counter()
         feats = [feat.from_bytes(_feature_path(root, k).read_bytes()) for k in range(n)]
         tracks, conflicts = build_tracks([len(f) for f in feats], matches, cfg.min_track)
-        tracks = cap_per_image(tracks, lambda im: feats[im].xy, cam.width_px, cam.height_px, cfg.cap_per_image,
-                               cfg.cap_grid, cfg.min_track)
+        tracks = cap_per_image(
+            tracks, lambda im: feats[im].xy, cam.width_px, cam.height_px, cfg.cap_per_image, cfg.cap_grid, cfg.min_track
+        )
         if not tracks:
             raise MatchingError(f"{root}: no tracks of {cfg.min_track} or more observations")
         # truth: every track's point from the image where it is nearest the principal point
@@ -168,46 +190,65 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
             sel = np.nonzero(best[:, 0] == k)[0]
             uv = feats[k].xy[best[sel, 1]].astype(float)
             tasks.append((root, int(k), cam, b.C_wc_true[k], b.pos_true[k], uv, sel))
-        for (k, Xk), task in zip(pool.map(_truth_task, [t[:6] for t in tasks]), tasks):
+        for (_, Xk), task in zip(pool.map(_truth_task, [t[:6] for t in tasks]), tasks):
             X[task[6]] = Xk
         clock["tracks"] = time.perf_counter()
     summary = _write_outputs(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts)
     clock["write"] = time.perf_counter()
-    summary["wall_s"] = {"features_and_landmarks": clock["features"] - clock["t0"],
-                         "pairs": clock["pairs"] - clock["features"],
-                         "tracks_and_truth": clock["tracks"] - clock["pairs"], "write": clock["write"] - clock["tracks"],
-                         "workers": workers}
+    summary["wall_s"] = {
+        "features_and_landmarks": clock["features"] - clock["t0"],
+        "pairs": clock["pairs"] - clock["features"],
+        "tracks_and_truth": clock["tracks"] - clock["pairs"],
+        "write": clock["write"] - clock["tracks"],
+        "workers": workers,
+    }
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
     return summary
 
 
 def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts) -> dict:
     cam = b.camera
-    obs_rows, truth_rows, names = [], [], []
+    obs_rows, names, img = [], [], []
     for tid, t in enumerate(tracks):
         for im, ft in t:
             uv = feats[im].xy[ft].astype(float)
             names.append(b.names[im])
+            img.append(int(im))
             obs_rows.append([tid, *uv, *photo_mm_from_px(cam, uv)])
     obs = np.array(obs_rows)
     tid = obs[:, 0].astype(int)
-    img_idx = np.array([int(n.split(".")[0]) for n in names])
+    img_idx = np.array(img)
     proj = np.full((len(obs), 2), np.nan)
     for k in np.unique(img_idx):
         sel = img_idx == k
         proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]])
     err = obs[:, 1:3] - proj
     bad = ~np.all(np.isfinite(err), axis=1) | (np.linalg.norm(np.nan_to_num(err, nan=1e9), axis=1) > cfg.outlier_px)
-    ds.atomic_write_text(out / "tiepoints.csv", ds.csv_text(["image", "track", "u_px", "v_px", "x_mm", "y_mm"],
-                                                            obs, names, int_cols=(0,)))
-    ds.atomic_write_text(out / "tiepoints_truth.csv", ds.csv_text(
-        ["image", "track", "err_u_px", "err_v_px", "outlier"], np.column_stack([tid, err, bad]), names,
-        int_cols=(0, 3)))
-    ds.atomic_write_text(out / "tracks_truth.csv", ds.csv_text(
-        ["track", "X_m", "Y_m", "Z_m", "best_image"], np.column_stack([X, best[:, 0]]),
-        [str(i) for i in range(len(tracks))], int_cols=(3,)))
+    ds.atomic_write_text(
+        out / "tiepoints.csv",
+        ds.csv_text(["image", "track", "u_px", "v_px", "x_mm", "y_mm"], obs, names, int_cols=(0,)),
+    )
+    ds.atomic_write_text(
+        out / "tiepoints_truth.csv",
+        ds.csv_text(
+            ["image", "track", "err_u_px", "err_v_px", "outlier"],
+            np.column_stack([tid, err, bad]),
+            names,
+            int_cols=(0, 3),
+        ),
+    )
+    ds.atomic_write_text(
+        out / "tracks_truth.csv",
+        ds.csv_text(
+            ["track", "X_m", "Y_m", "Z_m", "best_image"],
+            np.column_stack([X, best[:, 0]]),
+            [str(i) for i in range(len(tracks))],
+            int_cols=(3,),
+        ),
+    )
     pair_lines = ["image_a,image_b,overlap,putative,verified"] + [
-        f"{b.names[int(i)]},{b.names[int(j)]},{o!r},{int(p)},{int(v)}" for i, j, o, p, v in pair_rows]
+        f"{b.names[int(i)]},{b.names[int(j)]},{o!r},{int(p)},{int(v)}" for i, j, o, p, v in pair_rows
+    ]
     ds.atomic_write_text(out / "pairs.csv", "\n".join(pair_lines) + "\n")
     # landmarks
     lm_rows, lm_truth, lm_names = [], [], []
@@ -221,11 +262,16 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
                 lm_rows.append([mid, corner, *c[corner], *photo_mm_from_px(cam, c[corner])])
                 lm_truth.append([mid, corner, *(c[corner] - pr[corner])])
     lm_head = ["image", "marker", "corner"]
-    ds.atomic_write_text(out / "landmarks.csv", ds.csv_text(lm_head + ["u_px", "v_px", "x_mm", "y_mm"],
-                                                            np.array(lm_rows).reshape(-1, 6), lm_names, int_cols=(0, 1)))
-    ds.atomic_write_text(out / "landmarks_truth.csv", ds.csv_text(lm_head + ["err_u_px", "err_v_px"],
-                                                                  np.array(lm_truth).reshape(-1, 4), lm_names,
-                                                                  int_cols=(0, 1)))
+    ds.atomic_write_text(
+        out / "landmarks.csv",
+        ds.csv_text(
+            lm_head + ["u_px", "v_px", "x_mm", "y_mm"], np.array(lm_rows).reshape(-1, 6), lm_names, int_cols=(0, 1)
+        ),
+    )
+    ds.atomic_write_text(
+        out / "landmarks_truth.csv",
+        ds.csv_text(lm_head + ["err_u_px", "err_v_px"], np.array(lm_truth).reshape(-1, 4), lm_names, int_cols=(0, 1)),
+    )
     _write_colmap(out / "colmap", b, feats, tracks)
     e = np.linalg.norm(err[np.all(np.isfinite(err), axis=1)], axis=1)
     lens = np.array([len(t) for t in tracks])
@@ -233,25 +279,40 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     per_image = np.bincount(img_idx, minlength=len(b.names))
     lm_e = np.linalg.norm(np.array(lm_truth).reshape(-1, 4)[:, 2:], axis=1) if lm_truth else np.zeros(0)
     summary = {
-        "config": cfg.to_dict(), "images": len(b.names), "pairs": len(pair_rows),
+        "config": cfg.to_dict(),
+        "images": len(b.names),
+        "pairs": len(pair_rows),
         "pairs_verified": int(sum(1 for r in pair_rows if r[4] > 0)),
         "cross_strip_pairs": int(sum(1 for r in pair_rows if b.strip[int(r[0])] != b.strip[int(r[1])])),
-        "tracks": len(tracks), "observations": int(len(obs)), "conflicting_tracks_dropped": int(conflicts),
-        "tiepoints_per_image": {"median": float(np.median(per_image)), "min": int(per_image.min()),
-                                "max": int(per_image.max())},
-        "track_length": {"median": float(np.median(lens)), "mean": float(lens.mean()), "max": int(lens.max()),
-                         "histogram": {str(k): int(v) for k, v in zip(*np.unique(np.minimum(lens, 20),
-                                                                                    return_counts=True))}},
+        "tracks": len(tracks),
+        "observations": int(len(obs)),
+        "conflicting_tracks_dropped": int(conflicts),
+        "tiepoints_per_image": {
+            "median": float(np.median(per_image)),
+            "min": int(per_image.min()),
+            "max": int(per_image.max()),
+        },
+        "track_length": {
+            "median": float(np.median(lens)),
+            "mean": float(lens.mean()),
+            "max": int(lens.max()),
+            "histogram": {str(k): int(v) for k, v in zip(*np.unique(np.minimum(lens, 20), return_counts=True))},
+        },
         "cross_strip_tracks": int(sum(len(s) > 1 for s in strips_of)),
-        "true_error_px": {"median": float(np.median(e)), "rms": float(np.sqrt(np.mean(e**2))),
-                          "rms_inliers": float(np.sqrt(np.mean(e[e <= cfg.outlier_px] ** 2))),
-                          "p95": float(np.percentile(e, 95))},
-        "true_outlier_fraction": float(bad.mean()), "true_outlier_threshold_px": cfg.outlier_px,
+        "true_error_px": {
+            "median": float(np.median(e)),
+            "rms": float(np.sqrt(np.mean(e**2))),
+            "rms_inliers": float(np.sqrt(np.mean(e[e <= cfg.outlier_px] ** 2))),
+            "p95": float(np.percentile(e, 95)),
+        },
+        "true_outlier_fraction": float(bad.mean()),
+        "true_outlier_threshold_px": cfg.outlier_px,
         "landmark_detections": len(lm_truth) // 4,
-        "landmark_corner_error_px": {"median": float(np.median(lm_e)) if len(lm_e) else None,
-                                     "max": float(lm_e.max()) if len(lm_e) else None},
+        "landmark_corner_error_px": {
+            "median": float(np.median(lm_e)) if len(lm_e) else None,
+            "max": float(lm_e.max()) if len(lm_e) else None,
+        },
     }
-    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
     return summary
 
 
@@ -278,8 +339,9 @@ def _write_colmap(folder: Path, b: Block, feats, tracks) -> None:
         lines = [f"{len(order)} 128"]
         for r, old in enumerate(order):
             x, y = f.xy[old] + 0.5
-            lines.append(f"{x:.3f} {y:.3f} {f.size[old] / 2:.3f} {np.radians(f.angle[old]):.5f} "
-                         + " ".join(map(str, desc[r])))
+            lines.append(
+                f"{x:.3f} {y:.3f} {f.size[old] / 2:.3f} {np.radians(f.angle[old]):.5f} " + " ".join(map(str, desc[r]))
+            )
         ds.atomic_write_text(folder / "features" / f"{b.names[im]}.txt", "\n".join(lines) + "\n")
     pairs: dict[tuple[int, int], list] = {}
     for t in tracks:

@@ -17,8 +17,10 @@ def build_tracks(n_features: list[int], matches: dict[tuple[int, int], np.ndarra
     """
     offset = np.concatenate([[0], np.cumsum(n_features)]).astype(np.int64)
     n = int(offset[-1])
-    edges = [offset[i] + m[:, 0] for (i, j), m in matches.items() if len(m)], \
-        [offset[j] + m[:, 1] for (i, j), m in matches.items() if len(m)]
+    edges = (
+        [offset[i] + m[:, 0] for (i, j), m in matches.items() if len(m)],
+        [offset[j] + m[:, 1] for (i, j), m in matches.items() if len(m)],
+    )
     if not edges[0]:
         return [], 0
     a, b = np.concatenate(edges[0]), np.concatenate(edges[1])

@@ -73,8 +73,9 @@ class Camera:
 
 def centred(name, width_px, height_px, pixel_pitch_m, focal_m, **dist) -> Camera:
     """A camera with the principal point at the image centre."""
-    return Camera(name, width_px, height_px, pixel_pitch_m, focal_m,
-                  (width_px - 1) / 2.0, (height_px - 1) / 2.0, **dist)
+    return Camera(
+        name, width_px, height_px, pixel_pitch_m, focal_m, (width_px - 1) / 2.0, (height_px - 1) / 2.0, **dist
+    )
 
 
 PRESETS = {
@@ -96,8 +97,9 @@ def preset(name: str, downscale: float = 1.0) -> Camera:
     w = int(round(cam.width_px / downscale))
     h = int(round(cam.height_px / downscale))
     pitch = cam.pixel_pitch_m * cam.width_px / w
-    return replace(centred(f"{name}/{downscale:g}", w, h, pitch, cam.focal_m),
-                   k1=cam.k1, k2=cam.k2, p1=cam.p1, p2=cam.p2)
+    return replace(
+        centred(f"{name}/{downscale:g}", w, h, pitch, cam.focal_m), k1=cam.k1, k2=cam.k2, p1=cam.p1, p2=cam.p2
+    )
 
 
 def distort_normalised(cam: Camera, xy) -> np.ndarray:

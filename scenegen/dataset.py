@@ -25,6 +25,7 @@ MANIFEST = "manifest.json"
 
 # ----------------------------------------------------------------------------- writing
 
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename."""
     path = Path(path)
@@ -45,8 +46,9 @@ def json_text(obj) -> str:
     return json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n"
 
 
-def csv_text(header: list[str], rows: np.ndarray, first: list[str] | None = None,
-             int_cols: tuple[int, ...] = ()) -> str:
+def csv_text(
+    header: list[str], rows: np.ndarray, first: list[str] | None = None, int_cols: tuple[int, ...] = ()
+) -> str:
     """CSV with a header line; numbers as Python's shortest round-trip repr, the
     columns ``int_cols`` (indices into ``rows``) as integers."""
     lines = [",".join(header)]
@@ -75,8 +77,11 @@ def write_depth_exr(path: Path, depth: np.ndarray) -> None:
     import OpenEXR
 
     d = np.ascontiguousarray(depth, dtype=np.float32)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
-              "comment": "Z = z-depth along the optical axis (m), inf where no surface"}
+    header = {
+        "compression": OpenEXR.ZIP_COMPRESSION,
+        "type": OpenEXR.scanlineimage,
+        "comment": "Z = z-depth along the optical axis (m), inf where no surface",
+    }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.exr")
@@ -107,6 +112,7 @@ def sha256_file(path: Path) -> str:
 
 # ----------------------------------------------------------------------------- reading
 
+
 def safe_path(root: Path, rel: str) -> Path:
     """``root / rel``, refusing absolute paths, ``..`` and links that leave ``root``."""
     if not isinstance(rel, str) or not rel or rel.startswith(("/", "\\")) or ":" in rel:
@@ -121,8 +127,15 @@ def safe_path(root: Path, rel: str) -> Path:
     return full
 
 
-_SCHEMA = {"format": str, "format_version": int, "scenario": dict, "seed": int, "versions": dict,
-           "frames": int, "files": dict}
+_SCHEMA = {
+    "format": str,
+    "format_version": int,
+    "scenario": dict,
+    "seed": int,
+    "versions": dict,
+    "frames": int,
+    "files": dict,
+}
 
 
 class Dataset:
@@ -144,12 +157,16 @@ class Dataset:
             if not isinstance(m.get(key), typ):
                 raise DatasetError(f"{mpath}: field {key!r} must be {typ.__name__}, got {type(m.get(key)).__name__}")
         if m["format"] != FORMAT or m["format_version"] != FORMAT_VERSION:
-            raise DatasetError(f"{mpath}: format {m['format']!r} v{m['format_version']}, expected {FORMAT!r} "
-                               f"v{FORMAT_VERSION}")
+            raise DatasetError(
+                f"{mpath}: format {m['format']!r} v{m['format_version']}, expected {FORMAT!r} v{FORMAT_VERSION}"
+            )
         for rel, entry in m["files"].items():
             p = safe_path(self.root, rel)
-            if not isinstance(entry, dict) or not isinstance(entry.get("sha256"), str) \
-                    or not isinstance(entry.get("bytes"), int):
+            if (
+                not isinstance(entry, dict)
+                or not isinstance(entry.get("sha256"), str)
+                or not isinstance(entry.get("bytes"), int)
+            ):
                 raise DatasetError(f"{mpath}: files[{rel!r}] must hold sha256 and bytes")
             if not p.is_file():
                 raise DatasetError(f"{self.root}: {rel} is listed in the manifest but missing")

@@ -32,8 +32,9 @@ def ecef_from_lla(lla) -> np.ndarray:
     lat, lon, h = lla[..., 0], lla[..., 1], lla[..., 2]
     _, re = radii(lat)
     cl = np.cos(lat)
-    return np.stack([(re + h) * cl * np.cos(lon), (re + h) * cl * np.sin(lon),
-                     (re * (1 - E2) + h) * np.sin(lat)], axis=-1)
+    return np.stack(
+        [(re + h) * cl * np.cos(lon), (re + h) * cl * np.sin(lon), (re * (1 - E2) + h) * np.sin(lat)], axis=-1
+    )
 
 
 def lla_from_ecef(r_e) -> np.ndarray:

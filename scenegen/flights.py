@@ -33,8 +33,9 @@ class StripGeometry:
     sidelap: float  # fraction
 
 
-def strip_geometry(camera: Camera, altitude_m: float, strip_length_m: float, sidelap: float,
-                   speed_mps: float, frame_rate_hz: float) -> StripGeometry:
+def strip_geometry(
+    camera: Camera, altitude_m: float, strip_length_m: float, sidelap: float, speed_mps: float, frame_rate_hz: float
+) -> StripGeometry:
     """Footprints, base and image count: the long side of the sensor lies along track and
     the footprints of a strip's exposures stay inside its ``strip_length_m``."""
     w_m, h_m = camera.sensor_size_m
@@ -42,8 +43,9 @@ def strip_geometry(camera: Camera, altitude_m: float, strip_length_m: float, sid
     across = h_m * altitude_m / camera.focal_m
     base = speed_mps / frame_rate_hz
     if strip_length_m < along:
-        raise ScenarioError(f"flight.strip_length_m: expected at least the footprint {along:.1f} m, "
-                            f"got {strip_length_m}")
+        raise ScenarioError(
+            f"flight.strip_length_m: expected at least the footprint {along:.1f} m, got {strip_length_m}"
+        )
     n = int(np.floor((strip_length_m - along) / base + 1e-9)) + 1
     return StripGeometry(along, across, base, (1 - sidelap) * across, n, 1 - base / along, sidelap)
 
@@ -52,9 +54,20 @@ def _rotate(path_heading_east: float, azimuth_rad: float) -> float:
     return path_heading_east + (np.pi / 2 - azimuth_rad)
 
 
-def strips(camera: Camera, altitude_m: float, strip_count: int, strip_length_m: float,
-           sidelap: float, speed_mps: float, frame_rate_hz: float, azimuth_rad: float,
-           turn_radius_m: float, ramp_m: float, run_in_m: float, wobble: Wobble) -> Flight:
+def strips(
+    camera: Camera,
+    altitude_m: float,
+    strip_count: int,
+    strip_length_m: float,
+    sidelap: float,
+    speed_mps: float,
+    frame_rate_hz: float,
+    azimuth_rad: float,
+    turn_radius_m: float,
+    ramp_m: float,
+    run_in_m: float,
+    wobble: Wobble,
+) -> Flight:
     """Parallel strips flown in alternating directions, joined by U-turns.
 
     The block is centred on the map origin; the first strip flies along ``azimuth_rad``.
@@ -69,7 +82,8 @@ def strips(camera: Camera, altitude_m: float, strip_count: int, strip_length_m: 
     if strip_count > 1 and gap < 0:
         raise ScenarioError(
             f"flight.turn_radius_m: {turn_radius_m} m is too large for strips {geo.spacing_m:.1f} m apart "
-            f"(a U-turn needs {2 * lateral:.1f} m)")
+            f"(a U-turn needs {2 * lateral:.1f} m)"
+        )
     segs = []
     strip_s0 = []
     s = 0.0
@@ -82,8 +96,11 @@ def strips(camera: Camera, altitude_m: float, strip_count: int, strip_length_m: 
         s += span + run_in_m
         if i < strip_count - 1:
             sign = 1.0 if i % 2 == 0 else -1.0
-            u = turn(sign * np.pi / 2, turn_radius_m, ramp_m) + straight(gap) + \
+            u = (
                 turn(sign * np.pi / 2, turn_radius_m, ramp_m)
+                + straight(gap)
+                + turn(sign * np.pi / 2, turn_radius_m, ramp_m)
+            )
             segs += u
             s += sum(x.length_m for x in u)
     # local strip frame: x along the first strip, y to its left; exposures of strip 0 run
@@ -103,8 +120,16 @@ def strips(camera: Camera, altitude_m: float, strip_count: int, strip_length_m: 
     return Flight(traj, np.concatenate(times), np.concatenate(strip_idx))
 
 
-def figure_eight(altitude_m: float, radius_m: float, laps: int, speed_mps: float,
-                 frame_rate_hz: float, azimuth_rad: float, ramp_m: float, wobble: Wobble) -> Flight:
+def figure_eight(
+    altitude_m: float,
+    radius_m: float,
+    laps: int,
+    speed_mps: float,
+    frame_rate_hz: float,
+    azimuth_rad: float,
+    ramp_m: float,
+    wobble: Wobble,
+) -> Flight:
     """A figure-eight of two 270-degree loops joined by straights crossing at the origin."""
     d0 = np.pi / 4
     loop = Path2D((0.0, 0.0), d0, turn(1.5 * np.pi, radius_m, ramp_m))
@@ -115,8 +140,13 @@ def figure_eight(altitude_m: float, radius_m: float, laps: int, speed_mps: float
     lead = -cross(delta, d1) / cross(u0, d1)
     if lead <= 0:
         raise ScenarioError("flight.ramp_m: too long for the figure-eight radius")
-    lap = straight(lead) + turn(1.5 * np.pi, radius_m, ramp_m) + straight(2 * lead) + \
-        turn(-1.5 * np.pi, radius_m, ramp_m) + straight(lead)
+    lap = (
+        straight(lead)
+        + turn(1.5 * np.pi, radius_m, ramp_m)
+        + straight(2 * lead)
+        + turn(-1.5 * np.pi, radius_m, ramp_m)
+        + straight(lead)
+    )
     path = Path2D((0.0, 0.0), _rotate(d0, azimuth_rad), lap * laps)
     traj = Trajectory(path, altitude_m, speed_mps, wobble)
     n = int(np.floor(traj.duration_s * frame_rate_hz + 1e-9)) + 1

@@ -20,8 +20,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import __version__, camera as camera_mod, dataset as ds, flights, interchange, markers
-from .axes import MOUNTS, C_wc_from_opk, opk_from_C_wc
+from . import __version__, flights, interchange, markers
+from . import camera as camera_mod
+from . import dataset as ds
+from .axes import MOUNTS, opk_from_C_wc
 from .camera import Camera
 from .earth import Anchor
 from .errors import DatasetError, ScenarioError
@@ -29,8 +31,16 @@ from .progress import Progress
 from .rotations import q_wxyz_from_matrix, rpy_from_C_nb
 from .scenario import Scenario, from_dict, to_dict
 from .scene import SceneModel
-from .sensors import (DEG, ImuErrors, draw_imu_errors, gauss_markov, imu_measurements, navigation_truth,
-                      sensor_rng, true_imu)
+from .sensors import (
+    DEG,
+    ImuErrors,
+    draw_imu_errors,
+    gauss_markov,
+    imu_measurements,
+    navigation_truth,
+    sensor_rng,
+    true_imu,
+)
 from .terrain import TerrainSpec
 from .trajectory import Wobble
 
@@ -64,19 +74,40 @@ def make_plan(s: Scenario) -> Plan:
     f = s.flight
     wob = Wobble(tuple(np.radians(f.wobble_deg)), f.wobble_hz)
     if f.kind == "strips":
-        fl = flights.strips(cam, f.altitude_m, f.strip_count, f.strip_length_m, f.sidelap, f.speed_mps,
-                            f.frame_rate_hz, np.radians(f.azimuth_deg), f.turn_radius_m, f.ramp_m,
-                            f.run_in_m, wob)
+        fl = flights.strips(
+            cam,
+            f.altitude_m,
+            f.strip_count,
+            f.strip_length_m,
+            f.sidelap,
+            f.speed_mps,
+            f.frame_rate_hz,
+            np.radians(f.azimuth_deg),
+            f.turn_radius_m,
+            f.ramp_m,
+            f.run_in_m,
+            wob,
+        )
     else:
-        fl = flights.figure_eight(f.altitude_m, f.radius_m, f.laps, f.speed_mps, f.frame_rate_hz,
-                                  np.radians(f.azimuth_deg), f.ramp_m, wob)
+        fl = flights.figure_eight(
+            f.altitude_m, f.radius_m, f.laps, f.speed_mps, f.frame_rate_hz, np.radians(f.azimuth_deg), f.ramp_m, wob
+        )
     st = fl.trajectory.at(fl.exposure_t)
     C_bc = MOUNTS[c.mount]
     C_wc = st.C_wb @ C_bc
     pos = st.pos_w + np.einsum("nij,j->ni", st.C_wb, np.asarray(c.lever_arm_m))
     t = s.terrain
-    spec = TerrainSpec(s.seed, t.texel_m, t.tile_texels, t.dem_cells, t.relief_m, t.relief_cell_m,
-                       t.field_cell_m, tuple(t.class_weights), t.road_count)
+    spec = TerrainSpec(
+        s.seed,
+        t.texel_m,
+        t.tile_texels,
+        t.dem_cells,
+        t.relief_m,
+        t.relief_cell_m,
+        t.field_cell_m,
+        tuple(t.class_weights),
+        t.road_count,
+    )
     survey = _survey(s, cam, fl, spec)
     anchor = Anchor(np.radians(s.anchor.lat_deg), np.radians(s.anchor.lon_deg), s.anchor.h_m)
     return Plan(s, cam, anchor, fl, C_bc, C_wc, pos, spec, survey)
@@ -103,12 +134,15 @@ def _survey(s: Scenario, cam: Camera, fl: flights.Flight, spec: TerrainSpec):
         cand = xy + off[:, None] * np.column_stack([-np.sin(th), np.cos(th)])
     sv = markers.survey(spec, m.dictionary, side, cand, rng, min_separation_m=max(3 * side, 0.4 * m.spacing_m))
     if len(sv.ids) == 0:
-        raise ScenarioError("markers: no marker could be placed (every candidate is on water, forest, "
-                            "buildings or roads); change markers.spacing_m or set placement = 'none'")
+        raise ScenarioError(
+            "markers: no marker could be placed (every candidate is on water, forest, "
+            "buildings or roads); change markers.spacing_m or set placement = 'none'"
+        )
     return sv
 
 
 # ----------------------------------------------------------------------------- metadata
+
 
 def versions() -> dict:
     import importlib.metadata as md
@@ -133,12 +167,16 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     files: dict[str, str] = {}
     names = [f"{frame_name(k)}.png" for k in range(plan.frames)]
     files["scenario.json"] = ds.json_text(to_dict(s))
-    files["camera.json"] = ds.json_text({
-        "model": camera_mod.camera_to_dict(cam),
-        "pixel_convention": "OpenCV: the centre of the top-left pixel is (0, 0)",
-        "mount": s.camera.mount, "C_bc": plan.C_bc.tolist(), "lever_arm_b_m": list(s.camera.lever_arm_m),
-        "render": {"blur_sigma_px": s.render.blur_sigma_px, "noise_sigma_dn": s.render.noise_sigma_dn},
-    })
+    files["camera.json"] = ds.json_text(
+        {
+            "model": camera_mod.camera_to_dict(cam),
+            "pixel_convention": "OpenCV: the centre of the top-left pixel is (0, 0)",
+            "mount": s.camera.mount,
+            "C_bc": plan.C_bc.tolist(),
+            "lever_arm_b_m": list(s.camera.lever_arm_m),
+            "render": {"blur_sigma_px": s.render.blur_sigma_px, "noise_sigma_dn": s.render.noise_sigma_dn},
+        }
+    )
     # exterior orientation, true and measured (GPS/IMU)
     opk = opk_from_C_wc(plan.C_wc)
     t = fl.exposure_t
@@ -149,12 +187,16 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     eo_head = ["image", "t_s", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg", "strip"]
     true_rows = np.column_stack([t, plan.pos_w, np.degrees(opk), fl.strip])
     files["eo/true.csv"] = ds.csv_text(eo_head, true_rows, names, int_cols=(7,))
-    sig = np.column_stack([np.full((len(t), 3), se.eo_position_sigma_m),
-                           np.full((len(t), 3), se.eo_attitude_sigma_deg)])
+    sig = np.column_stack(
+        [np.full((len(t), 3), se.eo_position_sigma_m), np.full((len(t), 3), se.eo_attitude_sigma_deg)]
+    )
     meas_rows = np.column_stack([t, plan.pos_w + dpos, np.degrees(opk + dang), fl.strip, sig])
     files["eo/measured.csv"] = ds.csv_text(
         eo_head + ["sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg"],
-        meas_rows, names, int_cols=(7,))
+        meas_rows,
+        names,
+        int_cols=(7,),
+    )
     # dense truth at the IMU rate
     dt = 1.0 / se.imu_rate_hz
     n_imu = int(np.floor(fl.trajectory.duration_s / dt + 1e-9)) + 1
@@ -164,17 +206,56 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     lla, vel_n, C_nb = navigation_truth(plan.anchor, st)
     q_wb = q_wxyz_from_matrix(st.C_wb)
     files["truth/trajectory.csv"] = ds.csv_text(
-        ["t_s", "X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps", "aX_mps2", "aY_mps2", "aZ_mps2",
-         "qw_wb", "qx_wb", "qy_wb", "qz_wb", "wx_wb_b_radps", "wy_wb_b_radps", "wz_wb_b_radps",
-         "lat_deg", "lon_deg", "h_m", "vN_mps", "vE_mps", "vD_mps", "roll_n_deg", "pitch_n_deg", "yaw_n_deg"],
-        np.column_stack([st.pos_w, st.vel_w, st.acc_w, q_wb, st.omega_wb_b, np.degrees(lla[:, :2]), lla[:, 2],
-                         vel_n, np.degrees(rpy_from_C_nb(C_nb))]), [repr(float(x)) for x in ti])
+        [
+            "t_s",
+            "X_m",
+            "Y_m",
+            "Z_m",
+            "vX_mps",
+            "vY_mps",
+            "vZ_mps",
+            "aX_mps2",
+            "aY_mps2",
+            "aZ_mps2",
+            "qw_wb",
+            "qx_wb",
+            "qy_wb",
+            "qz_wb",
+            "wx_wb_b_radps",
+            "wy_wb_b_radps",
+            "wz_wb_b_radps",
+            "lat_deg",
+            "lon_deg",
+            "h_m",
+            "vN_mps",
+            "vE_mps",
+            "vD_mps",
+            "roll_n_deg",
+            "pitch_n_deg",
+            "yaw_n_deg",
+        ],
+        np.column_stack(
+            [
+                st.pos_w,
+                st.vel_w,
+                st.acc_w,
+                q_wb,
+                st.omega_wb_b,
+                np.degrees(lla[:, :2]),
+                lla[:, 2],
+                vel_n,
+                np.degrees(rpy_from_C_nb(C_nb)),
+            ]
+        ),
+        [repr(float(x)) for x in ti],
+    )
     files["truth/trajectory_tum.txt"] = interchange.tum_text(ti, st.pos_w, st.C_wb)
     files["truth/cameras_tum.txt"] = interchange.tum_text(t, plan.pos_w, plan.C_wc)
     # IMU (EuRoC), truth and measured
     f_b, w_b = true_imu(plan.anchor, st)
-    err = draw_imu_errors(sensor_rng(seed, "imu"), se.accel_bias_mg, se.accel_vrw_mps_rthr, se.gyro_bias_dph,
-                          se.gyro_arw_deg_rthr)
+    err = draw_imu_errors(
+        sensor_rng(seed, "imu"), se.accel_bias_mg, se.accel_vrw_mps_rthr, se.gyro_bias_dph, se.gyro_arw_deg_rthr
+    )
     fa, wg = imu_measurements(sensor_rng(seed, "imu", 1), f_b, w_b, dt, err)
     files["imu/truth.csv"] = interchange.euroc_imu_text(t_ns, w_b, f_b)
     files["imu/data.csv"] = interchange.euroc_imu_text(t_ns, wg, fa)
@@ -190,28 +271,61 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     gv = sg.vel_w + grng.standard_normal((len(tg), 3)) * se.gps_velocity_sigma_mps
     glla = plan.anchor.lla_from_w(gp)
     files["gps/fixes.csv"] = ds.csv_text(
-        ["t_s", "lat_deg", "lon_deg", "h_m", "X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps",
-         "sigma_pos_m", "sigma_vel_mps"],
-        np.column_stack([np.degrees(glla[:, :2]), glla[:, 2], gp, gv, np.full(len(tg), se.gps_position_sigma_m),
-                         np.full(len(tg), se.gps_velocity_sigma_mps)]), [repr(float(x)) for x in tg])
+        [
+            "t_s",
+            "lat_deg",
+            "lon_deg",
+            "h_m",
+            "X_m",
+            "Y_m",
+            "Z_m",
+            "vX_mps",
+            "vY_mps",
+            "vZ_mps",
+            "sigma_pos_m",
+            "sigma_vel_mps",
+        ],
+        np.column_stack(
+            [
+                np.degrees(glla[:, :2]),
+                glla[:, 2],
+                gp,
+                gv,
+                np.full(len(tg), se.gps_position_sigma_m),
+                np.full(len(tg), se.gps_velocity_sigma_mps),
+            ]
+        ),
+        [repr(float(x)) for x in tg],
+    )
     # markers
     if plan.survey is not None:
         sv = plan.survey
         rows = [[int(i), c, *sv.corners_w[k, c]] for k, i in enumerate(sv.ids) for c in range(4)]
-        files["markers/survey.csv"] = ds.csv_text(["id", "corner", "X_m", "Y_m", "Z_m"],
-                                                  np.array(rows)[:, 1:], [str(r[0]) for r in rows], int_cols=(0,))
-        files["markers/survey.json"] = ds.json_text({
-            "dictionary": sv.dictionary, "side_m": sv.side_m, "count": len(sv.ids),
-            "corner_order": "ArUco: top-left, top-right, bottom-right, bottom-left of the marker image",
-            "frame": "w (map ENU, m)"})
+        files["markers/survey.csv"] = ds.csv_text(
+            ["id", "corner", "X_m", "Y_m", "Z_m"], np.array(rows)[:, 1:], [str(r[0]) for r in rows], int_cols=(0,)
+        )
+        files["markers/survey.json"] = ds.json_text(
+            {
+                "dictionary": sv.dictionary,
+                "side_m": sv.side_m,
+                "count": len(sv.ids),
+                "corner_order": "ArUco: top-left, top-right, bottom-right, bottom-left of the marker image",
+                "frame": "w (map ENU, m)",
+            }
+        )
     # interchange
     files["colmap/cameras.txt"] = interchange.colmap_cameras_text(cam)
     files["colmap/images.txt"] = interchange.colmap_images_text(names, plan.C_wc, plan.pos_w)
     files["colmap/points3D.txt"] = interchange.colmap_points_text()
-    files["anchor.json"] = ds.json_text({
-        "lat_deg": s.anchor.lat_deg, "lon_deg": s.anchor.lon_deg, "h_m": s.anchor.h_m,
-        "map_frame": "w: east-north-up tangent plane at the anchor, metres; Earth-fixed",
-        "ellipsoid": "WGS-84"})
+    files["anchor.json"] = ds.json_text(
+        {
+            "lat_deg": s.anchor.lat_deg,
+            "lon_deg": s.anchor.lon_deg,
+            "h_m": s.anchor.h_m,
+            "map_frame": "w: east-north-up tangent plane at the anchor, metres; Earth-fixed",
+            "ellipsoid": "WGS-84",
+        }
+    )
     return {k: v.encode("utf-8") for k, v in files.items()}
 
 
@@ -219,20 +333,31 @@ def _imu_errors_json(err: ImuErrors, se, dt, align, rpy0, lla0, vel0) -> dict:
     return {
         "frame": "b (body FRD); EuRoC columns of imu/data.csv are w (rad/s) then a (m/s^2) in b",
         "rate_hz": 1.0 / dt,
-        "accel_bias_b_mps2": err.accel_bias_b.tolist(), "gyro_bias_b_radps": err.gyro_bias_b.tolist(),
-        "accel_noise_density_mps_rts": err.accel_noise_density, "gyro_noise_density_rad_rts": err.gyro_noise_density,
-        "spec": {"accel_bias_mg": se.accel_bias_mg, "accel_vrw_mps_rthr": se.accel_vrw_mps_rthr,
-                 "gyro_bias_dph": se.gyro_bias_dph, "gyro_arw_deg_rthr": se.gyro_arw_deg_rthr,
-                 "align_sigma_deg": list(se.align_sigma_deg)},
-        "initial_truth": {"lat_deg": float(np.degrees(lla0[0])), "lon_deg": float(np.degrees(lla0[1])),
-                          "h_m": float(lla0[2]), "vel_n_mps": vel0.tolist(),
-                          "rpy_n_deg": np.degrees(rpy0).tolist()},
+        "accel_bias_b_mps2": err.accel_bias_b.tolist(),
+        "gyro_bias_b_radps": err.gyro_bias_b.tolist(),
+        "accel_noise_density_mps_rts": err.accel_noise_density,
+        "gyro_noise_density_rad_rts": err.gyro_noise_density,
+        "spec": {
+            "accel_bias_mg": se.accel_bias_mg,
+            "accel_vrw_mps_rthr": se.accel_vrw_mps_rthr,
+            "gyro_bias_dph": se.gyro_bias_dph,
+            "gyro_arw_deg_rthr": se.gyro_arw_deg_rthr,
+            "align_sigma_deg": list(se.align_sigma_deg),
+        },
+        "initial_truth": {
+            "lat_deg": float(np.degrees(lla0[0])),
+            "lon_deg": float(np.degrees(lla0[1])),
+            "h_m": float(lla0[2]),
+            "vel_n_mps": vel0.tolist(),
+            "rpy_n_deg": np.degrees(rpy0).tolist(),
+        },
         "initial_alignment_error_deg": np.degrees(align).tolist(),
         "initial_ins_rpy_n_deg": np.degrees(rpy0 + align).tolist(),
     }
 
 
 # ----------------------------------------------------------------------------- frames
+
 
 class FrameRenderer:
     """Renders the plan's frames, applying lens distortion, blur and sensor noise."""
@@ -359,16 +484,18 @@ class RenderResult:
     complete: bool
 
 
-def render_dataset(s: Scenario, out, frames: str | None = None, workers: int | None = None,
-                   progress_stream=None) -> RenderResult:
+def render_dataset(
+    s: Scenario, out, frames: str | None = None, workers: int | None = None, progress_stream=None
+) -> RenderResult:
     """Render (or resume) the dataset of scenario ``s`` into ``out``."""
     root = Path(out)
     plan = make_plan(s)
     meta = metadata_files(plan)
     existing = root / "scenario.json"
     if existing.is_file() and existing.read_bytes() != meta["scenario.json"]:
-        raise DatasetError(f"{root}: holds a dataset of another scenario or seed; choose another --out "
-                           f"or delete the folder")
+        raise DatasetError(
+            f"{root}: holds a dataset of another scenario or seed; choose another --out or delete the folder"
+        )
     if (root / ds.MANIFEST).is_file():
         (root / ds.MANIFEST).unlink()  # re-validated and re-written at the end
     for stale in root.rglob(".*.tmp*"):  # left by a killed run
@@ -391,8 +518,9 @@ def render_dataset(s: Scenario, out, frames: str | None = None, workers: int | N
         ctx = mp.get_context("spawn")
         queue = ctx.Queue()
         chunks = [[int(k) for k in c] for c in np.array_split(np.array(todo), n_workers) if len(c)]
-        with ctx.Pool(n_workers, initializer=_worker_init,
-                      initargs=(to_dict(s), str(root), queue, os.getpid())) as pool:
+        with ctx.Pool(
+            n_workers, initializer=_worker_init, initargs=(to_dict(s), str(root), queue, os.getpid())
+        ) as pool:
             result = pool.map_async(_worker_run, chunks)
             while len(records) < len(want):
                 try:
@@ -429,8 +557,15 @@ def write_manifest(root: Path, s: Scenario, records: dict[int, dict], meta: list
         rel = frame_record_path(root, k).relative_to(root).as_posix()
         files[rel] = {"sha256": ds.sha256_file(root / rel), "bytes": (root / rel).stat().st_size}
     files = dict(sorted(files.items()))
-    m = {"format": ds.FORMAT, "format_version": ds.FORMAT_VERSION, "scenario": to_dict(s), "seed": s.seed,
-         "versions": versions(), "frames": len(records), "files": files,
-         "units": "SI and radians unless a column name says _deg; see docs/dataset.md"}
+    m = {
+        "format": ds.FORMAT,
+        "format_version": ds.FORMAT_VERSION,
+        "scenario": to_dict(s),
+        "seed": s.seed,
+        "versions": versions(),
+        "frames": len(records),
+        "files": files,
+        "units": "SI and radians unless a column name says _deg; see docs/dataset.md",
+    }
     ds.atomic_write_text(root / ds.MANIFEST, ds.json_text(m))
     return m

@@ -20,8 +20,10 @@ from .camera import Camera
 from .errors import DatasetError
 from .rotations import matrix_from_q_wxyz, q_wxyz_from_matrix
 
-EUROC_IMU_HEADER = ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-                    "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]")
+EUROC_IMU_HEADER = (
+    "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+    "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
+)
 
 
 def _g(x: float) -> str:
@@ -30,6 +32,7 @@ def _g(x: float) -> str:
 
 # ----------------------------------------------------------------------------- COLMAP
 
+
 def colmap_cameras_text(cam: Camera, camera_id: int = 1) -> str:
     fx = _g(cam.f_px)
     cx, cy = _g(cam.cx_px + 0.5), _g(cam.cy_px + 0.5)
@@ -37,19 +40,23 @@ def colmap_cameras_text(cam: Camera, camera_id: int = 1) -> str:
         model, params = "OPENCV", [fx, fx, cx, cy, _g(cam.k1), _g(cam.k2), _g(cam.p1), _g(cam.p2)]
     else:
         model, params = "PINHOLE", [fx, fx, cx, cy]
-    return ("# Camera list with one line of data per camera:\n"
-            "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
-            "# Number of cameras: 1\n"
-            f"{camera_id} {model} {cam.width_px} {cam.height_px} {' '.join(params)}\n")
+    return (
+        "# Camera list with one line of data per camera:\n"
+        "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
+        "# Number of cameras: 1\n"
+        f"{camera_id} {model} {cam.width_px} {cam.height_px} {' '.join(params)}\n"
+    )
 
 
 def colmap_images_text(names, C_wc, pos_w, camera_id: int = 1) -> str:
     C_cw, t_c = colmap_from_cv(C_wc, pos_w)
     q = q_wxyz_from_matrix(C_cw)
-    lines = ["# Image list with two lines of data per image:",
-             "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
-             "#   POINTS2D[] as (X, Y, POINT3D_ID)",
-             f"# Number of images: {len(names)}, mean observations per image: 0"]
+    lines = [
+        "# Image list with two lines of data per image:",
+        "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
+        "#   POINTS2D[] as (X, Y, POINT3D_ID)",
+        f"# Number of images: {len(names)}, mean observations per image: 0",
+    ]
     for k, name in enumerate(names):
         vals = " ".join(_g(v) for v in (*q[k], *t_c[k]))
         lines += [f"{k + 1} {vals} {camera_id} {name}", ""]
@@ -57,9 +64,11 @@ def colmap_images_text(names, C_wc, pos_w, camera_id: int = 1) -> str:
 
 
 def colmap_points_text() -> str:
-    return ("# 3D point list with one line of data per point:\n"
-            "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n"
-            "# Number of points: 0, mean track length: 0\n")
+    return (
+        "# 3D point list with one line of data per point:\n"
+        "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n"
+        "# Number of points: 0, mean track length: 0\n"
+    )
 
 
 @dataclass(frozen=True)
@@ -103,6 +112,7 @@ def read_colmap_camera(path: Path) -> Camera:
 
 # ----------------------------------------------------------------------------- TUM
 
+
 def tum_text(t_s, pos_w, C_ws) -> str:
     q = q_wxyz_from_matrix(C_ws)
     lines = ["# timestamp tx ty tz qx qy qz qw"]
@@ -124,6 +134,7 @@ def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------- EuRoC
+
 
 def euroc_imu_text(t_ns, omega_b, f_b) -> str:
     lines = [EUROC_IMU_HEADER]

@@ -36,8 +36,9 @@ class Survey:
 
 def aruco_dictionary(name: str):
     if not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
-        raise ScenarioError(f"markers.dictionary: expected an OpenCV ArUco dictionary name "
-                            f"such as DICT_4X4_250, got {name!r}")
+        raise ScenarioError(
+            f"markers.dictionary: expected an OpenCV ArUco dictionary name such as DICT_4X4_250, got {name!r}"
+        )
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
 
 
@@ -50,8 +51,9 @@ def marker_image(name: str, marker_id: int) -> np.ndarray:
     d = aruco_dictionary(name)
     bits = int(d.markerSize)
     inner = cv2.aruco.generateImageMarker(d, int(marker_id), (bits + 2) * PX_PER_MODULE)
-    return cv2.copyMakeBorder(inner, PX_PER_MODULE, PX_PER_MODULE, PX_PER_MODULE, PX_PER_MODULE,
-                              cv2.BORDER_CONSTANT, value=255)
+    return cv2.copyMakeBorder(
+        inner, PX_PER_MODULE, PX_PER_MODULE, PX_PER_MODULE, PX_PER_MODULE, cv2.BORDER_CONSTANT, value=255
+    )
 
 
 def _plane_frame(spec, cx, cy, half):
@@ -91,8 +93,9 @@ def _acceptable(spec, x, y, clear_m):
     return cls not in (WATER, FOREST, URBAN) and rd[0] > 3.5 + clear_m
 
 
-def survey(spec: TerrainSpec, dictionary: str, side_m: float, candidates_xy, rng: np.random.Generator,
-           min_separation_m: float) -> Survey:
+def survey(
+    spec: TerrainSpec, dictionary: str, side_m: float, candidates_xy, rng: np.random.Generator, min_separation_m: float
+) -> Survey:
     """Markers at the given candidate positions (n, 2), each moved (up to 25 tries, within
     ``min_separation_m / 2``) off water, forest, buildings and roads; ids in order."""
     d = aruco_dictionary(dictionary)
@@ -105,7 +108,8 @@ def survey(spec: TerrainSpec, dictionary: str, side_m: float, candidates_xy, rng
         for k in range(25):
             px, py = (x, y) if k == 0 else (x, y) + rng.uniform(-0.5, 0.5, 2) * min_separation_m
             if _acceptable(spec, px, py, clear) and all(
-                    np.hypot(px - qx, py - qy) >= min_separation_m for qx, qy, _ in placed):
+                np.hypot(px - qx, py - qy) >= min_separation_m for qx, qy, _ in placed
+            ):
                 placed.append((px, py, rng.uniform(-np.pi, np.pi)))
                 break
     if len(placed) > cap:
@@ -117,8 +121,14 @@ def survey(spec: TerrainSpec, dictionary: str, side_m: float, candidates_xy, rng
         centres.append(c.mean(axis=0))
         yaws.append(yaw)
     n = len(placed)
-    return Survey(dictionary, float(side_m), np.arange(n), np.array(corners).reshape(n, 4, 3),
-                  np.array(centres).reshape(n, 3), np.array(yaws))
+    return Survey(
+        dictionary,
+        float(side_m),
+        np.arange(n),
+        np.array(corners).reshape(n, 4, 3),
+        np.array(centres).reshape(n, 3),
+        np.array(yaws),
+    )
 
 
 def grid_candidates(x0, x1, y0, y1, spacing_m, seed: int) -> np.ndarray:

@@ -66,22 +66,21 @@ def value_noise_points(x, y, cell_m: float, salt: int) -> np.ndarray:
     return top * (1 - uy) + bot * uy
 
 
-def fbm_grid(xs, ys, cell_m: float, octaves: int, gain: float, salt: int) -> np.ndarray:
-    """Fractal sum of value noise on a grid, normalised to [-1, 1]."""
+def _fbm(noise, cell_m: float, octaves: int, gain: float, salt: int) -> np.ndarray:
     total, norm, amp, cell = 0.0, 0.0, 1.0, cell_m
     for o in range(octaves):
-        total = total + amp * value_noise_grid(xs, ys, cell, salt * 131 + o)
+        total = total + amp * noise(cell, salt * 131 + o)
         norm += amp
         amp *= gain
         cell /= 2
     return total / norm
+
+
+def fbm_grid(xs, ys, cell_m: float, octaves: int, gain: float, salt: int) -> np.ndarray:
+    """Fractal sum of value noise on a grid, normalised to [-1, 1]."""
+    return _fbm(lambda c, s: value_noise_grid(xs, ys, c, s), cell_m, octaves, gain, salt)
 
 
 def fbm_points(x, y, cell_m: float, octaves: int, gain: float, salt: int) -> np.ndarray:
-    total, norm, amp, cell = 0.0, 0.0, 1.0, cell_m
-    for o in range(octaves):
-        total = total + amp * value_noise_points(x, y, cell, salt * 131 + o)
-        norm += amp
-        amp *= gain
-        cell /= 2
-    return total / norm
+    """The same field as :func:`fbm_grid` at scattered points."""
+    return _fbm(lambda c, s: value_noise_points(x, y, c, s), cell_m, octaves, gain, salt)

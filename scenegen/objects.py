@@ -110,11 +110,22 @@ def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart
     if not walls_v:
         return []
     out = []
-    for name, v, uv, col, tex in (("walls", walls_v, walls_uv, walls_c, "wall"),
-                                  ("roofs", roofs_v, roofs_uv, roofs_c, "roof")):
+    for name, v, uv, col, tex in (
+        ("walls", walls_v, walls_uv, walls_c, "wall"),
+        ("roofs", roofs_v, roofs_uv, roofs_c, "roof"),
+    ):
         V = np.concatenate(v)
-        out.append(MeshPart(f"{name}_{i}_{j}", V, np.arange(len(V)).reshape(-1, 3),
-                            np.concatenate(uv), tex, np.concatenate(col), repeat=True))
+        out.append(
+            MeshPart(
+                f"{name}_{i}_{j}",
+                V,
+                np.arange(len(V)).reshape(-1, 3),
+                np.concatenate(uv),
+                tex,
+                np.concatenate(col),
+                repeat=True,
+            )
+        )
     return out
 
 
@@ -153,14 +164,20 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
     cs, sn = np.cos(spin), np.sin(spin)
     lx = tv[None, :, 0] * cs[:, None] - tv[None, :, 1] * sn[:, None]
     ly = tv[None, :, 0] * sn[:, None] + tv[None, :, 1] * cs[:, None]
-    V = np.stack([px[:, None] + radius[:, None] * lx,
-                  py[:, None] + radius[:, None] * ly,
-                  (ground + tall)[:, None] + rz[:, None] * tv[None, :, 2]], axis=-1)
+    V = np.stack(
+        [
+            px[:, None] + radius[:, None] * lx,
+            py[:, None] + radius[:, None] * ly,
+            (ground + tall)[:, None] + rz[:, None] * tv[None, :, 2],
+        ],
+        axis=-1,
+    )
     # flat faces: unshared vertices, normals of the scaled ellipsoid at each vertex
     F = tf[None, :, :] + (np.arange(n) * len(tv))[:, None, None]
     Vf = V.reshape(-1, 3)[F.reshape(-1)]
-    nrm = np.stack([lx / radius[:, None], ly / radius[:, None],
-                    np.broadcast_to(tv[None, :, 2], lx.shape) / rz[:, None]], axis=-1).reshape(-1, 3)
+    nrm = np.stack(
+        [lx / radius[:, None], ly / radius[:, None], np.broadcast_to(tv[None, :, 2], lx.shape) / rz[:, None]], axis=-1
+    ).reshape(-1, 3)
     nrm = nrm[F.reshape(-1)]
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     # per face, project the texture along the face's dominant normal axis (no stretching
@@ -171,5 +188,6 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
     uv = uv / 6.0
     # crowns darken towards their underside (self-shadowing)
     occl = (0.55 + 0.45 * (nrm[:, 2] + 1) / 2)[:, None]
-    return [MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage",
-                     shade(nrm) * occl, repeat=True)]
+    return [
+        MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage", shade(nrm) * occl, repeat=True)
+    ]

@@ -36,12 +36,13 @@ def _import_pyrender():
     try:
         from OpenGL import osmesa
     except Exception as e:  # pragma: no cover - depends on the machine
-        raise RenderError(f"PyOpenGL cannot load OSMesa ({e}); install libosmesa6 and PyOpenGL==3.1.10")
+        raise RenderError(f"PyOpenGL cannot load OSMesa ({e}); install libosmesa6 and PyOpenGL==3.1.10") from None
     if not hasattr(osmesa, "OSMesaCreateContextAttribs"):
         import OpenGL
 
-        raise RenderError(f"PyOpenGL {OpenGL.__version__} lacks OSMesaCreateContextAttribs: "
-                          "pip install --no-deps PyOpenGL==3.1.10")
+        raise RenderError(
+            f"PyOpenGL {OpenGL.__version__} lacks OSMesaCreateContextAttribs: pip install --no-deps PyOpenGL==3.1.10"
+        )
     _stable_context_keys()
     import pyrender
 
@@ -76,8 +77,9 @@ def _stable_context_keys():
 class Renderer:
     """Off-screen renderer of a :class:`SceneModel` through an undistorted pinhole camera."""
 
-    def __init__(self, scene: SceneModel, cam: Camera, znear_m: float, zfar_m: float,
-                 max_range_m: float, cache_tiles: int = 48):
+    def __init__(
+        self, scene: SceneModel, cam: Camera, znear_m: float, zfar_m: float, max_range_m: float, cache_tiles: int = 48
+    ):
         if cam.has_distortion:
             raise ValueError("cam: the renderer takes an undistorted camera; remap afterwards")
         pr = _import_pyrender()
@@ -87,8 +89,9 @@ class Renderer:
         self.max_range_m = max_range_m
         self._scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
         # pyrender's cx, cy put the top-left pixel's corner at 0: OpenCV centre + 0.5
-        self._camera = pr.IntrinsicsCamera(cam.f_px, cam.f_px, cam.cx_px + 0.5, cam.cy_px + 0.5,
-                                           znear=znear_m, zfar=zfar_m)
+        self._camera = pr.IntrinsicsCamera(
+            cam.f_px, cam.f_px, cam.cx_px + 0.5, cam.cy_px + 0.5, znear=znear_m, zfar=zfar_m
+        )
         self._cam_node = self._scene.add(self._camera, pose=np.eye(4))
         try:
             self._r = pr.OffscreenRenderer(cam.width_px, cam.height_px)
@@ -115,7 +118,10 @@ class Renderer:
             return self._shared[key]
         mat = self._pr.MetallicRoughnessMaterial(
             baseColorTexture=self._texture(part.texture, image, part.repeat),
-            baseColorFactor=np.ones(4), metallicFactor=0.0, roughnessFactor=1.0)
+            baseColorFactor=np.ones(4),
+            metallicFactor=0.0,
+            roughnessFactor=1.0,
+        )
         if not part.texture.startswith("tile_"):
             self._shared[key] = mat
         return mat
@@ -125,9 +131,13 @@ class Renderer:
         colors = None
         if part.colors is not None:
             colors = np.column_stack([part.colors, np.ones(len(part.colors))]).astype(np.float32)
-        prim = pr.Primitive(positions=part.vertices.astype(np.float32),
-                            texcoord_0=part.uv.astype(np.float32), color_0=colors,
-                            indices=part.faces.astype(np.uint32), material=self._material(part, image))
+        prim = pr.Primitive(
+            positions=part.vertices.astype(np.float32),
+            texcoord_0=part.uv.astype(np.float32),
+            color_0=colors,
+            indices=part.faces.astype(np.uint32),
+            material=self._material(part, image),
+        )
         return pr.Mesh([prim], name=part.name)
 
     def _tile_meshes(self, ij):
@@ -135,8 +145,9 @@ class Renderer:
             self._cache.move_to_end(ij)
             return self._cache[ij]
         parts, tex = self.model.tile_parts(*ij)
-        meshes = [self._mesh(p, tex if p.texture.startswith("tile_") else self.model.textures[p.texture])
-                  for p in parts]
+        meshes = [
+            self._mesh(p, tex if p.texture.startswith("tile_") else self.model.textures[p.texture]) for p in parts
+        ]
         self._cache[ij] = meshes
         while len(self._cache) > self._cache_tiles:
             old, _ = self._cache.popitem(last=False)

@@ -174,13 +174,16 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def _check_range(path, value, lo=None, hi=None, lo_open=False, hi_open=False):
-    bad = (lo is not None and (value < lo or (lo_open and value == lo))) or \
-          (hi is not None and (value > hi or (hi_open and value == hi)))
+    bad = (lo is not None and (value < lo or (lo_open and value == lo))) or (
+        hi is not None and (value > hi or (hi_open and value == hi))
+    )
     if bad:
         a = "(" if lo_open else "["
         b = ")" if hi_open else "]"
-        raise ScenarioError(f"{path}: expected a value in {a}{lo if lo is not None else '-inf'}, "
-                            f"{hi if hi is not None else 'inf'}{b}, got {value!r}")
+        raise ScenarioError(
+            f"{path}: expected a value in {a}{lo if lo is not None else '-inf'}, "
+            f"{hi if hi is not None else 'inf'}{b}, got {value!r}"
+        )
 
 
 def validate(s: Scenario) -> Scenario:
@@ -208,16 +211,25 @@ def validate(s: Scenario) -> Scenario:
     _check_range("terrain.relief_cell_m", t.relief_cell_m, 0.0, lo_open=True)
     _check_range("terrain.field_cell_m", t.field_cell_m, 5.0)
     if min(t.class_weights) < 0 or sum(t.class_weights) <= 0:
-        raise ScenarioError(f"terrain.class_weights: expected non-negative weights with a positive sum, "
-                            f"got {list(t.class_weights)}")
+        raise ScenarioError(
+            f"terrain.class_weights: expected non-negative weights with a positive sum, got {list(t.class_weights)}"
+        )
     _check_range("terrain.road_count", t.road_count, 0, 100)
     _check_range("markers.side_m", s.markers.side_m, 0.0)
     _check_range("markers.spacing_m", s.markers.spacing_m, 1.0)
     _check_range("markers.lateral_m", s.markers.lateral_m, 0.0)
     se = s.sensors
-    for name in ("eo_position_sigma_m", "eo_attitude_sigma_deg", "eo_correlation_s", "gps_position_sigma_m",
-                 "gps_velocity_sigma_mps", "accel_bias_mg", "accel_vrw_mps_rthr", "gyro_bias_dph",
-                 "gyro_arw_deg_rthr"):
+    for name in (
+        "eo_position_sigma_m",
+        "eo_attitude_sigma_deg",
+        "eo_correlation_s",
+        "gps_position_sigma_m",
+        "gps_velocity_sigma_mps",
+        "accel_bias_mg",
+        "accel_vrw_mps_rthr",
+        "gyro_bias_dph",
+        "gyro_arw_deg_rthr",
+    ):
         _check_range(f"sensors.{name}", getattr(se, name), 0.0)
     _check_range("sensors.gps_rate_hz", se.gps_rate_hz, 0.0, 100.0, lo_open=True)
     _check_range("sensors.imu_rate_hz", se.imu_rate_hz, 1.0, 2000.0)

@@ -22,6 +22,7 @@ MAX_OBJECT_HEIGHT_M = 30.0  # tallest object above the terrain (m)
 def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
     """Small seamless (periodic) textures for repeated materials, uint8 (n, n, 3)."""
     xs = np.arange(n, dtype=float)
+
     # periodic noise: F(x) = f(x) (1 - x/n) + f(x - n) x/n, so F(0) = F(n)
     def periodic(cell, salt):
         a = fbm_grid(xs, xs, cell, 3, 0.55, salt)
@@ -30,7 +31,7 @@ def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
         d = fbm_grid(xs - n, xs - n, cell, 3, 0.55, salt)
         wx = (xs / n)[None, :]
         wy = (xs / n)[:, None]
-        return (a * (1 - wx) * (1 - wy) + b * wx * (1 - wy) + c * (1 - wx) * wy + d * wx * wy)
+        return a * (1 - wx) * (1 - wy) + b * wx * (1 - wy) + c * (1 - wx) * wy + d * wx * wy
 
     s = seed * 7919
     if kind == "roof":
@@ -38,7 +39,7 @@ def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
         v = 1 + 0.25 * periodic(32, s + 1) + 0.15 * periodic(4, s + 2) + tiles
         rgb = np.array([150.0, 82, 62])
     elif kind == "wall":
-        win = (((np.arange(n) % 64) > 20) & ((np.arange(n) % 64) < 44))
+        win = ((np.arange(n) % 64) > 20) & ((np.arange(n) % 64) < 44)
         windows = (win[:, None] & win[None, :]) * -0.55
         v = 1 + 0.1 * periodic(16, s + 3) + 0.08 * periodic(2, s + 4) + windows
         rgb = np.array([200.0, 192, 178])
@@ -61,8 +62,7 @@ class SceneModel:
         self.survey = markers
         self.exclusions = []
         self.marker_parts: list[MeshPart] = []
-        self.textures: dict[str, np.ndarray] = {k: _material_texture(k, spec.seed)
-                                                for k in ("roof", "wall", "foliage")}
+        self.textures: dict[str, np.ndarray] = {k: _material_texture(k, spec.seed) for k in ("roof", "wall", "foliage")}
         if markers is not None and len(markers.ids):
             parts, tex = marker_parts(spec, markers)
             self.marker_parts = parts
@@ -93,12 +93,14 @@ class SceneModel:
         """
         w, h = cam.width_px, cam.height_px
         t = np.linspace(0, 1, 9)
-        border = np.concatenate([
-            np.column_stack([t * (w - 1), np.zeros_like(t)]),
-            np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
-            np.column_stack([np.zeros_like(t), t * (h - 1)]),
-            np.column_stack([np.full_like(t, w - 1), t * (h - 1)]),
-        ])
+        border = np.concatenate(
+            [
+                np.column_stack([t * (w - 1), np.zeros_like(t)]),
+                np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
+                np.column_stack([np.zeros_like(t), t * (h - 1)]),
+                np.column_stack([np.full_like(t, w - 1), t * (h - 1)]),
+            ]
+        )
         d_w = rays_c(cam, border) @ np.asarray(C_wc).T
         d_w /= np.linalg.norm(d_w, axis=1, keepdims=True)
         pos_w = np.asarray(pos_w, dtype=float)

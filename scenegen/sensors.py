@@ -71,11 +71,15 @@ class ImuErrors:
     gyro_noise_density: float  # angle random walk (rad/sqrt(s))
 
 
-def draw_imu_errors(rng: np.random.Generator, accel_bias_mg, accel_vrw_mps_rthr, gyro_bias_dph,
-                    gyro_arw_deg_rthr) -> ImuErrors:
-    return ImuErrors(rng.normal(0.0, accel_bias_mg * 1e-3 * G0, 3),
-                     rng.normal(0.0, gyro_bias_dph * DEG / 3600, 3),
-                     accel_vrw_mps_rthr / 60.0, gyro_arw_deg_rthr * DEG / 60.0)
+def draw_imu_errors(
+    rng: np.random.Generator, accel_bias_mg, accel_vrw_mps_rthr, gyro_bias_dph, gyro_arw_deg_rthr
+) -> ImuErrors:
+    return ImuErrors(
+        rng.normal(0.0, accel_bias_mg * 1e-3 * G0, 3),
+        rng.normal(0.0, gyro_bias_dph * DEG / 3600, 3),
+        accel_vrw_mps_rthr / 60.0,
+        gyro_arw_deg_rthr * DEG / 60.0,
+    )
 
 
 def imu_measurements(rng: np.random.Generator, f_b, w_b, dt: float, err: ImuErrors):

@@ -47,6 +47,7 @@ def _salt(spec: TerrainSpec, k: int) -> int:
 
 # ----------------------------------------------------------------------------- relief
 
+
 def height_points(spec: TerrainSpec, x, y) -> np.ndarray:
     """The continuous relief (m, above the anchor's datum) at points (m)."""
     s = _salt(spec, _SALT_DEM)
@@ -78,8 +79,7 @@ def surface_height(spec: TerrainSpec, x, y) -> np.ndarray:
     h10 = height_points(spec, x0 + d, y0)
     h01 = height_points(spec, x0, y0 + d)
     lower = fx >= fy  # triangle (00, 10, 11)
-    return np.where(lower, h00 + fx * (h10 - h00) + fy * (h11 - h10),
-                    h00 + fy * (h01 - h00) + fx * (h11 - h01))
+    return np.where(lower, h00 + fx * (h10 - h00) + fy * (h11 - h10), h00 + fy * (h01 - h00) + fx * (h11 - h01))
 
 
 def tile_mesh(spec: TerrainSpec, i: int, j: int):
@@ -101,6 +101,7 @@ def tile_mesh(spec: TerrainSpec, i: int, j: int):
 
 
 # ----------------------------------------------------------------------------- land cover
+
 
 def _sites(spec: TerrainSpec, gx, gy):
     s = _salt(spec, _SALT_SITE)
@@ -185,6 +186,7 @@ def road_distance(spec: TerrainSpec, X, Y) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- texture
 
+
 def _smoothstep(e0, e1, x):
     t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
     return t * t * (3 - 2 * t)
@@ -203,7 +205,7 @@ def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
     base = _salt(spec, 97)
     # parcels on a 4x coarser grid (edges are hidden under 0.9 m hedges), upsampled
     q = 4 if N % 4 == 0 else 1
-    WX, WY = _warp(spec, xs[q // 2::q], ys[q // 2::q], grid=True)
+    WX, WY = _warp(spec, xs[q // 2 :: q], ys[q // 2 :: q], grid=True)
     gx, gy, cls, edge = _voronoi(spec, WX, WY)
     if q > 1:
         up = lambda a: np.repeat(np.repeat(a, q, axis=0), q, axis=1)  # noqa: E731
@@ -259,8 +261,10 @@ def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
         joints = ((u - np.floor(u)) < 0.035) | ((v - np.floor(v)) < 0.035)
         stains = _smoothstep(0.25, 0.6, fbm_grid(xs, ys, 0.9, 3, 0.5, base + 11))
         slab = 1 + 0.06 * hash_unit(np.floor(u).astype(np.int64), np.floor(v).astype(np.int64), base + 12)
-        c = np.asarray([132.0, 129, 122]) * (slab * (1 - 0.3 * joints) * (1 - 0.3 * stains)
-                                            + 0.1 * n_mid + 1.0 * detail)[..., None]
+        c = (
+            np.asarray([132.0, 129, 122])
+            * (slab * (1 - 0.3 * joints) * (1 - 0.3 * stains) + 0.1 * n_mid + 1.0 * detail)[..., None]
+        )
         put(cls == URBAN, c * jitter)
     # hedges and tracks along parcel edges
     hedge = (edge < 0.9) & (cls != WATER) & (cls != URBAN)

@@ -48,7 +48,8 @@ def turn(angle_rad: float, radius_m: float, ramp_m: float) -> list[Segment]:
     if arc < 0:
         raise ScenarioError(
             f"flight.turn_radius_m: a {np.degrees(abs(angle_rad)):.0f} deg turn of radius {radius_m} m "
-            f"cannot hold clothoid ramps of {ramp_m} m; use a larger radius")
+            f"cannot hold clothoid ramps of {ramp_m} m; use a larger radius"
+        )
     out = [Segment(ramp_m, 0.0, k)] if ramp_m > 0 else []
     out.append(Segment(arc, k, k))
     if ramp_m > 0:
@@ -86,7 +87,7 @@ class Path2D:
             x = uu / LL
             return k0[:, None] * uu + (dk * L)[:, None] * (x**6 - 3 * x**5 + 2.5 * x**4)
 
-        un = (u[:, None] * (_GL_X[None, :] + 1) / 2)
+        un = u[:, None] * (_GL_X[None, :] + 1) / 2
         thn = th0[:, None] + heading(un, L[:, None])
         w = _GL_W[None, :] * u[:, None] / 2
         dxy = np.stack([(w * np.cos(thn)).sum(1), (w * np.sin(thn)).sum(1)], axis=1)
@@ -147,8 +148,9 @@ class Trajectory:
         vel = np.column_stack([v * c, v * s, np.zeros(n)])
         # tangential acceleration 0; normal acceleration v^2 kappa to the left
         acc = np.column_stack([-v * v * kappa * s, v * v * kappa * c, np.zeros(n)])
-        amp, freq, ph = (np.asarray(x) for x in (self.wobble.amplitude_rad,
-                                                   self.wobble.frequency_hz, self.wobble.phase_rad))
+        amp, freq, ph = (
+            np.asarray(x) for x in (self.wobble.amplitude_rad, self.wobble.frequency_hz, self.wobble.phase_rad)
+        )
         arg = 2 * np.pi * freq[None, :] * t[:, None] + ph[None, :]
         wob = amp[None, :] * np.sin(arg)
         wob_dot = amp[None, :] * 2 * np.pi * freq[None, :] * np.cos(arg)
@@ -161,9 +163,11 @@ class Trajectory:
         rpy = np.column_stack([roll, pitch, np.angle(np.exp(1j * yaw))])
         C_ab = C_nb_from_rpy(rpy)
         sr, cr, sp, cp = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
-        omega = np.column_stack([
-            roll_dot - yaw_dot * sp,
-            pitch_dot * cr + yaw_dot * sr * cp,
-            -pitch_dot * sr + yaw_dot * cr * cp,
-        ])
+        omega = np.column_stack(
+            [
+                roll_dot - yaw_dot * sp,
+                pitch_dot * cr + yaw_dot * sr * cp,
+                -pitch_dot * sr + yaw_dot * cr * cp,
+            ]
+        )
         return TrajectoryState(t, pos, vel, acc, rpy, C_wa @ C_ab, omega)

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TINY
 
-from scenegen import dataset as ds, interchange, scenario
+from scenegen import dataset as ds
+from scenegen import interchange, scenario
 from scenegen.axes import C_wc_from_opk
 from scenegen.errors import DatasetError
 from scenegen.generate import make_plan, render_dataset
-
-from conftest import TINY
 
 
 def test_reader_validates_and_reads(tiny_dataset):
@@ -113,13 +113,24 @@ def test_interrupted_run_resumes_to_identical_bytes(tiny_dataset, tmp_path):
 def test_killed_process_resumes_to_identical_bytes(tiny_dataset, tmp_path):
     (tmp_path / "tiny.toml").write_text(
         'extends = "ci-at"\nname = "tiny"\n[flight]\nstrip_count = 1\nstrip_length_m = 40.0\n'
-        '[markers]\nspacing_m = 12.0\n')
+        "[markers]\nspacing_m = 12.0\n"
+    )
     assert TINY["flight"]["strip_length_m"] == 40.0
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "benchmarks.cli", "render", str(tmp_path / "tiny.toml"), "--out", str(out),
-           "--workers", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-                            cwd=Path(__file__).parents[1])
+    cmd = [
+        sys.executable,
+        "-m",
+        "benchmarks.cli",
+        "render",
+        str(tmp_path / "tiny.toml"),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, cwd=Path(__file__).parents[1]
+    )
     deadline = time.time() + 120
     while time.time() < deadline:  # kill it once the first frame is complete
         if (out / "frames").is_dir() and any((out / "frames").glob("*.json")):

@@ -19,9 +19,15 @@ def test_footprints_and_overlap(alt, along, across, overlap):
     assert np.isclose(g.spacing_m, 0.8 * g.footprint_across_m)
 
 
-@pytest.mark.parametrize("name,images,strips", [
-    ("paper-a-200m-1x800", 141, 1), ("paper-a-200m-2x500", 162, 2),
-    ("paper-a-400m-1x800", 121, 1), ("paper-a-400m-2x500", 122, 2)])
+@pytest.mark.parametrize(
+    "name,images,strips",
+    [
+        ("paper-a-200m-1x800", 141, 1),
+        ("paper-a-200m-2x500", 162, 2),
+        ("paper-a-400m-1x800", 121, 1),
+        ("paper-a-400m-2x500", 122, 2),
+    ],
+)
 def test_paper_configurations(name, images, strips):
     p = make_plan(scenario.load(name))
     assert p.frames == images
@@ -49,6 +55,8 @@ def test_paper_configurations(name, images, strips):
 
 def test_turn_too_wide_for_strip_spacing():
     s = scenario.load("ci-at")
-    bad = scenario.from_dict({**scenario.to_dict(s), "flight": {**scenario.to_dict(s)["flight"], "turn_radius_m": 30.0}})
+    bad = scenario.from_dict(
+        {**scenario.to_dict(s), "flight": {**scenario.to_dict(s)["flight"], "turn_radius_m": 30.0}}
+    )
     with pytest.raises(ScenarioError, match="flight.turn_radius_m"):
         make_plan(bad)

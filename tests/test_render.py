@@ -2,24 +2,11 @@
 
 import cv2
 import numpy as np
-
-from scenegen import scenario
-from scenegen.generate import FrameRenderer, make_plan
-from scenegen.markers import aruco_dictionary
-
 from conftest import tiny_scenario
 
-
-def detect(gray, dictionary):
-    """ArUco corners with sub-pixel refinement, {id: (4, 2) px}. OpenCV misses markers
-    within a few tens of pixels of the image border, so detect on a grey-padded copy."""
-    params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    det = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
-    pad = 16
-    g = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=int(np.median(gray)))
-    corners, ids, _ = det.detectMarkers(g)
-    return {} if ids is None else {int(i): c.reshape(4, 2) - pad for i, c in zip(ids.ravel(), corners)}
+from matching.landmarks import detect_markers
+from scenegen import scenario
+from scenegen.generate import FrameRenderer, make_plan
 
 
 def scene_triangles(plan, C_wc, pos_w):
@@ -37,7 +24,7 @@ def ray_cast(origin, dirs, tris, chunk=4000):
     """Nearest hit distance along each ray (Moller-Trumbore), inf where none."""
     best = np.full(len(dirs), np.inf)
     for s in range(0, len(tris), chunk):
-        T = tris[s:s + chunk]
+        T = tris[s : s + chunk]
         v0, e1, e2 = T[:, 0], T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
         p = np.cross(dirs[:, None, :], e2[None])
         det = np.einsum("tk,rtk->rt", e1, p)
@@ -93,12 +80,18 @@ def test_markers_appear_where_the_survey_projects(tiny_dataset):
     cam = plan.camera
     errors, seen = [], 0
     for k in range(tiny_dataset.frames):
-        found = detect(cv2.cvtColor(tiny_dataset.image(k), cv2.COLOR_RGB2GRAY), s.markers.dictionary)
+        found = detect_markers(cv2.cvtColor(tiny_dataset.image(k), cv2.COLOR_RGB2GRAY), s.markers.dictionary)
         for m, mid in enumerate(plan.survey.ids):
             Xc = (plan.survey.corners_w[m] - plan.pos_w[k]) @ plan.C_wc[k]  # into the camera frame
-            uv = np.column_stack([cam.f_px * Xc[:, 0] / Xc[:, 2] + cam.cx_px, cam.f_px * Xc[:, 1] / Xc[:, 2] + cam.cy_px])
-            inside = (uv[:, 0] > 8).all() and (uv[:, 0] < cam.width_px - 9).all() and \
-                (uv[:, 1] > 8).all() and (uv[:, 1] < cam.height_px - 9).all()
+            uv = np.column_stack(
+                [cam.f_px * Xc[:, 0] / Xc[:, 2] + cam.cx_px, cam.f_px * Xc[:, 1] / Xc[:, 2] + cam.cy_px]
+            )
+            inside = (
+                (uv[:, 0] > 8).all()
+                and (uv[:, 0] < cam.width_px - 9).all()
+                and (uv[:, 1] > 8).all()
+                and (uv[:, 1] < cam.height_px - 9).all()
+            )
             if not inside:
                 continue
             seen += 1
@@ -120,8 +113,10 @@ def test_same_ground_point_from_two_frames(tiny_dataset, rng):
     ia = np.round(uv).astype(int)
     uv = ia.astype(float)
     z = da[ia[:, 1], ia[:, 0]]
-    X = plan.pos_w[a] + (z[:, None] * np.column_stack([(uv - [cam.cx_px, cam.cy_px]) / cam.f_px,
-                                                        np.ones(len(uv))])) @ plan.C_wc[a].T
+    X = (
+        plan.pos_w[a]
+        + (z[:, None] * np.column_stack([(uv - [cam.cx_px, cam.cy_px]) / cam.f_px, np.ones(len(uv))])) @ plan.C_wc[a].T
+    )
     Xb = (X - plan.pos_w[b]) @ plan.C_wc[b]
     ub = np.column_stack([cam.f_px * Xb[:, 0] / Xb[:, 2] + cam.cx_px, cam.f_px * Xb[:, 1] / Xb[:, 2] + cam.cy_px])
     ok = (ub[:, 0] > 1) & (ub[:, 0] < cam.width_px - 2) & (ub[:, 1] > 1) & (ub[:, 1] < cam.height_px - 2)
@@ -134,8 +129,10 @@ def test_same_ground_point_from_two_frames(tiny_dataset, rng):
     nb = [inv[y0, x0], inv[y0, x0 + 1], inv[y0 + 1, x0], inv[y0 + 1, x0 + 1]]
     zb = 1 / sum(wi * n for wi, n in zip(w, nb))
     smooth = np.ptp(np.stack(nb), axis=0) * zb**2 < 0.05  # all four neighbours on one surface
-    Xb2 = plan.pos_w[b] + (zb[:, None] * np.column_stack([(ub - [cam.cx_px, cam.cy_px]) / cam.f_px,
-                                                          np.ones(len(ub))])) @ plan.C_wc[b].T
+    Xb2 = (
+        plan.pos_w[b]
+        + (zb[:, None] * np.column_stack([(ub - [cam.cx_px, cam.cy_px]) / cam.f_px, np.ones(len(ub))])) @ plan.C_wc[b].T
+    )
     err = np.linalg.norm(Xb2 - X, axis=1)[smooth]
     assert smooth.sum() > 300
     assert np.median(err) < 0.002 and np.percentile(err, 95) < 0.01
@@ -150,7 +147,7 @@ def test_lens_distortion_render(rng):
     assert rgb.shape == (cam.height_px, cam.width_px, 3)
     from scenegen.camera import project_c, rays_c
 
-    found = detect(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), s.markers.dictionary)
+    found = detect_markers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), s.markers.dictionary)
     assert len(found) >= 2
     errs = []
     for i, c in found.items():

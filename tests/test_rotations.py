@@ -10,21 +10,25 @@ def classical_M(omega, phi, kappa):
     """Photogrammetric ground-to-image matrix written out element by element
     (Wolf & Dewitt, Elements of Photogrammetry, eq. C-33): M = M_kappa M_phi M_omega."""
     so, co, sp, cp, sk, ck = np.sin(omega), np.cos(omega), np.sin(phi), np.cos(phi), np.sin(kappa), np.cos(kappa)
-    return np.array([
-        [cp * ck, so * sp * ck + co * sk, -co * sp * ck + so * sk],
-        [-cp * sk, -so * sp * sk + co * ck, co * sp * sk + so * ck],
-        [sp, -so * cp, co * cp],
-    ])
+    return np.array(
+        [
+            [cp * ck, so * sp * ck + co * sk, -co * sp * ck + so * sk],
+            [-cp * sk, -so * sp * sk + co * ck, co * sp * sk + so * ck],
+            [sp, -so * cp, co * cp],
+        ]
+    )
 
 
 def paper_b_dcm(a, b, g):
     """Paper B eq. (3) with the corrected row 2, column 3 (SPEC.md)."""
     Ca, Sa, Cb, Sb, Cg, Sg = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(g), np.sin(g)
-    return np.array([
-        [Cb * Cg, Sa * Sb * Cg - Ca * Sg, Ca * Sb * Cg + Sa * Sg],
-        [Cb * Sg, Sa * Sb * Sg + Ca * Cg, Ca * Sb * Sg - Sa * Cg],
-        [-Sb, Sa * Cb, Ca * Cb],
-    ])
+    return np.array(
+        [
+            [Cb * Cg, Sa * Sb * Cg - Ca * Sg, Ca * Sb * Cg + Sa * Sg],
+            [Cb * Sg, Sa * Sb * Sg + Ca * Cg, Ca * Sb * Sg - Sa * Cg],
+            [-Sb, Sa * Cb, Ca * Cb],
+        ]
+    )
 
 
 def test_opk_matches_classical_ground_to_image_matrix():

@@ -9,8 +9,15 @@ from scenegen.errors import ScenarioError
 
 def test_every_named_scenario_loads():
     names = scenario.names()
-    for n in ("paper-a-200m-1x800", "paper-a-200m-2x500", "paper-a-400m-1x800", "paper-a-400m-2x500",
-              "paper-b-figure8", "ci-at", "ci-nav"):
+    for n in (
+        "paper-a-200m-1x800",
+        "paper-a-200m-2x500",
+        "paper-a-400m-1x800",
+        "paper-a-400m-2x500",
+        "paper-b-figure8",
+        "ci-at",
+        "ci-nav",
+    ):
         assert n in names
         assert scenario.load(n).name == n
 
@@ -21,17 +28,20 @@ def test_round_trip_through_dict():
     assert scenario.from_dict(scenario.to_dict(s)) == s
 
 
-@pytest.mark.parametrize("text,match", [
-    ('[flight]\naltitude = 100\n', r"flight.altitude: unknown key; allowed: kind, altitude_m"),
-    ('[flight]\nsidelap = 1.2\n', r"flight.sidelap: expected a value in \[0.0, 0.9\), got 1.2"),
-    ('[flight]\nkind = "spiral"\n', r"flight.kind: expected one of strips, figure8, got 'spiral'"),
-    ('[camera]\ndownscale = "x"\n', r"camera.downscale: expected a number, got 'x'"),
-    ('[flight]\nlaps = 1.5\n', r"flight.laps: expected an integer, got 1.5"),
-    ('[sensors]\nalign_sigma_deg = [1, 2]\n', r"sensors.align_sigma_deg: expected a list of 3 numbers"),
-    ('colour = 3\n', r"colour: unknown key"),
-    ('[flight\n', r"not valid TOML"),
-    ('extends = "nope"\n', r"scenario: expected a TOML file or one of"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("[flight]\naltitude = 100\n", r"flight.altitude: unknown key; allowed: kind, altitude_m"),
+        ("[flight]\nsidelap = 1.2\n", r"flight.sidelap: expected a value in \[0.0, 0.9\), got 1.2"),
+        ('[flight]\nkind = "spiral"\n', r"flight.kind: expected one of strips, figure8, got 'spiral'"),
+        ('[camera]\ndownscale = "x"\n', r"camera.downscale: expected a number, got 'x'"),
+        ("[flight]\nlaps = 1.5\n", r"flight.laps: expected an integer, got 1.5"),
+        ("[sensors]\nalign_sigma_deg = [1, 2]\n", r"sensors.align_sigma_deg: expected a list of 3 numbers"),
+        ("colour = 3\n", r"colour: unknown key"),
+        ("[flight\n", r"not valid TOML"),
+        ('extends = "nope"\n', r"scenario: expected a TOML file or one of"),
+    ],
+)
 def test_bad_scenario_files_name_the_field(tmp_path, text, match):
     p = tmp_path / "s.toml"
     p.write_text('extends = "ci-at"\n' + text if not text.startswith("extends") else text)
@@ -51,13 +61,19 @@ def test_extends_overrides_only_what_it_names(tmp_path):
 def test_cli_reports_one_line_and_exit_1(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text('extends = "ci-at"\n[markers]\nplacement = "random"\n')
-    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "render", str(p), "--out", str(tmp_path / "o")],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.cli", "render", str(p), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1
     assert r.stderr.strip().count("\n") == 0
     assert "markers.placement: expected one of grid, path, none, got 'random'" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "render", "ci-at", "--out", str(tmp_path / "o"),
-                        "--frames", "9:3"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.cli", "render", "ci-at", "--out", str(tmp_path / "o"), "--frames", "9:3"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 1 and "--frames: expected 0 <= A < B <=" in r.stderr
     r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "info", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 1 and "no manifest.json" in r.stderr

@@ -67,17 +67,24 @@ def main(argv=None) -> int:
     water_cells, dry_min = _attribute_sparse_cells(s, d, counts)
     bytes_total = sum(e["bytes"] for e in d.manifest["files"].values())
     report = {
-        "scenario": s.name, "frames": d.frames, "frames_rendered": res.frames_rendered,
+        "scenario": s.name,
+        "frames": d.frames,
+        "frames_rendered": res.frames_rendered,
         "image_px": [make_plan(s).camera.width_px, make_plan(s).camera.height_px],
         "workers": a.workers or s.render.workers or os.cpu_count(),
-        "render_wall_s": wall, "frames_per_s": res.frames_rendered / wall if res.frames_rendered else None,
-        "peak_rss_worker_mb": rss_children_mb, "peak_rss_parent_mb": rss_self_mb,
+        "render_wall_s": wall,
+        "frames_per_s": res.frames_rendered / wall if res.frames_rendered else None,
+        "peak_rss_worker_mb": rss_children_mb,
+        "peak_rss_parent_mb": rss_self_mb,
         "dataset_mb": bytes_total / 1e6,
-        "sift_per_image_median": float(np.median(per_image)), "sift_per_image_min": int(per_image.min()),
+        "sift_per_image_median": float(np.median(per_image)),
+        "sift_per_image_min": int(per_image.min()),
         "sift_per_image_max": int(per_image.max()),
-        "sift_cell5x5_min_over_flight": int(cell_min.min()), "sift_cell5x5_min_median": float(np.median(cell_min)),
+        "sift_cell5x5_min_over_flight": int(cell_min.min()),
+        "sift_cell5x5_min_median": float(np.median(cell_min)),
         "images_with_an_empty_cell": int((cell_min == 0).sum()),
-        "sparse_cells_lt20_mostly_water": water_cells[0], "sparse_cells_lt20_total": water_cells[1],
+        "sparse_cells_lt20_mostly_water": water_cells[0],
+        "sparse_cells_lt20_total": water_cells[1],
         "sift_cell5x5_min_over_flight_cells_under_half_water": dry_min,
         "sift_seconds_per_image": sift_s / d.frames * (a.workers or os.cpu_count()),
     }
@@ -130,7 +137,7 @@ def _docs(s, d, folder: Path) -> None:
     img = d.image(d.frames // 2)
     small = cv2.resize(img, (img.shape[1] // 4, img.shape[0] // 4), interpolation=cv2.INTER_AREA)
     cv2.imwrite(str(folder / f"{s.name}-frame.png"), small[..., ::-1])
-    crop = img[img.shape[0] // 2 - 256: img.shape[0] // 2 + 256, img.shape[1] // 2 - 256: img.shape[1] // 2 + 256]
+    crop = img[img.shape[0] // 2 - 256 : img.shape[0] // 2 + 256, img.shape[1] // 2 - 256 : img.shape[1] // 2 + 256]
     cv2.imwrite(str(folder / f"{s.name}-frame-crop-full-res.png"), crop[..., ::-1])
     plan = make_plan(s)
     lo, hi = plan.pos_w[:, :2].min(0) - 60, plan.pos_w[:, :2].max(0) + 60
