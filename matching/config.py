@@ -20,6 +20,7 @@ class MatchConfig:
     ratio: float = 0.8  # Lowe's ratio test
     ransac_px: float = 1.0  # RANSAC threshold on the essential matrix (px)
     min_inliers: int = 15  # a pair needs this many verified matches
+    depth_band: float = 2.0  # keep matches within this factor of the pair's median triangulated depth (0: off)
     min_track: int = 2  # observations per track
     cap_per_image: int = 0  # 0: no cap; else at most this many observations per image, evenly spread
     cap_grid: int = 5  # the cap's spreading grid (cap_grid x cap_grid cells)

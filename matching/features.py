@@ -33,7 +33,9 @@ def _detector(name: str):
         return cv2.SIFT_create()
     if name == "orb":
         return cv2.ORB_create(nfeatures=100_000, fastThreshold=5)
-    return cv2.AKAZE_create(threshold=1e-4)
+    # OpenCV 5 moved AKAZE to the contrib module xfeatures2d
+    make = cv2.AKAZE_create if hasattr(cv2, "AKAZE_create") else cv2.xfeatures2d.AKAZE_create
+    return make(threshold=1e-4)
 
 
 def bucket(xy: np.ndarray, response: np.ndarray, width: int, height: int, grid: int, quota: int) -> np.ndarray:

@@ -53,6 +53,24 @@ def verify(cam: Camera, xa: np.ndarray, xb: np.ndarray, cfg: MatchConfig, rng_se
     return mask.ravel().astype(bool), E[:3]
 
 
+def depth_consistent(cam: Camera, xa, xb, R, t, band: float) -> np.ndarray:
+    """Mask (m,) of matches whose triangulated depth in image a is positive and within a
+    factor ``band`` of the pair's median depth: a wrong match that happens to lie on its
+    epipolar line sits at a very different depth (``x_b = R x_a + t``, any scale)."""
+    na, nb = normalised(cam, xa), normalised(cam, xb)
+    P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
+    P2 = np.hstack([R, np.asarray(t, dtype=float).reshape(3, 1)])
+    X = cv2.triangulatePoints(P1, P2, na.T.astype(np.float64), nb.T.astype(np.float64))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        za = X[2] / X[3]
+        zb = (R @ (X[:3] / X[3]) + np.asarray(t, dtype=float).reshape(3, 1))[2]
+    ok = (za > 0) & (zb > 0) & np.isfinite(za)
+    if ok.sum() < 3:
+        return ok
+    med = np.median(za[ok])
+    return ok & (za < band * med) & (za > med / band)
+
+
 def _sampson_px(R, t, na, nb, f_px):
     """Sampson distances (px) of normalised correspondences under E = [t]x R."""
     tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])

@@ -26,7 +26,7 @@ from scenegen.progress import Progress
 from . import features as feat
 from .config import MatchConfig
 from .landmarks import detect_markers
-from .match import putative, verify
+from .match import depth_consistent, putative, relative_pose, verify
 from .tracks import build_tracks, cap_per_image
 from .truth import backproject, depth_at, project_w
 
@@ -108,8 +108,16 @@ def _match_task(args):
     m = putative(fa, fb, cfg)
     if len(m) == 0:
         return i, j, 0, np.zeros((0, 2), int)
-    inl, _ = verify(cam, fa.xy[m[:, 0]], fb.xy[m[:, 1]], cfg, rng_seed=i * 100003 + j)
-    good = m[inl] if inl.sum() >= cfg.min_inliers else np.zeros((0, 2), int)
+    inl, E = verify(cam, fa.xy[m[:, 0]], fb.xy[m[:, 1]], cfg, rng_seed=i * 100003 + j)
+    if inl.sum() < cfg.min_inliers:
+        return i, j, len(m), np.zeros((0, 2), int)
+    good = m[inl]
+    if cfg.depth_band > 0:
+        xa, xb = fa.xy[good[:, 0]], fb.xy[good[:, 1]]
+        R, t = relative_pose(cam, xa, xb, E)
+        good = good[depth_consistent(cam, xa, xb, R, t, cfg.depth_band)]
+        if len(good) < cfg.min_inliers:
+            good = np.zeros((0, 2), int)
     return i, j, len(m), good
 
 

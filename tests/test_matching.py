@@ -115,3 +115,41 @@ def test_features_are_cached_and_outputs_consistent(matched):
 def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="detector: expected one of sift, orb, akaze"):
         MatchConfig(detector="surf")
+
+
+def test_depth_check_rejects_a_match_sliding_along_its_epipolar_line():
+    from matching.match import depth_consistent
+    from scenegen.camera import preset, project_c
+
+    cam = preset("gd155000c-17mm", 4)
+    rng = np.random.default_rng(7)
+    X = np.column_stack([rng.uniform(-40, 40, 200), rng.uniform(-30, 30, 200), rng.uniform(185, 215, 200)])
+    R = np.eye(3)
+    t = np.array([-60.0, 0.0, 0.0])  # camera b 60 m to the right (cross-strip)
+    xa = project_c(cam, X)
+    xb = project_c(cam, X @ R.T + t)
+    # a wrong match: feature 0 of image a paired with where a point 4x farther would appear
+    xb_bad = xb.copy()
+    xb_bad[0] = project_c(cam, (X[:1] * 4.0) @ R.T + t)[0]  # same ray from a, 4x the depth
+    ok = depth_consistent(cam, xa, xb_bad, R, t / np.linalg.norm(t), band=2.0)
+    assert not ok[0] and ok[1:].all()
+    assert depth_consistent(cam, xa, xb, R, t / 60, band=1.2).all()
+
+
+@pytest.mark.parametrize("detector", ["orb", "akaze"])
+def test_binary_detectors_match_and_verify(tiny_dataset, detector):
+    b = load_block(tiny_dataset)
+    cfg = MatchConfig(detector=detector, max_features=2000)
+    fa = extract(cv2.cvtColor(tiny_dataset.image(0), cv2.COLOR_RGB2GRAY), cfg)
+    fb = extract(cv2.cvtColor(tiny_dataset.image(1), cv2.COLOR_RGB2GRAY), cfg)
+    assert fa.desc.dtype == np.uint8 and 500 < len(fa) <= 2000
+    m = putative(fa, fb, cfg)
+    inl, E = verify(b.camera, fa.xy[m[:, 0]], fb.xy[m[:, 1]], cfg)
+    assert inl.sum() > 100
+    # verified matches agree with the truth: transfer through the rendered depth
+    from matching.truth import backproject, depth_at, project_w
+
+    xa, xb = fa.xy[m[inl, 0]].astype(float), fb.xy[m[inl, 1]].astype(float)
+    X = backproject(b.camera, b.C_wc_true[0], b.pos_true[0], xa, depth_at(tiny_dataset.depth(0), xa))
+    err = np.linalg.norm(project_w(b.camera, b.C_wc_true[1], b.pos_true[1], X) - xb, axis=1)
+    assert np.median(err) < 0.5
