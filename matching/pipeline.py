@@ -7,7 +7,6 @@ Work per image and per pair runs in a process pool; images are loaded per task.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -363,10 +362,3 @@ def _write_colmap(folder: Path, b: Block, feats, tracks) -> None:
         out += [f"{p} {q}" for p, q in lst]
         out.append("")
     ds.atomic_write_text(folder / "matches.txt", "\n".join(out) + "\n")
-
-
-def read_summary(root) -> dict:
-    p = Path(root) / OUT / "summary.json"
-    if not p.is_file():
-        raise MatchingError(f"{root}: no {OUT}/summary.json; run 'uavbench match {root}' first")
-    return json.loads(p.read_text())

@@ -45,6 +45,7 @@ from .terrain import TerrainSpec
 from .trajectory import Wobble
 
 MARKER_PX = 45  # default marker side in pixels at the flight altitude
+POS_VEL_W = ["X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps"]  # CSV columns: position, velocity in w
 
 
 @dataclass(frozen=True)
@@ -208,12 +209,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     files["truth/trajectory.csv"] = ds.csv_text(
         [
             "t_s",
-            "X_m",
-            "Y_m",
-            "Z_m",
-            "vX_mps",
-            "vY_mps",
-            "vZ_mps",
+            *POS_VEL_W,
             "aX_mps2",
             "aY_mps2",
             "aZ_mps2",
@@ -233,7 +229,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
             "roll_n_deg",
             "pitch_n_deg",
             "yaw_n_deg",
-        ],
+        ],  # fmt: skip
         np.column_stack(
             [
                 st.pos_w,
@@ -271,20 +267,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     gv = sg.vel_w + grng.standard_normal((len(tg), 3)) * se.gps_velocity_sigma_mps
     glla = plan.anchor.lla_from_w(gp)
     files["gps/fixes.csv"] = ds.csv_text(
-        [
-            "t_s",
-            "lat_deg",
-            "lon_deg",
-            "h_m",
-            "X_m",
-            "Y_m",
-            "Z_m",
-            "vX_mps",
-            "vY_mps",
-            "vZ_mps",
-            "sigma_pos_m",
-            "sigma_vel_mps",
-        ],
+        ["t_s", "lat_deg", "lon_deg", "h_m", *POS_VEL_W, "sigma_pos_m", "sigma_vel_mps"],
         np.column_stack(
             [
                 np.degrees(glla[:, :2]),
