@@ -140,7 +140,9 @@ class Renderer:
         )
         return pr.Mesh([prim], name=part.name)
 
-    def _tile_meshes(self, ij):
+    def _tile_meshes(self, ij, need):
+        """The meshes of tile ij, built on first use; least recently used tiles that this
+        view does not need are dropped beyond ``cache_tiles`` (never the needed ones)."""
         if ij in self._cache:
             self._cache.move_to_end(ij)
             return self._cache[ij]
@@ -149,8 +151,8 @@ class Renderer:
             self._mesh(p, tex if p.texture.startswith("tile_") else self.model.textures[p.texture]) for p in parts
         ]
         self._cache[ij] = meshes
-        while len(self._cache) > self._cache_tiles:
-            old, _ = self._cache.popitem(last=False)
+        for old in [k for k in self._cache if k not in need][: max(0, len(self._cache) - self._cache_tiles)]:
+            del self._cache[old]
             for node in self._in_scene.pop(old, []):
                 self._scene.remove_node(node)
         return meshes
@@ -166,7 +168,7 @@ class Renderer:
                 for node in self._in_scene.pop(ij):
                     self._scene.remove_node(node)
         for ij in need:
-            meshes = self._tile_meshes(ij)
+            meshes = self._tile_meshes(ij, need)
             if ij not in self._in_scene:
                 self._in_scene[ij] = [self._scene.add(m) for m in meshes]
         self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
