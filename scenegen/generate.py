@@ -355,10 +355,11 @@ class FrameRenderer:
         if cam.has_distortion:
             pin, self.maps = _oversized_pinhole(cam)
         alt = plan.scenario.flight.altitude_m
-        zr = plan.scene().z_range
+        scene = plan.scene()  # built once: material textures and marker meshes
+        zr = scene.z_range
         far = 4.0 * (alt - zr[0]) + 100.0
         near = max(0.5, 0.25 * (alt - zr[1]))
-        self.renderer = Renderer(plan.scene(), pin, znear_m=near, zfar_m=far, max_range_m=far)
+        self.renderer = Renderer(scene, pin, znear_m=near, zfar_m=far, max_range_m=far)
 
     def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k])
