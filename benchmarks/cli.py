@@ -38,7 +38,16 @@ def _cmd_render(args) -> int:
 
 def _cmd_match(args) -> int:
     from matching.config import MatchConfig
-    from matching.pipeline import match_dataset
+    from matching.pipeline import detect_landmarks, match_dataset
+
+    if args.landmarks_only:
+        s = detect_landmarks(args.dir, workers=args.workers)
+        print(
+            f"landmarks: {args.dir}/matching/landmarks.csv  ({s['landmark_detections']} detections in "
+            f"{s['images']} images, markers per image median {s['markers_per_image']['median']:.0f}, "
+            f"corner error median {s['landmark_corner_error_px']['median']} px)"
+        )
+        return 0
 
     over = {
         k: v
@@ -63,6 +72,50 @@ def _cmd_match(args) -> int:
         f"  landmark detections {s['landmark_detections']}, corner error median "
         f"{s['landmark_corner_error_px']['median']} px"
     )
+    return 0
+
+
+def _cmd_at(args) -> int:
+    from estimators.at.problem import ATConfig
+
+    from .at import run_at
+
+    over = {k: v for k, v in (("sigma_image_px", args.sigma_px), ("thin_per_cell", args.per_cell)) if v is not None}
+    modes = ("a", "b") if args.mode == "both" else (args.mode,)
+    s = run_at(args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr))
+    for mode, r in s["modes"].items():
+        a, b = r["seed0"]["after"], r["seed0"]["before"]
+        print(
+            f"AT mode {mode}: {r['seed0']['counts']['images']} images, {r['seed0']['counts']['ground_points']} points"
+        )
+        for ks, unit in ((("X", "Y", "Z"), "m"), (("omega", "phi", "kappa"), "deg"), (("GP_X", "GP_Y", "GP_Z"), "m")):
+            print(
+                f"  {' '.join(ks):18s} RMSE before " + " ".join(f"{b[k]['rmse']:8.3f}" for k in ks)
+                + "  after " + " ".join(f"{a[k]['rmse']:7.3f}" for k in ks) + f" {unit}"
+            )  # fmt: skip
+        ratio = r["monte_carlo"]["empirical_over_posterior_groups"]
+        if ratio:
+            print("  empirical / posterior sigma: " + ", ".join(f"{g} {v:.2f}" for g, v in ratio.items()))
+    print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
+    return 0
+
+
+def _cmd_nav(args) -> int:
+    from .nav import AXES, run_nav
+
+    s = run_nav(args.dir, args.seeds, progress=lambda m: print(m, file=sys.stderr))
+    print(f"navigation: {s['scenario']}, {s['epochs']['images']} images ({s['epochs']['with_fix']} with a vision fix)")
+    print(f"  {'run':12s} {'':9s} " + " ".join(f"{a:>9s}" for a in AXES))
+    for name, m in s["modes"].items():
+        st = m["seed0"]["stats"]
+        for stat in ("mean", "variance"):
+            print(f"  {name:12s} {stat:9s} " + " ".join(f"{st[a][stat]:9.3g}" for a in AXES))
+    b = s["with_dop_better_in_position"]
+    print(
+        f"  position RMSE over {b['of']} seed(s): with DOP {b['mean_rmse_with_m']:.3f} m, "
+        f"without {b['mean_rmse_without_m']:.3f} m"
+    )
+    print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
     return 0
 
 
@@ -102,7 +155,23 @@ def main(argv=None) -> int:
     m.add_argument("--max-features", type=int, dest="max_features", help="features per image (default 4000)")
     m.add_argument("--cap", type=int, help="at most this many tie points per image, evenly spread")
     m.add_argument("--workers", type=int)
+    m.add_argument(
+        "--landmarks-only", action="store_true", dest="landmarks_only", help="only the marker detections (navigation)"
+    )
     m.set_defaults(func=_cmd_match)
+    a = sub.add_parser("at", help="GCP-free aerial triangulation of a matched dataset, scored against the truth")
+    a.add_argument("dir", help="a dataset folder matched by 'uavbench match'")
+    a.add_argument(
+        "--mode", choices=["a", "b", "both"], default="both", help="a: rendered tie points, b: injected noise"
+    )
+    a.add_argument("--seeds", type=int, default=1, help="Monte-Carlo draws of the GPS/IMU errors (default 1)")
+    a.add_argument("--sigma-px", type=float, dest="sigma_px", help="a-priori image sigma (px, default 1)")
+    a.add_argument("--per-cell", type=int, dest="per_cell", help="tracks kept per 5 x 5 image cell (0: all)")
+    a.set_defaults(func=_cmd_at)
+    nv = sub.add_parser("nav", help="INS only and INS/vision (with and without DOP) on a dataset, scored")
+    nv.add_argument("dir", help="a dataset with landmark detections ('uavbench match DIR --landmarks-only')")
+    nv.add_argument("--seeds", type=int, default=1, help="Monte-Carlo draws of the IMU and alignment errors")
+    nv.set_defaults(func=_cmd_nav)
     s = sub.add_parser("scenarios", help="list the named scenarios")
     s.set_defaults(func=_cmd_scenarios)
     i = sub.add_parser("info", help="validate a dataset folder and summarise it")

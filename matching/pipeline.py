@@ -135,6 +135,11 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
     from .pairs import select_pairs
 
     d = ds.Dataset(root, verify=False)
+    if not d.json("scenario.json")["render"].get("depth", True):
+        raise MatchingError(
+            f"{d.root}: rendered without depth (render.depth = false), which the tie-point truth needs; "
+            "use --landmarks-only, or render with depth"
+        )
     b = load_block(d)
     root = d.root
     out = root / OUT
@@ -257,34 +262,13 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
         f"{b.names[int(i)]},{b.names[int(j)]},{o!r},{int(p)},{int(v)}" for i, j, o, p, v in pair_rows
     ]
     ds.atomic_write_text(out / "pairs.csv", "\n".join(pair_lines) + "\n")
-    # landmarks
-    lm_rows, lm_truth, lm_names = [], [], []
-    for k in sorted(marks):
-        for mid, c in sorted(marks[k].items()):
-            if mid not in b.survey:
-                continue
-            pr = project_w(cam, b.C_wc_true[k], b.pos_true[k], b.survey[mid])
-            for corner in range(4):
-                lm_names.append(b.names[k])
-                lm_rows.append([mid, corner, *c[corner], *photo_mm_from_px(cam, c[corner])])
-                lm_truth.append([mid, corner, *(c[corner] - pr[corner])])
-    lm_head = ["image", "marker", "corner"]
-    ds.atomic_write_text(
-        out / "landmarks.csv",
-        ds.csv_text(
-            lm_head + ["u_px", "v_px", "x_mm", "y_mm"], np.array(lm_rows).reshape(-1, 6), lm_names, int_cols=(0, 1)
-        ),
-    )
-    ds.atomic_write_text(
-        out / "landmarks_truth.csv",
-        ds.csv_text(lm_head + ["err_u_px", "err_v_px"], np.array(lm_truth).reshape(-1, 4), lm_names, int_cols=(0, 1)),
-    )
+    lm_truth = _write_landmarks(out, b, marks)
     _write_colmap(out / "colmap", b, feats, tracks)
     e = np.linalg.norm(err[np.all(np.isfinite(err), axis=1)], axis=1)
     lens = np.array([len(t) for t in tracks])
     strips_of = [set(b.strip[t[:, 0]].tolist()) for t in tracks]
     per_image = np.bincount(img_idx, minlength=len(b.names))
-    lm_e = np.linalg.norm(np.array(lm_truth).reshape(-1, 4)[:, 2:], axis=1) if lm_truth else np.zeros(0)
+    lm_e = np.linalg.norm(lm_truth[:, 2:], axis=1)
     summary = {
         "config": cfg.to_dict(),
         "images": len(b.names),
@@ -320,6 +304,79 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
             "max": float(lm_e.max()) if len(lm_e) else None,
         },
     }
+    return summary
+
+
+def _write_landmarks(out: Path, b: Block, marks: dict) -> np.ndarray:
+    """``landmarks.csv`` and ``landmarks_truth.csv``; returns the truth rows ``(k, 4)``."""
+    cam = b.camera
+    lm_rows, lm_truth, lm_names = [], [], []
+    for k in sorted(marks):
+        for mid, c in sorted(marks[k].items()):
+            if mid not in b.survey:
+                continue
+            pr = project_w(cam, b.C_wc_true[k], b.pos_true[k], b.survey[mid])
+            for corner in range(4):
+                lm_names.append(b.names[k])
+                lm_rows.append([mid, corner, *c[corner], *photo_mm_from_px(cam, c[corner])])
+                lm_truth.append([mid, corner, *(c[corner] - pr[corner])])
+    lm_head = ["image", "marker", "corner"]
+    ds.atomic_write_text(
+        out / "landmarks.csv",
+        ds.csv_text(
+            lm_head + ["u_px", "v_px", "x_mm", "y_mm"], np.array(lm_rows).reshape(-1, 6), lm_names, int_cols=(0, 1)
+        ),
+    )
+    truth = np.array(lm_truth).reshape(-1, 4)
+    ds.atomic_write_text(
+        out / "landmarks_truth.csv",
+        ds.csv_text(lm_head + ["err_u_px", "err_v_px"], truth, lm_names, int_cols=(0, 1)),
+    )
+    return truth
+
+
+def _landmark_task(args):
+    root, k, name, dictionary = args
+    return k, detect_markers(_gray(root, name), dictionary)
+
+
+def detect_landmarks(root, workers: int | None = None, progress_stream=None) -> dict:
+    """Only the landmark detections (ArUco markers) of a rendered dataset, for navigation:
+    writes ``matching/landmarks.csv``, ``landmarks_truth.csv`` and ``landmarks_summary.json`` (last)."""
+    d = ds.Dataset(root, verify=False)
+    b = load_block(d)
+    if b.dictionary is None:
+        raise MatchingError(f"{d.root}: the dataset has no markers (markers/survey.json)")
+    out = d.root / OUT
+    out.mkdir(exist_ok=True)
+    (out / "landmarks_summary.json").unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    n = len(b.names)
+    prog = Progress("landmarks", n, progress_stream)
+    marks: dict[int, dict] = {}
+    tasks = [(d.root, k, b.names[k], b.dictionary) for k in range(n)]
+    with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as ex:
+        for k, mk in ex.map(_landmark_task, tasks, chunksize=4):
+            marks[k] = mk
+            prog.update()
+    truth = _write_landmarks(out, b, marks)
+    e = np.linalg.norm(truth[:, 2:], axis=1)
+    per_image = np.array([len(marks.get(k, {})) for k in range(n)])
+    summary = {
+        "images": n,
+        "landmark_detections": int(len(truth) // 4),
+        "markers_per_image": {
+            "median": float(np.median(per_image)),
+            "min": int(per_image.min()),
+            "max": int(per_image.max()),
+        },
+        "landmark_corner_error_px": {
+            "median": float(np.median(e)) if len(e) else None,
+            "max": float(np.max(e)) if len(e) else None,
+        },
+        "wall_s": time.perf_counter() - t0,
+    }
+    ds.atomic_write_text(out / "landmarks_summary.json", ds.json_text(summary))
     return summary
 
 

@@ -35,7 +35,7 @@ from .sensors import (
     DEG,
     ImuErrors,
     draw_imu_errors,
-    gauss_markov,
+    eo_errors,
     imu_measurements,
     navigation_truth,
     sensor_rng,
@@ -182,9 +182,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     opk = opk_from_C_wc(plan.C_wc)
     t = fl.exposure_t
     se = s.sensors
-    rng = sensor_rng(seed, "eo")
-    dpos = gauss_markov(rng, t, se.eo_position_sigma_m, se.eo_correlation_s, 3)
-    dang = gauss_markov(rng, t, se.eo_attitude_sigma_deg * DEG, se.eo_correlation_s, 3)
+    dpos, dang = eo_errors(seed, t, se.eo_position_sigma_m, se.eo_attitude_sigma_deg * DEG, se.eo_correlation_s)
     eo_head = ["image", "t_s", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg", "strip"]
     true_rows = np.column_stack([t, plan.pos_w, np.degrees(opk), fl.strip])
     files["eo/true.csv"] = ds.csv_text(eo_head, true_rows, names, int_cols=(7,))
@@ -414,11 +412,15 @@ def frame_done(root: Path, k: int) -> dict | None:
     return r if ok else None
 
 
-def write_frame(root: Path, k: int, rgb: np.ndarray, depth: np.ndarray) -> dict:
+def write_frame(root: Path, k: int, rgb: np.ndarray, depth: np.ndarray | None) -> dict:
+    """The frame's image and (unless ``depth`` is None) depth, then its completion record."""
     img_rel, dep_rel = f"images/{frame_name(k)}.png", f"depth/{frame_name(k)}.exr"
     ds.atomic_write_bytes(root / img_rel, ds.encode_png(rgb))
-    ds.write_depth_exr(root / dep_rel, depth)
-    rec = {"frame": k, "files": {img_rel: ds.sha256_file(root / img_rel), dep_rel: ds.sha256_file(root / dep_rel)}}
+    files = {img_rel: ds.sha256_file(root / img_rel)}
+    if depth is not None:
+        ds.write_depth_exr(root / dep_rel, depth)
+        files[dep_rel] = ds.sha256_file(root / dep_rel)
+    rec = {"frame": k, "files": files}
     ds.atomic_write_text(frame_record_path(root, k), ds.json_text(rec))
     return rec
 
@@ -442,7 +444,8 @@ def _worker_run(frames: list[int]) -> int:
         if os.getppid() != _WORKER["parent"]:  # the parent was killed: stop writing
             os._exit(1)
         rgb, depth = _WORKER["fr"].render(k)
-        _WORKER["queue"].put(write_frame(_WORKER["root"], k, rgb, depth))
+        keep = _WORKER["plan"].scenario.render.depth
+        _WORKER["queue"].put(write_frame(_WORKER["root"], k, rgb, depth if keep else None))
     return len(frames)
 
 

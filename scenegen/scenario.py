@@ -94,6 +94,7 @@ class SensorConfig:
 @dataclass(frozen=True)
 class RenderConfig:
     image_format: str = "png"  # png (lossless 8-bit RGB)
+    depth: bool = True  # write depth/NNNNNN.exr (needed for tie-point truth; not for navigation)
     blur_sigma_px: float = 0.0  # optical blur, Gaussian sigma (px)
     noise_sigma_dn: float = 0.0  # sensor noise, Gaussian sigma (8-bit digital numbers)
     workers: int = 0  # render processes; 0: one per core
@@ -131,6 +132,10 @@ def _coerce(path: str, hint, value):
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{path}: expected true or false, got {value!r}")
         return value
     if hint is str:
         if not isinstance(value, str):
@@ -283,6 +288,15 @@ def load(name_or_path: str, seed: int | None = None) -> Scenario:
     if seed is not None:
         data["seed"] = seed
     return validate(_build(Scenario, data, ""))
+
+
+def with_overrides(name_or_path: str, *overrides: dict) -> Scenario:
+    """A scenario with nested overrides merged in, in order (``{"flight": {"strip_count": 1}}``),
+    validated like a file: unknown keys are rejected."""
+    data = _raw(str(name_or_path))
+    for over in overrides:
+        data = _merge(data, over)
+    return from_dict(data)
 
 
 def from_dict(data: dict) -> Scenario:

@@ -16,7 +16,7 @@ from .trajectory import TrajectoryState
 
 DEG = np.pi / 180
 G0 = 9.80665  # standard gravity for the milli-g unit (m/s^2)
-SENSOR_KEYS = {"eo": 1, "gps": 2, "imu": 3, "markers": 4, "render": 5, "align": 6}
+SENSOR_KEYS = {"eo": 1, "gps": 2, "imu": 3, "markers": 4, "render": 5, "align": 6, "image-noise": 7}
 
 
 def sensor_rng(seed: int, sensor: str, *extra: int) -> np.random.Generator:
@@ -42,6 +42,19 @@ def gauss_markov(rng: np.random.Generator, t, sigma: float, tau_s: float, dims: 
         rho = np.exp(-(t[k] - t[k - 1]) / tau_s)
         out[k] = rho * out[k - 1] + sigma * np.sqrt(1 - rho * rho) * w[k]
     return out
+
+
+def eo_errors(seed: int, t, position_sigma_m: float, attitude_sigma_rad: float, correlation_s: float, draw: int = 0):
+    """GPS/IMU exterior-orientation errors at exposure times ``t (m,)``.
+
+    Returns ``(dpos (m, 3) in m, dopk (m, 3) in rad)``, added to the true projection
+    centres and omega-phi-kappa; drawn from the scenario seed's ``"eo"`` stream
+    (``draw = 0``: the dataset's own draw, ``k > 0``: further Monte-Carlo draws).
+    """
+    rng = sensor_rng(seed, "eo") if draw == 0 else sensor_rng(seed, "eo", draw)
+    dpos = gauss_markov(rng, t, position_sigma_m, correlation_s, 3)
+    dang = gauss_markov(rng, t, attitude_sigma_rad, correlation_s, 3)
+    return dpos, dang
 
 
 def true_imu(anchor: Anchor, state: TrajectoryState) -> tuple[np.ndarray, np.ndarray]:

@@ -15,9 +15,8 @@ TINY = {
 
 
 def tiny_scenario(**over) -> scenario.Scenario:
-    d = scenario._merge(scenario._raw("ci-at"), {k: v for k, v in TINY.items() if k != "extends"})
-    d = scenario._merge(d, over)
-    return scenario.from_dict(d)
+    base = {k: v for k, v in TINY.items() if k != "extends"}
+    return scenario.with_overrides("ci-at", base, over)
 
 
 @pytest.fixture(scope="session")
@@ -29,6 +28,19 @@ def tiny_dataset(tmp_path_factory):
     res = render_dataset(s, out, workers=2)
     assert res.complete
     return Dataset(out)
+
+
+@pytest.fixture(scope="session")
+def matched_tiny(tiny_dataset, tmp_path_factory):
+    """A copy of the tiny dataset, matched: ``(root, matching summary)``."""
+    import shutil
+
+    from matching.config import MatchConfig
+    from matching.pipeline import match_dataset
+
+    root = tmp_path_factory.mktemp("m") / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    return root, match_dataset(root, MatchConfig(), workers=2)
 
 
 @pytest.fixture

@@ -1,8 +1,6 @@
 """The matching stage end to end on the small rendered dataset, checked against the truth
 and against an independent triangulation."""
 
-import shutil
-
 import cv2
 import numpy as np
 import pytest
@@ -15,11 +13,8 @@ from scenegen.rotations import angle_between
 
 
 @pytest.fixture(scope="module")
-def matched(tiny_dataset, tmp_path_factory):
-    root = tmp_path_factory.mktemp("m") / "ds"
-    shutil.copytree(tiny_dataset.root, root)
-    summary = match_dataset(root, MatchConfig(), workers=2)
-    return root, summary
+def matched(matched_tiny):
+    return matched_tiny
 
 
 def _csv(path):

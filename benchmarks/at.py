@@ -1,0 +1,299 @@
+"""``uavbench at DIR``: run the GCP-free AT on a dataset and score it against the truth.
+
+Two inputs for the same flight (issue 4, paper A):
+
+- mode ``a``: the tie points that ``uavbench match`` found in the rendered images;
+  ground-point truth is each track's true 3D point (``matching/tracks_truth.csv``);
+- mode ``b``: the paper's injected-noise block (a regular ground grid, ~5 x 5 points per
+  image, 1 px Gaussian noise) on the same true EO and terrain.
+
+With ``seeds > 1`` the GPS/IMU EO errors are drawn again (Monte Carlo; seed 0 is the
+dataset's own ``eo/measured.csv``), and in mode b the image noise too. Results go to
+``DIR/at/`` (docs/at.md): ``summary.json`` (every metric with its unit; written last),
+``report.md`` (paper-style tables beside paper A's numbers), ``eo_adjusted.csv``,
+``points.csv`` and ``residuals.csv`` for mode a, ``eo_adjusted_b.csv`` for mode b.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, replace
+
+import numpy as np
+
+from estimators.at.bundle import adjust
+from estimators.at.inputs import eo_prior, read_table, tiepoint_block
+from estimators.at.problem import ATConfig, Block, thin
+from estimators.at.synthetic import injected_block
+from scenegen import dataset as ds
+from scenegen.camera import camera_from_dict
+from scenegen.errors import DatasetError
+from scenegen.sensors import eo_errors as draw_eo_errors
+from scenegen.sensors import sensor_rng
+
+from . import metrics
+from .papers import PAPER_A, paper_a_key
+
+OUT = "at"
+
+
+def _true_eo(d: ds.Dataset) -> np.ndarray:
+    _, _, v = d.csv("eo/true.csv")
+    return np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+
+
+def _prior(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarray, np.ndarray]:
+    """GPS/IMU EO and sigmas: the dataset's own for draw 0, a fresh draw otherwise."""
+    _, _, eo, sig = eo_prior(d)
+    if draw == 0:
+        return eo, sig
+    sc = d.json("scenario.json")
+    se = sc["sensors"]
+    _, _, v = d.csv("eo/true.csv")
+    dpos, dang = draw_eo_errors(
+        int(sc["seed"]), v[:, 0], se["eo_position_sigma_m"], np.radians(se["eo_attitude_sigma_deg"]),
+        se["eo_correlation_s"], draw,
+    )  # fmt: skip
+    return eo_true + np.column_stack([dpos, dang]), sig
+
+
+def score(res, block: Block, eo_true: np.ndarray, X_true: np.ndarray) -> dict:
+    """Before (direct georeferencing) and after (AT) statistics, the ratio, posterior sigmas."""
+    e0 = metrics.eo_errors(block.eo_prior, eo_true)
+    e1 = metrics.eo_errors(res.eo, eo_true)
+    gm = res.point_used & np.isfinite(X_true[:, 0]) & np.isfinite(res.X0_w[:, 0])
+    before = metrics.eo_table(e0) | metrics.gp_table((res.X0_w - X_true)[gm])
+    after = metrics.eo_table(e1) | metrics.gp_table((res.X_w - X_true)[gm])
+    ratio = {k: 100.0 * after[k]["rmse"] / before[k]["rmse"] for k in after if before[k]["rmse"]}
+    post = {}
+    if res.eo_cov is not None:
+        v = np.sqrt(np.diagonal(res.eo_cov, axis1=1, axis2=2))
+        v = np.column_stack([v[:, :3], np.degrees(v[:, 3:])])
+        post |= {a: float(np.sqrt(np.mean(v[:, i] ** 2))) for i, a in enumerate(metrics.EO_AXES)}
+        g = np.sqrt(np.diagonal(res.X_cov[gm], axis1=1, axis2=2))
+        post |= {a: float(np.sqrt(np.mean(g[:, i] ** 2))) for i, a in enumerate(metrics.GP_AXES)}
+    return {
+        "before": before,
+        "after": after,
+        "after_over_before_pct": ratio,
+        "posterior_sigma_rms": post,
+        "counts": {
+            "images": block.images,
+            "ground_points": int(res.point_used.sum()),
+            "image_points": int(res.used.sum()),
+            "rejected": int(res.rejected.sum()),
+            "iterations": res.iterations,
+            "iterations_last_round": res.iterations_last,
+            "rounds": res.rounds,
+        },
+        "sigma0": res.sigma0,
+        "redundancy": res.redundancy,
+        "sigma_image_px": res.sigma_image_px,
+        "sigma_image_estimated_px": res.sigma_image_estimated_px,
+        "dropped": res.dropped,
+        "components": res.components,
+        "solver": res.solver,
+        "timings_s": res.timings_s,
+    }
+
+
+def _mode_a_block(d: ds.Dataset, cfg: ATConfig):
+    full = tiepoint_block(d)
+    block, obs = thin(full, cfg.thin_cells, cfg.thin_per_cell)
+    root = d.root / "matching"
+    _, tid, tv = read_table(root / "tracks_truth.csv", name_dtype=np.int64)
+    pos = np.searchsorted(tid, block.point_ids)
+    if np.any(pos >= len(tid)) or np.any(tid[np.minimum(pos, len(tid) - 1)] != block.point_ids):
+        raise DatasetError(f"{root}/tracks_truth.csv: does not hold every track of tiepoints.csv")
+    X_true = tv[pos, :3]
+    _, _, tt = read_table(root / "tiepoints_truth.csv")
+    return full, block, obs, X_true, tt[obs, 1:4]
+
+
+def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg: ATConfig):
+    from scenegen.generate import make_plan
+    from scenegen.scenario import from_dict
+    from scenegen.terrain import height_points
+
+    plan = make_plan(from_dict(d.json("scenario.json")))
+    cam = camera_from_dict(d.json("camera.json")["model"])
+    names, strip, _, _ = eo_prior(d)
+    rng = sensor_rng(seed, "image-noise", draw)
+    return injected_block(
+        names, strip, eo_true, prior, sig, cam.focal_m, cam.pixel_pitch_m, (cam.width_px, cam.height_px),
+        lambda x, y: height_points(plan.terrain, x, y), rng, cfg.sigma_image_px,
+    )  # fmt: skip
+
+
+def _aggregate(runs: list[dict]) -> dict:
+    """Monte-Carlo statistics of every after/before RMSE, and empirical / posterior sigma."""
+    out = {"seeds": len(runs), "after_rmse": {}, "before_rmse": {}, "empirical_over_posterior": {}}
+    for k in runs[0]["after"]:
+        out["after_rmse"][k] = metrics.across(r["after"][k]["rmse"] for r in runs) | {
+            "unit": runs[0]["after"][k]["unit"]
+        }
+        out["before_rmse"][k] = metrics.across(r["before"][k]["rmse"] for r in runs)
+        if all(k in r["posterior_sigma_rms"] for r in runs):
+            emp = np.sqrt(np.mean([r["after"][k]["rmse"] ** 2 for r in runs]))
+            post = np.sqrt(np.mean([r["posterior_sigma_rms"][k] ** 2 for r in runs]))
+            out["empirical_over_posterior"][k] = float(emp / post)
+    groups = {
+        "EO position": ("X", "Y", "Z"),
+        "EO attitude": ("omega", "phi", "kappa"),
+        "ground points": metrics.GP_AXES,
+    }
+    eop = out["empirical_over_posterior"]
+    out["empirical_over_posterior_groups"] = {
+        g: float(np.sqrt(np.mean([eop[a] ** 2 for a in axes])))
+        for g, axes in groups.items()
+        if all(a in eop for a in axes)
+    }
+    return out
+
+
+def _csv_eo(names, eo, cov) -> str:
+    sig = np.sqrt(np.diagonal(cov, axis1=1, axis2=2)) if cov is not None else np.full((len(eo), 6), np.nan)
+    rows = np.column_stack([eo[:, :3], np.degrees(eo[:, 3:]), sig[:, :3], np.degrees(sig[:, 3:])])
+    head = ["image", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg",
+            "sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg"]  # fmt: skip
+    return ds.csv_text(head, rows, list(names))
+
+
+def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
+    lines = [f"### {title}", ""]
+    hdr = "| parameter | unit | ours before | ours after | % |"
+    sep = "| --- | --- | --- | --- | --- |"
+    if agg and agg["seeds"] > 1:
+        hdr += f" after over {agg['seeds']} seeds: mean ± σ |"
+        sep += " --- |"
+    if paper:
+        hdr += f" paper (Table {paper['table']}) before | paper after | paper % |"
+        sep += " --- | --- | --- |"
+    lines += [hdr, sep]
+    for k in [*metrics.EO_AXES, *metrics.GP_AXES]:
+        b, a = run["before"][k], run["after"][k]
+        label = "EO " + k if k in metrics.EO_AXES else k.replace("_", " ")
+        pct = run["after_over_before_pct"][k]
+        row = f"| {label} | {a['unit']} | {b['rmse']:.3f} | {a['rmse']:.3f} | {pct:.1f} |"
+        if agg and agg["seeds"] > 1:
+            s = agg["after_rmse"][k]
+            row += f" {s['mean']:.3f} ± {s['std']:.3f} |"
+        if paper:
+            pb, pa = paper["before"][k], paper["after"][k]
+            row += f" {pb:.3f} | {pa:.3f} | {100 * pa / pb:.1f} |"
+        lines.append(row)
+    c = run["counts"]
+    for name, key in (
+        ("images", "images"),
+        ("ground points", "ground_points"),
+        ("image points", "image_points"),
+        ("iterations", "iterations"),
+    ):
+        row = f"| {name} | - | | {c[key]} | |"
+        if agg and agg["seeds"] > 1:
+            row += " |"
+        if paper:
+            row += f" | {paper[key]} | |"
+        lines.append(row)
+    lines.append("")
+    lines.append(
+        f"sigma0 {run['sigma0']:.3f}, redundancy {run['redundancy']:.0f}, "
+        f"image sigma used {run['sigma_image_px']:.3f} px "
+        f"(estimated {run['sigma_image_estimated_px']:.3f} px), rejected {c['rejected']} observations, "
+        f"{run['components']} connected part(s), solver {run['solver']}, adjustment {run['timings_s']['total']:.2f} s."
+    )
+    if agg and agg["empirical_over_posterior"]:
+        e = agg["empirical_over_posterior"]
+        lines.append("")
+        lines.append(
+            f"Empirical RMSE / posterior sigma over {agg['seeds']} seed(s): "
+            + ", ".join(f"{k} {v:.2f}" for k, v in e.items())
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
+def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), progress=None) -> dict:
+    """Adjust and score; returns the summary written to ``DIR/at/summary.json``."""
+    t_start = time.perf_counter()
+    say = progress or (lambda msg: None)
+    for m in modes:
+        if m not in ("a", "b"):
+            raise ValueError(f"modes: expected 'a' and/or 'b', got {m!r}")
+    if seeds < 1:
+        raise ValueError(f"seeds: expected >= 1, got {seeds}")
+    d = ds.Dataset(root, verify=False)
+    sc = d.json("scenario.json")
+    seed = int(sc["seed"])
+    key = paper_a_key(sc.get("name", ""))
+    paper = PAPER_A.get(key) if key else None
+    eo_true = _true_eo(d)
+    out = d.root / OUT
+    out.mkdir(exist_ok=True)
+    summary = {"dataset": str(d.root), "scenario": sc.get("name"), "paper_a": key, "config": asdict(cfg), "modes": {}}
+    report = [f"# GCP-free AT: {sc.get('name')}", ""]
+    for mode in modes:
+        runs = []
+        if mode == "a":
+            full, block_a, obs, X_true, tp_truth = _mode_a_block(d, cfg)
+        for k in range(seeds):
+            prior, sig = _prior(d, eo_true, k)
+            if mode == "a":
+                block = replace(block_a, eo_prior=prior)
+            else:
+                block, X_true = _mode_b_block(d, eo_true, prior, sig, seed, k, cfg)
+            tag = f"at {mode} seed {k}"
+            res = adjust(block, replace(cfg, thin_per_cell=0), progress=lambda msg, tag=tag: say(f"{tag}: {msg}"))
+            r = score(res, block, eo_true, X_true)
+            if mode == "a":
+                outl = tp_truth[:, 2] > 0
+                r["true_outliers"] = {
+                    "in_block": int(outl.sum()),
+                    "rejected": int((outl & res.rejected).sum()),
+                    "rejected_but_not_outliers": int((~outl & res.rejected).sum()),
+                    "threshold_px": 3.0,
+                }
+                r["counts"]["tie_points_matched"] = int(len(full.image))
+            runs.append(r)
+            say(
+                f"at {mode} seed {k}: EO after {r['after']['X']['rmse']:.3f} {r['after']['Y']['rmse']:.3f} "
+                f"{r['after']['Z']['rmse']:.3f} m, GP after {r['after']['GP_Z']['rmse']:.3f} m (Z), "
+                f"{res.timings_s['total']:.2f} s"
+            )
+            if k == 0:
+                res0, block0 = res, block
+        agg = _aggregate(runs)
+        summary["modes"][mode] = {"seed0": runs[0], "monte_carlo": agg, "runs": runs}
+        suffix = "" if mode == "a" else "_b"
+        ds.atomic_write_text(out / f"eo_adjusted{suffix}.csv", _csv_eo(block0.names, res0.eo, res0.eo_cov))
+        if mode == "a":
+            sigp = (
+                np.sqrt(np.diagonal(res0.X_cov, axis1=1, axis2=2))
+                if res0.X_cov is not None
+                else np.full((block0.n_points, 3), np.nan)
+            )
+            nobs = np.bincount(block0.point[res0.used], minlength=block0.n_points)
+            rows = np.column_stack([res0.X_w, sigp, nobs, res0.point_used.astype(int)])
+            ds.atomic_write_text(
+                out / "points.csv",
+                ds.csv_text(["track", "X_m", "Y_m", "Z_m", "sigma_X_m", "sigma_Y_m", "sigma_Z_m", "observations",
+                             "used"], rows, [str(int(i)) for i in block0.point_ids], int_cols=(6, 7)),
+            )  # fmt: skip
+            v = res0.residual_m / block0.pixel_m
+            rows = np.column_stack(
+                [block0.point_ids[block0.point], v, res0.used.astype(int), res0.rejected.astype(int)]
+            )
+            ds.atomic_write_text(
+                out / "residuals.csv",
+                ds.csv_text(["image", "track", "vx_px", "vy_px", "used", "rejected"], rows,
+                            [block0.names[i] for i in block0.image], int_cols=(0, 3, 4)),
+            )  # fmt: skip
+        title = {
+            "a": "mode a: tie points matched in the rendered images",
+            "b": "mode b: injected noise (paper A's simulation)",
+        }[mode]
+        report.append(_table(runs[0], agg, paper, title))
+    summary["wall_s"] = time.perf_counter() - t_start
+    ds.atomic_write_text(out / "report.md", "\n".join(report))
+    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
+    return summary

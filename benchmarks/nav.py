@@ -1,0 +1,307 @@
+"""``uavbench nav DIR``: INS only, INS/vision with DOP and INS/vision without DOP, scored
+against the truth (paper B, Table 3).
+
+Reads the IMU, the alignment and the landmark detections of ``uavbench match --landmarks-only``.
+With ``seeds > 1`` the IMU errors and the alignment error are drawn again (Monte Carlo;
+seed 0 is the dataset's own ``imu/data.csv``); the landmark detections are the rendered
+ones every time. "Without DOP" uses a constant R equal to the median over the flight of
+the with-DOP R of the same seed, so both weight vision the same on average. Writes
+``DIR/nav/`` (docs/nav.md): ``summary.json`` (last), ``report.md``, per mode
+``MODE_tum.txt`` (estimated body trajectory, TUM) and ``MODE_epochs.csv`` (per image:
+landmarks, vision fix, DOP, PDOP, ADOP, innovation, NIS, errors and filter sigmas).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from estimators.nav import errormodel as em
+from estimators.nav import inputs
+from estimators.nav.filter import NavConfig, run
+from estimators.nav.strapdown import NavState
+from scenegen import dataset as ds
+from scenegen.earth import radii
+from scenegen.interchange import tum_text
+from scenegen.rotations import C_nb_from_rpy
+from scenegen.sensors import draw_imu_errors, imu_measurements, sensor_rng
+
+from .papers import PAPER_B
+
+OUT = "nav"
+MODES = {"ins_only": "ins", "with_dop": "dop", "without_dop": "const"}
+AXES = ("N", "E", "D", "roll", "pitch", "yaw")
+
+
+def _truth(d: ds.Dataset):
+    head, tn, v = d.csv("truth/trajectory.csv")
+    col = {h: i - 1 for i, h in enumerate(head)}
+    t = np.array([float(x) for x in tn])
+    lla = np.column_stack([np.radians(v[:, col["lat_deg"]]), np.radians(v[:, col["lon_deg"]]), v[:, col["h_m"]]])
+    vel = v[:, [col["vN_mps"], col["vE_mps"], col["vD_mps"]]]
+    rpy = np.radians(v[:, [col["roll_n_deg"], col["pitch_n_deg"], col["yaw_n_deg"]]])
+    return t, lla, vel, rpy
+
+
+def _errors(log, truth, idx):
+    """Errors at the image times: N, E, D (m), roll, pitch, yaw (deg), and the 9-state error."""
+    _, lla, vel, rpy = truth
+    R_M, R_N = radii(lla[idx, 0])
+    h = lla[idx, 2]
+    e = np.column_stack(
+        [
+            (log.lat - lla[idx, 0]) * (R_M + h),
+            (log.lon - lla[idx, 1]) * (R_N + h) * np.cos(lla[idx, 0]),
+            -(log.h - h),
+            np.degrees((log.rpy - rpy[idx] + np.pi) % (2 * np.pi) - np.pi),
+        ]
+    )
+    full = np.array(
+        [
+            em.state_error(
+                NavState(log.lat[j], log.lon[j], log.h[j], log.vel_n[j], C_nb_from_rpy(log.rpy[j])),
+                NavState(lla[i, 0], lla[i, 1], lla[i, 2], vel[i], C_nb_from_rpy(rpy[i])),
+            )
+            for j, i in enumerate(idx)
+        ]
+    )
+    return e, full
+
+
+def _imu_draw(d: ds.Dataset, draw: int):
+    t, f, w = inputs.imu(d)
+    if draw == 0:
+        return t, f, w, None
+    sc = d.json("scenario.json")
+    se, seed = sc["sensors"], int(sc["seed"])
+    _, ft, wt = inputs.imu(d, "imu/truth.csv")
+    err = draw_imu_errors(
+        sensor_rng(seed, "imu", 1000 + draw),
+        se["accel_bias_mg"],
+        se["accel_vrw_mps_rthr"],
+        se["gyro_bias_dph"],
+        se["gyro_arw_deg_rthr"],
+    )
+    fa, wg = imu_measurements(sensor_rng(seed, "imu", 2000 + draw), ft, wt, float(t[1] - t[0]), err)
+    e = d.json("imu/errors.json")
+    align = sensor_rng(seed, "align", draw).normal(0.0, 1.0, 3) * np.radians(se["align_sigma_deg"])
+    return t, fa, wg, np.radians(e["initial_truth"]["rpy_n_deg"]) + align
+
+
+def _stats(e):
+    return {
+        a: {
+            "mean": float(np.mean(e[:, i])),
+            "variance": float(np.var(e[:, i])),
+            "rmse": float(np.sqrt(np.mean(e[:, i] ** 2))),
+            "unit": "m" if i < 3 else "deg",
+        }
+        for i, a in enumerate(AXES)
+    }
+
+
+def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None) -> dict:
+    """Run the three modes (per seed), score, and write ``DIR/nav/``; returns the summary."""
+    t_start = time.perf_counter()
+    say = progress or (lambda m: None)
+    if seeds < 1:
+        raise ValueError(f"seeds: expected >= 1, got {seeds}")
+    d = ds.Dataset(root, verify=False)
+    imgs = inputs.images(d)
+    truth = _truth(d)
+    out = d.root / OUT
+    out.mkdir(exist_ok=True)
+    runs = []
+    for k in range(seeds):
+        t, f, w, rpy0 = _imu_draw(d, k)
+        setup, cfg = inputs.setup(d, rpy0)
+        if cfg_over:
+            from dataclasses import replace
+
+            cfg = replace(cfg, **cfg_over)
+        idx = np.clip(np.searchsorted(truth[0], imgs.t_s - 1e-9), 0, len(truth[0]) - 1)
+        res = {}
+        R_const = None
+        for name in ("ins_only", "with_dop", "without_dop"):
+            mode = MODES[name]
+            if mode == "const":
+                R_const = _const_R(res["with_dop"]["log"], cfg)
+            log = run(t, f, w, imgs, setup, mode, cfg, R_const)
+            e, full = _errors(log, truth, idx)
+            upd = np.array([r["updated"] for r in log.epochs])
+            nees = (
+                np.array([full[j] @ np.linalg.solve(log.P_nav[j], full[j]) for j in range(len(full))])
+                if mode != "ins"
+                else np.zeros(0)
+            )
+            nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
+            res[name] = {
+                "log": log,
+                "errors": e,
+                "full": full,
+                "stats": _stats(e),
+                "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
+                "epochs": len(log.epochs),
+                "epochs_with_fix": int(upd.sum()),
+                "nees_mean": float(np.mean(nees)) if mode != "ins" else None,
+                "nis_mean": float(np.mean(nis)) if len(nis) else None,
+                "normalised_error_rms": (
+                    np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()
+                    if mode != "ins"
+                    else None
+                ),
+                "wall_s": log.wall_s,
+                "imu_samples": len(t),
+            }
+            say(f"nav seed {k} {name}: position RMSE {res[name]['position_rmse_m']:.3f} m, {log.wall_s:.2f} s")
+        runs.append(res)
+    # files of seed 0
+    r0 = runs[0]
+    for name, r in r0.items():
+        log = r["log"]
+        anchor = inputs.anchor_of(d)
+        from scenegen.earth import ecef_from_lla
+
+        lla = np.column_stack([log.lat, log.lon, log.h])
+        p_w = anchor.w_from_ecef(ecef_from_lla(lla))
+        C_wb = np.stack([anchor.C_wn(lla[j]) @ C_nb_from_rpy(log.rpy[j]) for j in range(len(lla))])
+        ds.atomic_write_text(out / f"{name}_tum.txt", tum_text(log.t_s, p_w, C_wb))
+        ds.atomic_write_text(out / f"{name}_epochs.csv", _epochs_csv(log, r["errors"]))
+    summary = _summary(d, runs, seeds)
+    summary["wall_s"] = time.perf_counter() - t_start
+    ds.atomic_write_text(out / "report.md", _report(summary))
+    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
+    return summary
+
+
+def _const_R(log, cfg: NavConfig):
+    Rd = np.array([r["R_diag"] for r in log.epochs if r["updated"]])
+    med = np.median(Rd, axis=0) if len(Rd) else np.ones(6)
+    if cfg.const_sigma_pos_m > 0:
+        med[:3] = cfg.const_sigma_pos_m**2
+    if cfg.const_sigma_att_deg > 0:
+        med[3:] = math.radians(cfg.const_sigma_att_deg) ** 2
+    return np.diag(med)
+
+
+def _epochs_csv(log, e) -> str:
+    head = [
+        "t_s",
+        "landmarks",
+        "updated",
+        "DOP",
+        "PDOP",
+        "ADOP",
+        "vision_lat_deg",
+        "vision_lon_deg",
+        "vision_h_m",
+        "vision_roll_deg",
+        "vision_pitch_deg",
+        "vision_yaw_deg",
+        "nis",
+        "err_N_m",
+        "err_E_m",
+        "err_D_m",
+        "err_roll_deg",
+        "err_pitch_deg",
+        "err_yaw_deg",
+        "sigma_N_m",
+        "sigma_E_m",
+        "sigma_D_m",
+        "sigma_psiN_deg",
+        "sigma_psiE_deg",
+        "sigma_psiD_deg",
+    ]
+    rows, names = [], []
+    for j, r in enumerate(log.epochs):
+        v = r.get("vision_lat_lon_h", [np.nan] * 3)
+        a = r.get("vision_rpy_rad", [np.nan] * 3)
+        rows.append(
+            [
+                r["landmarks"],
+                int(r["updated"]),
+                r.get("DOP", np.nan),
+                r.get("PDOP", np.nan),
+                r.get("ADOP", np.nan),
+                math.degrees(v[0]),
+                math.degrees(v[1]),
+                v[2],
+                *np.degrees(a),
+                r.get("nis", np.nan),
+                *e[j],
+                *log.sigma[j, 0:3],
+                *np.degrees(log.sigma[j, 6:9]),
+            ]
+        )
+        names.append(repr(float(r["t_s"])))
+    return ds.csv_text(head, np.array(rows, dtype=float).reshape(-1, len(head) - 1), names, int_cols=(0, 1))
+
+
+def _summary(d, runs, seeds) -> dict:
+    out = {"dataset": str(d.root), "scenario": d.json("scenario.json").get("name"), "seeds": seeds, "modes": {}}
+    for name in MODES:
+        per = [r[name] for r in runs]
+        s0 = per[0]
+        entry = {
+            "seed0": {k: v for k, v in s0.items() if k not in ("log", "errors", "full")},
+            "position_rmse_m_over_seeds": [p["position_rmse_m"] for p in per],
+            "paper": PAPER_B[name],
+        }
+        if name != "ins_only":
+            entry["nees_mean_over_seeds"] = [p["nees_mean"] for p in per]
+        out["modes"][name] = entry
+    wd = np.array(out["modes"]["with_dop"]["position_rmse_m_over_seeds"])
+    wo = np.array(out["modes"]["without_dop"]["position_rmse_m_over_seeds"])
+    out["with_dop_better_in_position"] = {
+        "seeds": int(np.sum(wd < wo)),
+        "of": seeds,
+        "mean_rmse_with_m": float(wd.mean()),
+        "mean_rmse_without_m": float(wo.mean()),
+    }
+    s0 = runs[0]["with_dop"]
+    out["cost_per_imu_sample_us"] = {n: 1e6 * runs[0][n]["wall_s"] / runs[0][n]["imu_samples"] for n in MODES}
+    dur = float(runs[0]["ins_only"]["imu_samples"]) / 100.0
+    out["speed_over_real_time"] = {n: dur / runs[0][n]["wall_s"] for n in MODES}
+    out["epochs"] = {
+        "images": s0["epochs"],
+        "with_fix": s0["epochs_with_fix"],
+        "without_fix": s0["epochs"] - s0["epochs_with_fix"],
+    }
+    return out
+
+
+def _report(s: dict) -> str:
+    lines = [
+        f"# INS/vision navigation: {s['scenario']}",
+        "",
+        "Table 3 of paper B beside ours (seed 0): mean and variance of the error.",
+        "",
+    ]
+    lines += [
+        "| run | statistic | N (m) | E (m) | D (m) | roll (deg) | pitch (deg) | yaw (deg) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name in MODES:
+        st = s["modes"][name]["seed0"]["stats"]
+        pp = s["modes"][name]["paper"]
+        for stat in ("mean", "variance"):
+            lines.append(
+                f"| {name.replace('_', ' ')} (ours) | {stat} | " + " | ".join(f"{st[a][stat]:.4g}" for a in AXES) + " |"
+            )
+            lines.append(
+                f"| {name.replace('_', ' ')} (paper) | {stat} | " + " | ".join(f"{v:.4g}" for v in pp[stat]) + " |"
+            )
+    b = s["with_dop_better_in_position"]
+    lines += [
+        "",
+        f"Position RMSE over {b['of']} seed(s): with DOP {b['mean_rmse_with_m']:.3f} m, without DOP "
+        f"{b['mean_rmse_without_m']:.3f} m; with DOP better in {b['seeds']} of {b['of']}.",
+        f"Images: {s['epochs']['images']}, with a vision fix {s['epochs']['with_fix']}, "
+        f"without {s['epochs']['without_fix']}.",
+        "Cost per IMU sample (us): " + ", ".join(f"{k} {v:.1f}" for k, v in s["cost_per_imu_sample_us"].items()),
+        "Speed over real time: " + ", ".join(f"{k} {v:.0f}x" for k, v in s["speed_over_real_time"].items()),
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,237 @@
+"""Normal equations of the bundle adjustment (paper A, eqs. 8-13).
+
+Unknowns are ``xi_e`` (6 per image: X_c, Y_c, Z_c, omega, phi, kappa) and ``xi_p``
+(3 per ground point). With image observations (Jacobians ``A_e``, ``A_p``, weights
+``P_i``) and direct EO observations (``K_e = I``, weights ``P_e``), eq. (8):
+
+    [N_ee N_ep] [xi_e]   [b_e]
+    [N_pe N_pp] [xi_p] = [b_p]
+
+``N_pp`` is 3 x 3 block diagonal, so the points are eliminated (eqs. 10-13):
+``N_red = N_ee - N_ep N_pp^-1 N_pe``, ``b_red = b_e - N_ep N_pp^-1 b_p``; after
+solving ``N_red xi_e = b_red``, ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``.
+
+The reduced matrix is solved by its band (images reordered by reverse Cuthill-McKee,
+so a strip block is a narrow band) or as a sparse matrix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.sparse.linalg import splu
+
+from .problem import ATError
+
+
+def sum_by(index: np.ndarray, values: np.ndarray, size: int) -> np.ndarray:
+    """``out[i] = sum(values[index == i])`` for values of any trailing shape."""
+    v = np.asarray(values, dtype=float)
+    flat = v.reshape(len(v), -1)
+    out = np.empty((size, flat.shape[1]))
+    for j in range(flat.shape[1]):
+        out[:, j] = np.bincount(index, weights=flat[:, j], minlength=size)
+    return out.reshape((size,) + v.shape[1:])
+
+
+@dataclass(frozen=True)
+class Normal:
+    """Normal equations in block form (eq. 8)."""
+
+    N_ee: np.ndarray  # (m, 6, 6) diagonal blocks (EO images only touch themselves)
+    N_ep: np.ndarray  # (n, 6, 3) one block per observation (image[k], point[k])
+    N_pp: np.ndarray  # (p, 3, 3)
+    b_e: np.ndarray  # (m, 6)
+    b_p: np.ndarray  # (p, 3)
+    image: np.ndarray  # (n,) int
+    point: np.ndarray  # (n,) int
+
+
+def assemble(J_e, J_p, r, w, image, point, m: int, p: int, prior_w, prior_r) -> Normal:
+    """Eqs. (8)-(9) from observation Jacobians and residuals.
+
+    ``J_e (n, 2, 6)``, ``J_p (n, 2, 3)``, ``r (n, 2)`` (observed - computed), ``w (n,)``
+    weight per observation (isotropic), ``prior_w (m, 6)`` weights of the direct EO
+    observations and ``prior_r (m, 6)`` their residuals (prior - current).
+    """
+    wJe = J_e * w[:, None, None]
+    wJeT = np.swapaxes(wJe, 1, 2)  # (n, 6, 2); stacked matmul beats einsum on these small shapes
+    N_ee = sum_by(image, wJeT @ J_e, m)
+    N_ee[:, np.arange(6), np.arange(6)] += prior_w
+    b_e = sum_by(image, (wJeT @ r[:, :, None])[:, :, 0], m) + prior_w * prior_r
+    wJp = J_p * w[:, None, None]
+    wJpT = np.swapaxes(wJp, 1, 2)
+    N_pp = sum_by(point, wJpT @ J_p, p)
+    b_p = sum_by(point, (wJpT @ r[:, :, None])[:, :, 0], p)
+    N_ep = wJeT @ J_p
+    return Normal(N_ee, N_ep, N_pp, b_e, b_p, image, point)
+
+
+def damped(ne: Normal, lam: float) -> Normal:
+    """Marquardt damping: every diagonal element times ``1 + lam``."""
+    if lam == 0.0:
+        return ne
+    i6, i3 = np.arange(6), np.arange(3)
+    N_ee = ne.N_ee.copy()
+    N_ee[:, i6, i6] *= 1.0 + lam
+    N_pp = ne.N_pp.copy()
+    N_pp[:, i3, i3] *= 1.0 + lam
+    return Normal(N_ee, ne.N_ep, N_pp, ne.b_e, ne.b_p, ne.image, ne.point)
+
+
+def _block_sparse(blocks: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> sp.csr_matrix:
+    """Sparse matrix from dense blocks ``(k, a, b)`` at block positions ``(rows, cols)``."""
+    k, a, b = blocks.shape
+    ii = (rows[:, None, None] * a + np.arange(a)[None, :, None]) + np.zeros((1, 1, b), dtype=int)
+    jj = (cols[:, None, None] * b + np.arange(b)[None, None, :]) + np.zeros((1, a, 1), dtype=int)
+    return sp.csr_matrix((blocks.ravel(), (ii.ravel(), jj.ravel())), shape=shape)
+
+
+@dataclass(frozen=True)
+class Reduced:
+    N_red: sp.csr_matrix  # (6m, 6m) eq. (12)
+    b_red: np.ndarray  # (6m,) eq. (13)
+    N_pp_inv: np.ndarray  # (p, 3, 3)
+
+
+def reduce(ne: Normal) -> Reduced:
+    """Eliminate the points (eqs. 10-13)."""
+    m, p = len(ne.N_ee), len(ne.N_pp)
+    try:
+        N_pp_inv = np.linalg.inv(ne.N_pp)
+    except np.linalg.LinAlgError as e:  # pragma: no cover - guarded by the ray-angle check
+        raise ATError("a ground point's 3 x 3 normal block is singular (its rays do not intersect)") from e
+    W = ne.N_ep @ N_pp_inv[ne.point]  # N_ep N_pp^-1 per observation
+    U = _block_sparse(ne.N_ep, ne.image, ne.point, (6 * m, 3 * p))
+    V = _block_sparse(W, ne.image, ne.point, (6 * m, 3 * p))
+    diag = _block_sparse(ne.N_ee, np.arange(m), np.arange(m), (6 * m, 6 * m))
+    N_red = (diag - V @ U.T).tocsr()
+    b_red = ne.b_e.ravel() - V @ ne.b_p.ravel()
+    return Reduced(N_red, b_red, N_pp_inv)
+
+
+def image_graph(N_red: sp.csr_matrix, m: int) -> sp.csr_matrix:
+    """Image adjacency (m, m): images that share a ground point."""
+    coo = N_red.tocoo()
+    g = sp.csr_matrix((np.ones(len(coo.row)), (coo.row // 6, coo.col // 6)), shape=(m, m))
+    g.data[:] = 1.0
+    return g
+
+
+def bandwidth(g: sp.csr_matrix, order: np.ndarray) -> int:
+    """Largest |i - j| over the non-zero image blocks after reordering by ``order``."""
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    coo = g.tocoo()
+    return int(np.max(np.abs(inv[coo.row] - inv[coo.col]))) if coo.nnz else 0
+
+
+def choose_solver(requested: str, N_red: sp.csr_matrix, m: int) -> tuple[str, np.ndarray, int]:
+    """Pick the reduced solver: ``band`` when the RCM-ordered band is narrow, else ``sparse``.
+
+    Returns the solver name, the image order (RCM) and the band (in images).
+    """
+    g = image_graph(N_red, m)
+    order = np.asarray(reverse_cuthill_mckee(g, symmetric_mode=True), dtype=int)
+    band = bandwidth(g, order)
+    if requested != "auto":
+        return requested, order, band
+    if m <= 64:
+        return "dense", order, band
+    # banded Cholesky costs ~ m (6 band)^2; choose it while that stays below a sparse LU's typical fill
+    return ("band" if band <= max(24, m // 8) else "sparse"), order, band
+
+
+def solve_reduced(solver: str, N_red: sp.csr_matrix, b: np.ndarray, order: np.ndarray, band: int) -> np.ndarray:
+    """Solve ``N_red x = b`` (symmetric positive definite), Jacobi-scaled.
+
+    Without ground control the datum rests on the GPS/IMU weights alone, which are
+    ~1e-11 of the image weights; scaling rows and columns to a unit diagonal keeps the
+    factorisation accurate for those directions.
+    """
+    n = N_red.shape[0]
+    dg = N_red.diagonal()
+    if np.any(dg <= 0):
+        raise ATError("the reduced normal matrix has a non-positive diagonal (an EO parameter without weight)")
+    s = 1.0 / np.sqrt(dg)
+    Ds = sp.diags(s)
+    A = (Ds @ N_red @ Ds).tocsr()
+    bs = b * s
+    try:
+        if solver == "dense":
+            y = sla.cho_solve(sla.cho_factor(A.toarray()), bs)
+        else:
+            perm = (order[:, None] * 6 + np.arange(6)[None, :]).ravel()
+            Ap = A[perm][:, perm]
+            if solver == "band":
+                u = 6 * band + 5
+                coo = sp.tril(Ap).tocoo()
+                ab = np.zeros((u + 1, n))
+                ab[coo.row - coo.col, coo.col] = coo.data
+                yp = sla.solveh_banded(ab, bs[perm], lower=True)
+            elif solver == "sparse":
+                yp = splu(Ap.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(bs[perm])
+            else:
+                raise ValueError(f"solver: expected 'dense', 'band' or 'sparse', got {solver!r}")
+            y = np.empty(n)
+            y[perm] = yp
+    except np.linalg.LinAlgError as e:
+        raise ATError("the reduced normal matrix is not positive definite (datum not fixed?)") from e
+    return y * s
+
+
+def back_substitute(ne: Normal, red: Reduced, dx_e: np.ndarray) -> np.ndarray:
+    """Point corrections ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``, ``(p, 3)``."""
+    dxe = dx_e.reshape(-1, 6)
+    t = sum_by(ne.point, (np.swapaxes(ne.N_ep, 1, 2) @ dxe[ne.image][:, :, None])[:, :, 0], len(ne.N_pp))
+    return (red.N_pp_inv @ (ne.b_p - t)[:, :, None])[:, :, 0]
+
+
+def full_matrix(ne: Normal) -> tuple[np.ndarray, np.ndarray]:
+    """The full normal matrix and right-hand side of eq. (8), dense (for checks on small blocks)."""
+    m, p = len(ne.N_ee), len(ne.N_pp)
+    n = 6 * m + 3 * p
+    N = np.zeros((n, n))
+    for i in range(m):
+        N[6 * i : 6 * i + 6, 6 * i : 6 * i + 6] = ne.N_ee[i]
+    for j in range(p):
+        N[6 * m + 3 * j : 6 * m + 3 * j + 3, 6 * m + 3 * j : 6 * m + 3 * j + 3] = ne.N_pp[j]
+    for k in range(len(ne.image)):
+        i, j = ne.image[k], ne.point[k]
+        N[6 * i : 6 * i + 6, 6 * m + 3 * j : 6 * m + 3 * j + 3] += ne.N_ep[k]
+        N[6 * m + 3 * j : 6 * m + 3 * j + 3, 6 * i : 6 * i + 6] += ne.N_ep[k].T
+    return N, np.concatenate([ne.b_e.ravel(), ne.b_p.ravel()])
+
+
+def eo_cofactor(N_red: sp.csr_matrix) -> np.ndarray:
+    """``Q_ee = N_red^-1``, dense ``(6m, 6m)``, for the posterior covariance."""
+    s = 1.0 / np.sqrt(N_red.diagonal())
+    A = N_red.toarray() * s[:, None] * s[None, :]
+    return sla.cho_solve(sla.cho_factor(A), np.diag(s)) * s[:, None]
+
+
+def point_covariance(ne: Normal, red: Reduced, Q_ee: np.ndarray, chunk: int = 4000) -> np.ndarray:
+    """``Q_pp = N_pp^-1 + N_pp^-1 N_pe Q_ee N_ep N_pp^-1`` per point, ``(p, 3, 3)``."""
+    p = len(ne.N_pp)
+    W = ne.N_ep @ red.N_pp_inv[ne.point]  # (n, 6, 3)
+    order = np.argsort(ne.point, kind="stable")
+    pts = ne.point[order]
+    starts = np.searchsorted(pts, np.arange(p))
+    counts = np.bincount(pts, minlength=p)
+    out = red.N_pp_inv.copy()
+    for L in np.unique(counts):
+        if L == 0:
+            continue
+        sel = np.flatnonzero(counts == L)
+        for a in range(0, len(sel), chunk):
+            s = sel[a : a + chunk]
+            obs = order[starts[s][:, None] + np.arange(L)[None, :]]  # (P, L)
+            rows = (ne.image[obs][:, :, None] * 6 + np.arange(6)).reshape(len(s), -1)  # (P, 6L)
+            Q = Q_ee[rows[:, :, None], rows[:, None, :]]  # (P, 6L, 6L)
+            Wp = W[obs].reshape(len(s), 6 * L, 3)
+            out[s] += np.swapaxes(Wp, 1, 2) @ Q @ Wp
+    return out

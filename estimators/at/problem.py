@@ -1,0 +1,169 @@
+"""The block to adjust, the adjustment's configuration and its result records."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenegen.errors import UavBenchError, check_positive, check_shape
+
+
+class ATError(UavBenchError):
+    """The block cannot be adjusted (too few observations, no intersecting rays, divergence)."""
+
+
+@dataclass(frozen=True)
+class Block:
+    """An image block: observations and GPS/IMU exterior orientation.
+
+    ``eo = (X_c, Y_c, Z_c, omega, phi, kappa)`` per image in frame w (m, rad), see
+    :mod:`.collinearity`. Observations are photo coordinates in frame p (m).
+    """
+
+    names: tuple[str, ...]  # image names, m of them
+    strip: np.ndarray  # (m,) int strip index
+    c_m: float  # principal distance (m)
+    pixel_m: float  # pixel pitch (m), to express image sigmas in pixels
+    eo_prior: np.ndarray  # (m, 6) GPS/IMU EO (m, rad): eq. (7)'s y_e
+    eo_sigma: np.ndarray  # (m, 6) its standard deviations (m, rad)
+    image: np.ndarray  # (n,) int image index of each observation
+    point: np.ndarray  # (n,) int ground-point index of each observation
+    xy_m: np.ndarray  # (n, 2) photo coordinates (m): eq. (7)'s y_i
+    n_points: int
+    point_ids: np.ndarray = field(default=None)  # (n_points,) int external ids (track ids); default 0..n_points-1
+
+    def __post_init__(self):
+        m = len(self.names)
+        if m == 0:
+            raise ATError("block: no images")
+        check_positive("block.c_m", self.c_m)
+        check_positive("block.pixel_m", self.pixel_m)
+        check_shape("block.eo_prior", self.eo_prior, (m, 6))
+        sig = check_shape("block.eo_sigma", self.eo_sigma, (m, 6))
+        if np.any(sig <= 0):
+            raise ValueError("block.eo_sigma: expected positive standard deviations, got a value <= 0")
+        n = len(self.image)
+        check_shape("block.xy_m", self.xy_m, (n, 2))
+        if len(self.point) != n or len(self.strip) != m:
+            raise ValueError(
+                f"block: expected {n} point indices and {m} strips, got {len(self.point)} and {len(self.strip)}"
+            )
+        if n and (self.image.min() < 0 or self.image.max() >= m):
+            raise ValueError(f"block.image: expected indices in [0, {m}), got [{self.image.min()}, {self.image.max()}]")
+        if n and (self.point.min() < 0 or self.point.max() >= self.n_points):
+            raise ValueError(
+                f"block.point: expected indices in [0, {self.n_points}), got [{self.point.min()}, {self.point.max()}]"
+            )
+        if self.point_ids is None:
+            object.__setattr__(self, "point_ids", np.arange(self.n_points))
+
+    @property
+    def images(self) -> int:
+        return len(self.names)
+
+
+def thin(block: Block, cells: int, per_cell: int) -> tuple[Block, np.ndarray]:
+    """Keep a well-spread subset of the tie points: in each image, in each of
+    ``cells x cells`` cells of the frame, the ``per_cell`` longest tracks; every
+    observation of a kept track stays. Returns the thinned block and the kept
+    observations' indices into the original. ``per_cell = 0`` keeps everything.
+    """
+    if per_cell <= 0 or len(block.image) == 0:
+        return block, np.arange(len(block.image))
+    lo, hi = block.xy_m.min(axis=0), block.xy_m.max(axis=0)
+    cell = np.clip(((block.xy_m - lo) / np.maximum(hi - lo, 1e-12) * cells).astype(int), 0, cells - 1)
+    key = (block.image * cells + cell[:, 0]) * cells + cell[:, 1]
+    length = np.bincount(block.point, minlength=block.n_points)[block.point]
+    order = np.lexsort((block.point, -length, key))  # by cell, longest first, then track id
+    ks = key[order]
+    start = np.r_[0, np.flatnonzero(np.diff(ks)) + 1]
+    rank = np.arange(len(ks)) - np.repeat(start, np.diff(np.r_[start, len(ks)]))
+    keep_track = np.zeros(block.n_points, bool)
+    keep_track[block.point[order[rank < per_cell]]] = True
+    obs = np.flatnonzero(keep_track[block.point])
+    ids, pt = np.unique(block.point[obs], return_inverse=True)
+    out = Block(
+        block.names,
+        block.strip,
+        block.c_m,
+        block.pixel_m,
+        block.eo_prior,
+        block.eo_sigma,
+        block.image[obs],
+        pt,
+        block.xy_m[obs],
+        len(ids),
+        block.point_ids[ids],
+    )
+    return out, obs
+
+
+@dataclass(frozen=True)
+class ATConfig:
+    """Adjustment settings (TOML section ``[at]``; unknown keys are rejected)."""
+
+    sigma_image_px: float = 1.0  # a-priori image-point sigma (px); paper A: 3.45 um = 1 px
+    estimate_image_sigma: bool = True  # re-estimate the image sigma (variance component) from the residuals
+    max_iterations: int = 50  # Gauss-Newton / LM iterations per round
+    tol_position_m: float = 1e-3  # converged when every EO position correction is below this (m) ...
+    tol_angle_rad: float = 1e-5  # ... and every EO angle correction below this (rad)
+    tol_cost: float = 1e-9  # ... or the relative cost change below this
+    thin_cells: int = 5  # tie-point thinning: cells x cells cells per image ...
+    thin_per_cell: int = 8  # ... keeping this many of the longest tracks per cell (0: keep every tie point)
+    robust: str = "huber"  # "huber" (iteratively reweighted) or "none"
+    huber_k: float = 3.0  # Huber threshold, in image sigmas
+    reject_k: float = 4.5  # reject observations whose residual exceeds this many sigmas (0: never) ...
+    reject_min_px: float = 1.0  # ... and this many pixels (heavy-tailed matching errors would cascade otherwise)
+    merged_fraction: float = 0.3  # a track with this fraction (and >= 3) of its observations flagged is dropped
+    max_rounds: int = 10  # rejection / variance-component rounds
+    min_ray_angle_deg: float = 0.2  # drop points whose rays meet at a smaller angle (deg)
+    depth_band: float = 2.0  # defer points whose initial depth is outside this factor of their images' median depth
+    solver: str = "auto"  # "auto", "band", "sparse" or "dense" for the reduced normal matrix
+    covariance: str = "auto"  # "auto" (blocks up to 1000 images), "yes" or "no"
+
+    def __post_init__(self):
+        check_positive("at.sigma_image_px", self.sigma_image_px)
+        if not self.depth_band > 1.0:
+            raise ValueError(f"at.depth_band: expected a factor > 1, got {self.depth_band}")
+        for k in ("tol_position_m", "tol_angle_rad", "tol_cost", "huber_k", "min_ray_angle_deg"):
+            check_positive(f"at.{k}", getattr(self, k))
+        if self.robust not in ("huber", "none"):
+            raise ValueError(f"at.robust: expected 'huber' or 'none', got {self.robust!r}")
+        if self.solver not in ("auto", "band", "sparse", "dense"):
+            raise ValueError(f"at.solver: expected 'auto', 'band', 'sparse' or 'dense', got {self.solver!r}")
+        if self.covariance not in ("auto", "yes", "no"):
+            raise ValueError(f"at.covariance: expected 'auto', 'yes' or 'no', got {self.covariance!r}")
+        if self.thin_cells < 1 or self.thin_per_cell < 0:
+            raise ValueError("at.thin_cells, at.thin_per_cell: expected >= 1 and >= 0")
+        if self.max_iterations < 1 or self.max_rounds < 1:
+            raise ValueError("at.max_iterations, at.max_rounds: expected >= 1")
+        if self.reject_k < 0:
+            raise ValueError(f"at.reject_k: expected >= 0, got {self.reject_k}")
+
+
+@dataclass(frozen=True)
+class ATResult:
+    """The adjusted block and its statistics. Arrays are indexed like the block."""
+
+    eo: np.ndarray  # (m, 6) adjusted EO (m, rad)
+    X_w: np.ndarray  # (n_points, 3) adjusted ground points (m); NaN for points not adjusted
+    X0_w: np.ndarray  # (n_points, 3) direct georeferencing (intersection with the GPS/IMU EO)
+    eo_cov: np.ndarray | None  # (m, 6, 6) posterior covariance, sigma0^2 Q (m^2, rad^2)
+    X_cov: np.ndarray | None  # (n_points, 3, 3) posterior covariance (m^2)
+    residual_m: np.ndarray  # (n, 2) image residuals v = observed - computed (m), all observations
+    used: np.ndarray  # (n,) bool: observation used in the final adjustment
+    rejected: np.ndarray  # (n,) bool: observation rejected as an outlier
+    point_used: np.ndarray  # (n_points,) bool
+    sigma0: float  # a-posteriori standard deviation of unit weight
+    redundancy: float  # observations minus unknowns
+    sigma_image_px: float  # image sigma used in the final round (px)
+    sigma_image_estimated_px: float  # variance-component estimate from the final round's residuals (px)
+    iterations: int  # iterations in all rounds
+    iterations_last: int  # iterations of the final round
+    rounds: int
+    history: list  # per iteration: round, cost, lambda, max corrections
+    dropped: dict  # what was left out before adjusting, and why
+    components: int  # connected parts of the block (images linked by shared points)
+    solver: str
+    timings_s: dict

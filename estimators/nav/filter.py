@@ -1,0 +1,253 @@
+"""INS-only and INS/vision navigation (paper B, section III).
+
+:func:`run` mechanises the IMU (:mod:`.strapdown`) and, unless ``mode == "ins"``, runs
+the 15-state error-state Kalman filter with feedback: the covariance is propagated with
+F of :mod:`.errormodel` every ``cov_every`` IMU samples and at every image; at an image
+with >= 3 landmarks within the visible range the landmark resection gives position and
+attitude; ``z = INS - vision`` (NED position in m, Euler angles in rad, eq. 20) updates
+the filter with ``H = [[I 0 0 0 0], [0 0 H23 0 0]]`` (eqs. 21-22); ``R`` comes from the
+landmarks' PDOP and ADOP at the corrected INS state (``mode == "dop"``) or is constant
+(``mode == "const"``); the estimated errors are fed back and the error state reset.
+Images with fewer landmarks only propagate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenegen.earth import ecef_from_lla
+from scenegen.rotations import rpy_from_C_nb
+
+from . import errormodel as em
+from . import kalman
+from .strapdown import NavState, _radii, step
+from .vision import VisionError, dop, observation_matrix, resect
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """Filter settings (TOML section ``[nav]``; unknown keys are rejected)."""
+
+    sigma_landmark_px: float = 0.5  # landmark-centre detection sigma (px)
+    visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
+    min_landmarks: int = 3  # fewer: time update only
+    cov_every: int = 10  # propagate the covariance every this many IMU samples
+    const_sigma_pos_m: float = 0.0  # "const" mode R (m); 0: the median of the DOP-based R over the flight
+    const_sigma_att_deg: float = 0.0  # "const" mode R (deg); 0: likewise
+    init_sigma_pos_m: float = 0.5  # initial position uncertainty (m, per axis)
+    init_sigma_vel_mps: float = 0.1  # initial velocity uncertainty (m/s, per axis)
+    accel_bias_sigma_mps2: float = 0.049  # 5 mg
+    gyro_bias_sigma_radps: float = 100.0 * math.pi / 180 / 3600  # 100 deg/h
+    accel_vrw: float = 0.1 / 60  # m/s/sqrt(s)
+    gyro_arw: float = 0.5 * math.pi / 180 / 60  # rad/sqrt(s)
+
+    def __post_init__(self):
+        for k in ("sigma_landmark_px", "visible_range_m", "init_sigma_pos_m", "init_sigma_vel_mps"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"nav.{k}: expected a positive number, got {getattr(self, k)!r}")
+        if self.min_landmarks < 3:
+            raise ValueError(f"nav.min_landmarks: expected >= 3 (6 unknowns), got {self.min_landmarks}")
+        if self.cov_every < 1:
+            raise ValueError(f"nav.cov_every: expected >= 1, got {self.cov_every}")
+
+
+@dataclass(frozen=True)
+class Images:
+    """Landmark detections per image, time-ordered."""
+
+    t_s: np.ndarray  # (m,) exposure times (s)
+    xy_n: list  # per image: (k, 2) undistorted normalised image points (OpenCV axes)
+    X_w: list  # per image: (k, 3) surveyed landmark positions in w (m)
+    f_px: float  # focal length (px), to express the sigma in rad
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What the filter knows about the vehicle and the site."""
+
+    anchor: object  # scenegen.earth.Anchor
+    C_bc: np.ndarray  # (3, 3) OpenCV camera in body
+    lever_b_m: np.ndarray  # (3,) camera position in body (m)
+    init: NavState  # initial INS state (aligned)
+    init_sigma_att_rad: np.ndarray  # (3,) alignment sigma (roll, pitch, yaw)
+
+
+@dataclass
+class NavLog:
+    """Per-sample and per-image records of one run (arrays filled by :func:`run`)."""
+
+    t_s: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    h: np.ndarray
+    vel_n: np.ndarray
+    rpy: np.ndarray
+    sigma: np.ndarray  # (n, 15) filter standard deviations at the logged samples
+    bias: np.ndarray  # (n, 6) estimated accelerometer and gyro biases
+    P_nav: np.ndarray  # (n, 9, 9) covariance of (dr, dv, psi)
+    epochs: list = field(default_factory=list)  # one dict per image
+    wall_s: float = 0.0
+
+
+def H23(rpy) -> np.ndarray:
+    """Eq. (22): Euler-angle errors (roll, pitch, yaw) per attitude error psi (rad/rad)."""
+    _, b, g = rpy
+    cb, sb, cg, sg = math.cos(b), math.sin(b), math.cos(g), math.sin(g)
+    return np.array([[-cg / cb, -sg / cb, 0.0], [sg, -cg, 0.0], [-sb / cb * cg, -sb / cb * sg, -1.0]])
+
+
+def measurement_matrix(rpy) -> np.ndarray:
+    """Eq. (21) with the block the printed version drops: ``(6, 15)``."""
+    H = np.zeros((6, 15))
+    H[0:3, em.DR] = np.eye(3)
+    H[3:6, em.PSI] = H23(rpy)
+    return H
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _camera_pose_w(st: NavState, setup: Setup):
+    """The camera's attitude ``C_wc``, position in w and ``C_wn`` predicted by the INS state."""
+    lla = np.array([st.lat, st.lon, st.h])
+    C_wn = setup.anchor.C_wn(lla)
+    C_wb = C_wn @ st.C_nb
+    p_w = setup.anchor.w_from_ecef(ecef_from_lla(lla)) + C_wb @ setup.lever_b_m
+    return C_wb @ setup.C_bc, p_w, C_wn
+
+
+def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig = NavConfig(), R_const=None):
+    """Navigate; ``mode`` is ``"ins"``, ``"dop"`` or ``"const"``. Returns a :class:`NavLog`
+    (logged at every image time) and the list of per-image records."""
+    import time
+
+    if mode not in ("ins", "dop", "const"):
+        raise ValueError(f"mode: expected 'ins', 'dop' or 'const', got {mode!r}")
+    t0 = time.perf_counter()
+    n = len(imu_t)
+    st = setup.init
+    P = np.diag(
+        [cfg.init_sigma_pos_m**2] * 3
+        + [cfg.init_sigma_vel_mps**2] * 3
+        + list(np.asarray(setup.init_sigma_att_rad) ** 2)
+        + [cfg.accel_bias_sigma_mps2**2] * 3
+        + [cfg.gyro_bias_sigma_radps**2] * 3
+    )
+    ba = np.zeros(3)
+    bg = np.zeros(3)
+    sig_n = cfg.sigma_landmark_px / images.f_px  # rad
+    img_t = images.t_s
+    m = len(img_t)
+    # image k is processed after the IMU step that reaches its time
+    img_at = np.searchsorted(imu_t, img_t - 1e-9)
+    log = NavLog(
+        img_t.copy(), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros((m, 3)), np.zeros((m, 3)),
+        np.zeros((m, 15)), np.zeros((m, 6)), np.zeros((m, 9, 9)),
+    )  # fmt: skip
+    since = 0
+    f_sum = np.zeros(3)
+    j = 0
+
+    def images_at(k_done: int, st, P, ba, bg, j):
+        while j < m and img_at[j] == k_done:
+            rec = {"t_s": float(img_t[j]), "landmarks": 0, "updated": False}
+            if mode != "ins":
+                st, P, ba, bg = _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec)
+            log.lat[j], log.lon[j], log.h[j] = st.lat, st.lon, st.h
+            log.vel_n[j] = st.vel_n
+            log.rpy[j] = rpy_from_C_nb(st.C_nb)
+            log.sigma[j] = np.sqrt(np.diag(P))
+            log.bias[j] = np.r_[ba, bg]
+            log.P_nav[j] = P[:9, :9]
+            log.epochs.append(rec)
+            j += 1
+        return st, P, ba, bg, j
+
+    st, P, ba, bg, j = images_at(0, st, P, ba, bg, j)  # images at (or before) the first sample
+    for k in range(n - 1):
+        dt = imu_t[k + 1] - imu_t[k]
+        fa, fb = f_b[k] - ba, f_b[k + 1] - ba
+        if mode != "ins" and since == 0:
+            st_block = st  # F is evaluated at the start of each covariance interval
+        st = step(st, fa, fb, w_b[k] - bg, w_b[k + 1] - bg, dt)
+        since += 1
+        f_sum += fa + fb
+        at_image = j < m and img_at[j] == k + 1
+        if mode != "ins" and (since >= cfg.cov_every or at_image):
+            T = imu_t[k + 1] - imu_t[k + 1 - since]
+            F = em.F_matrix(st_block, f_sum / (2 * since))
+            G, Qc = em.noise_matrices(st_block, cfg.accel_vrw, cfg.gyro_arw)
+            Phi, Qd = em.discretise(F, G, Qc, T)
+            P = kalman.predict(P, Phi, Qd)
+            since, f_sum = 0, np.zeros(3)
+        elif mode == "ins":
+            since, f_sum = 0, np.zeros(3)
+        if at_image:
+            st, P, ba, bg, j = images_at(k + 1, st, P, ba, bg, j)
+    log.wall_s = time.perf_counter() - t0
+    return log
+
+
+def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec):
+    C_wc, p_w, C_wn = _camera_pose_w(st, setup)
+    X = images.X_w[j]
+    xy = images.xy_n[j]
+    if len(X):
+        near = np.linalg.norm(X - p_w, axis=1) <= cfg.visible_range_m
+        X, xy = X[near], xy[near]
+    rec["landmarks"] = int(len(X))
+    if len(X) < cfg.min_landmarks:
+        return st, P, ba, bg
+    try:
+        sol = resect(xy, X, C_wc, p_w)
+    except VisionError as e:
+        rec["vision_error"] = str(e)
+        return st, P, ba, bg
+    # vision solution as a navigation state of the body
+    C_wb_v = sol.C_wc @ setup.C_bc.T
+    pb_w = sol.pos_w - C_wb_v @ setup.lever_b_m
+    lla_v = setup.anchor.lla_from_w(pb_w)
+    C_nb_v = setup.anchor.C_wn(lla_v).T @ C_wb_v
+    rpy_v = rpy_from_C_nb(C_nb_v)
+    rpy_i = rpy_from_C_nb(st.C_nb)
+    R_M, R_N = _radii(st.lat)
+    z = np.r_[
+        (st.lat - lla_v[0]) * (R_M + st.h),
+        (st.lon - lla_v[1]) * (R_N + st.h) * math.cos(st.lat),
+        -(st.h - lla_v[2]),
+        _wrap(rpy_i - rpy_v),
+    ]
+    # DOP at the corrected (current) INS state, eqs. (7)-(15); normalised image units (f = 1)
+    delta_n = (X - p_w) @ C_wn  # landmark minus camera, NED at the vehicle
+    Hl = observation_matrix(st.C_nb, setup.C_bc, delta_n, 1.0)
+    DOP, PDOP, ADOP = dop(Hl)
+    if mode == "dop":
+        R = np.diag([(sig_n * PDOP) ** 2 / 3] * 3 + [(sig_n * ADOP) ** 2 / 3] * 3)
+    else:
+        R = R_const
+    H = measurement_matrix(rpy_i)
+    x, P, nu, S = kalman.update(np.zeros(15), P, z, H, R)
+    # feedback, then reset the error state
+    st = em.perturb(st, -x[:9])
+    st = NavState(st.lat, st.lon, st.h, st.vel_n, st.C_nb)
+    ba = ba + x[em.BA]
+    bg = bg + x[em.BG]
+    rec.update(
+        {
+            "updated": True,
+            "vision_lat_lon_h": [float(lla_v[0]), float(lla_v[1]), float(lla_v[2])],
+            "vision_rpy_rad": rpy_v.tolist(),
+            "vision_rms_rad": sol.rms_rad,
+            "DOP": DOP,
+            "PDOP": PDOP,
+            "ADOP": ADOP,
+            "innovation": nu.tolist(),
+            "nis": float(nu @ np.linalg.solve(S, nu)),
+            "R_diag": np.diag(R).tolist(),
+        }
+    )
+    return st, P, ba, bg

@@ -1,0 +1,91 @@
+"""What the navigation reads from a dataset: the IMU, the initial alignment, the camera
+mounting, the landmark survey and the landmark detections (``uavbench match --landmarks-only``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from scenegen import dataset as ds
+from scenegen.camera import camera_from_dict, rays_c
+from scenegen.earth import Anchor
+from scenegen.errors import DatasetError
+from scenegen.interchange import read_euroc_imu
+from scenegen.rotations import C_nb_from_rpy
+
+from ..at.inputs import read_table
+from .filter import Images, NavConfig, Setup
+from .strapdown import NavState
+from .vision import diagonal_intersection
+
+
+def anchor_of(d: ds.Dataset) -> Anchor:
+    a = d.json("anchor.json")
+    return Anchor(math.radians(a["lat_deg"]), math.radians(a["lon_deg"]), a["h_m"])
+
+
+def imu(d: ds.Dataset, rel: str = "imu/data.csv"):
+    """``t_s (n,)``, ``f_b (n, 3)`` (m/s^2), ``w_b (n, 3)`` (rad/s) of an EuRoC IMU file."""
+    t_ns, w, f = read_euroc_imu(d.path(rel))
+    return t_ns * 1e-9, f, w
+
+
+def setup(d: ds.Dataset, init_rpy_rad=None) -> tuple[Setup, NavConfig]:
+    """The vehicle, its aligned initial state and the IMU noise levels of the dataset's spec."""
+    cam = d.json("camera.json")
+    err = d.json("imu/errors.json")
+    it = err["initial_truth"]
+    rpy = np.radians(err["initial_ins_rpy_n_deg"]) if init_rpy_rad is None else np.asarray(init_rpy_rad)
+    init = NavState(
+        math.radians(it["lat_deg"]),
+        math.radians(it["lon_deg"]),
+        it["h_m"],
+        np.array(it["vel_n_mps"]),
+        C_nb_from_rpy(rpy),
+    )
+    sp = err["spec"]
+    s = Setup(
+        anchor_of(d),
+        np.array(cam["C_bc"], dtype=float),
+        np.array(cam["lever_arm_b_m"], dtype=float),
+        init,
+        np.radians(np.array(sp["align_sigma_deg"], dtype=float)),
+    )
+    cfg = NavConfig(
+        accel_bias_sigma_mps2=sp["accel_bias_mg"] * 1e-3 * 9.80665,
+        gyro_bias_sigma_radps=math.radians(sp["gyro_bias_dph"]) / 3600,
+        accel_vrw=sp["accel_vrw_mps_rthr"] / 60,
+        gyro_arw=math.radians(sp["gyro_arw_deg_rthr"]) / 60,
+    )
+    return s, cfg
+
+
+def images(d: ds.Dataset) -> Images:
+    """Landmark (marker-centre) detections per image, with their surveyed positions."""
+    lm = d.root / "matching" / "landmarks.csv"
+    if not lm.is_file():
+        raise DatasetError(f"{d.root}: no landmark detections; run 'uavbench match {d.root} --landmarks-only' first")
+    camera = camera_from_dict(d.json("camera.json")["model"])
+    _, names, eo = d.csv("eo/measured.csv")
+    t = eo[:, 0]
+    _, sid, sv = d.csv("markers/survey.csv")
+    survey: dict[int, np.ndarray] = {}
+    for mid, r in zip(sid, sv):
+        survey.setdefault(int(mid), np.zeros((4, 3)))[int(r[0])] = r[1:4]
+    _, img, v = read_table(lm)
+    per: dict[str, dict[int, np.ndarray]] = {}
+    for name, row in zip(img, v):
+        per.setdefault(str(name), {}).setdefault(int(row[0]), np.full((4, 2), np.nan))[int(row[1])] = row[2:4]
+    xy_n, X_w = [], []
+    for name in names:
+        marks = {m: c for m, c in per.get(name, {}).items() if np.isfinite(c).all() and m in survey}
+        if marks:
+            ids = sorted(marks)
+            uv = diagonal_intersection(np.stack([marks[m] for m in ids]))
+            xy_n.append(rays_c(camera, uv)[:, :2])
+            X_w.append(np.stack([survey[m].mean(axis=0) for m in ids]))
+        else:
+            xy_n.append(np.zeros((0, 2)))
+            X_w.append(np.zeros((0, 3)))
+    return Images(t, xy_n, X_w, camera.f_px)

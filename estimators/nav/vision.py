@@ -1,0 +1,123 @@
+"""Landmark-based vision navigation (paper B, section II).
+
+Eq. (1): ``p_i^n - p_u^n = k_i C_b^n C_c^b p_i^c`` with the line of sight
+``p_i^c = [f, u_i, v_i]`` in the paper's camera frame v (x optical axis, y right, z down).
+:func:`resect` solves it for the camera position and attitude from >= 3 landmarks in
+one image by Gauss-Newton on the image residuals (started from the INS prediction, or
+from OpenCV's SQPnP when there is none). :func:`observation_matrix` is the linearisation
+of eqs. (4)-(11), ``dp_i^c = H_i dx`` with ``dx = (dp_n, psi)``, and :func:`dop` gives
+eqs. (12)-(15).
+
+Landmarks are ArUco markers: the landmark point is the marker centre, measured as the
+intersection of the diagonals of the four detected corners (a projective invariant).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from scenegen.axes import C_cv
+from scenegen.errors import UavBenchError
+
+from .strapdown import _skew, exp_so3
+
+
+class VisionError(UavBenchError):
+    """A resection that cannot be solved (too few landmarks, degenerate geometry)."""
+
+
+def diagonal_intersection(corners) -> np.ndarray:
+    """Centre of quadrilaterals ``(k, 4, 2)`` (corners in order): where the diagonals meet, ``(k, 2)``."""
+    c = np.asarray(corners, dtype=float)
+    p, r = c[:, 0], c[:, 2] - c[:, 0]
+    q, s = c[:, 1], c[:, 3] - c[:, 1]
+    cross = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
+    qp = q - p
+    t = (qp[:, 0] * s[:, 1] - qp[:, 1] * s[:, 0]) / cross
+    return p + t[:, None] * r
+
+
+@dataclass(frozen=True)
+class Resection:
+    C_wc: np.ndarray  # (3, 3) OpenCV camera to map w
+    pos_w: np.ndarray  # (3,) projection centre in w (m)
+    iterations: int
+    rms_rad: float  # RMS residual (normalised image units = rad)
+    cov: np.ndarray  # (6, 6) of (pos_w, rotation vector in w), for a unit residual sigma (per rad^2)
+
+
+def _project(C_wc, p, X):
+    Xc = (X - p) @ C_wc
+    return Xc[:, :2] / Xc[:, 2:3], Xc
+
+
+def resect(xy_n, X_w, C_wc0=None, pos0=None, iterations: int = 10) -> Resection:
+    """Camera pose from normalised image points ``xy_n (k, 2)`` (undistorted, OpenCV axes)
+    of landmarks ``X_w (k, 3)``. Starts from ``(C_wc0, pos0)`` if given, else SQPnP."""
+    xy = np.asarray(xy_n, dtype=float)
+    X = np.asarray(X_w, dtype=float)
+    if len(xy) < 3:
+        raise VisionError(f"resection: needs >= 3 landmarks, got {len(xy)}")
+    if C_wc0 is None or pos0 is None:
+        ok, rvec, tvec = cv2.solvePnP(
+            X.reshape(-1, 1, 3), xy.reshape(-1, 1, 2), np.eye(3), None, flags=cv2.SOLVEPNP_SQPNP
+        )
+        if not ok:
+            raise VisionError("resection: SQPnP found no pose")
+        C_cw = cv2.Rodrigues(rvec)[0]
+        C_wc0, pos0 = C_cw.T, -C_cw.T @ tvec.ravel()
+    C, p = np.array(C_wc0, dtype=float), np.array(pos0, dtype=float)
+    it = 0
+    while it < iterations:
+        it += 1
+        proj, Xc = _project(C, p, X)
+        r = (xy - proj).ravel()
+        z = Xc[:, 2]
+        if np.any(z <= 0):
+            raise VisionError("resection: a landmark is behind the camera")
+        Gx = np.zeros((len(X), 2, 3))
+        Gx[:, 0, 0] = 1 / z
+        Gx[:, 0, 2] = -Xc[:, 0] / z**2
+        Gx[:, 1, 1] = 1 / z
+        Gx[:, 1, 2] = -Xc[:, 1] / z**2
+        J = np.zeros((len(X), 2, 6))
+        J[:, :, :3] = Gx @ (-C.T)
+        J[:, :, 3:] = Gx @ (C.T @ np.stack([_skew(d) for d in X - p]))
+        J = J.reshape(-1, 6)
+        N = J.T @ J
+        if np.linalg.cond(N) > 1e14:
+            raise VisionError("resection: degenerate landmark geometry")
+        d = np.linalg.solve(N, J.T @ r)
+        p = p + d[:3]
+        C = exp_so3(d[3:]) @ C
+        if np.max(np.abs(d[:3])) < 1e-6 and np.max(np.abs(d[3:])) < 1e-9:
+            break
+    proj, _ = _project(C, p, X)
+    res = (xy - proj).ravel()
+    return Resection(C, p, it, float(np.sqrt(np.mean(res**2))), np.linalg.inv(N))
+
+
+def observation_matrix(C_nb, C_bc, delta_n, f_m: float) -> np.ndarray:
+    """H of eqs. (7)-(11): ``(2k, 6)``, focal-plane coordinates (u, v) (m) of each landmark
+    in frame v against ``(dp_n (m), psi (rad))`` of the vehicle, at landmarks
+    ``delta_n (k, 3)`` = landmark minus camera position, in NED (m).
+    """
+    C_vn = (C_bc @ C_cv).T @ np.asarray(C_nb).T  # v <- n
+    D = np.asarray(delta_n, dtype=float)
+    d_v = D @ C_vn.T  # lines of sight in v
+    H = np.zeros((len(D), 2, 6))
+    for i, (dv, dn) in enumerate(zip(d_v, D)):
+        G = (f_m / dv[0]) * np.array([[-dv[1] / dv[0], 1.0, 0.0], [-dv[2] / dv[0], 0.0, 1.0]])
+        H[i, :, :3] = G @ (-C_vn)
+        H[i, :, 3:] = G @ (-C_vn @ _skew(dn))
+    return H.reshape(-1, 6)
+
+
+def dop(H: np.ndarray) -> tuple[float, float, float]:
+    """Eqs. (12)-(15): ``DOP = sqrt(tr((H^T H)^-1))``, PDOP over the position, ADOP over the attitude."""
+    D = np.linalg.inv(H.T @ H)
+    d = np.diag(D)
+    return float(np.sqrt(d.sum())), float(np.sqrt(d[:3].sum())), float(np.sqrt(d[3:].sum()))

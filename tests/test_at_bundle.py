@@ -1,0 +1,181 @@
+"""The bundle adjustment: Schur vs full solve, exact solutions, gross errors, degenerate blocks,
+posterior consistency; and ``uavbench at`` on the rendered tiny dataset."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from estimators.at import normal
+from estimators.at.bundle import _initial_points, _Problem, adjust
+from estimators.at.problem import ATConfig, ATError, Block
+from estimators.at.synthetic import injected_block
+
+C_M = 0.017
+PIX = 13.8e-6  # GD155000C pixel scaled 1/4
+SIZE = (614, 514)
+SIG = np.array([2.25, 2.25, 2.25, *np.radians([2.0, 2.0, 2.0])])
+
+
+def _height(x, y):
+    return 3.0 * np.sin(x / 17.0) * np.cos(y / 23.0)
+
+
+def _true_eo(strips=1, n=14, base=5.0, H=100.0, gap=35.0, offset=0.0):
+    rows = []
+    for s in range(strips):
+        for k in range(n):
+            x = k * base if s % 2 == 0 else (n - 1 - k) * base
+            kappa = 0.0 if s % 2 == 0 else np.pi
+            rows.append([x, offset + s * gap, H, 0.01 * np.sin(k), -0.01 * np.cos(k), kappa + 0.005 * k])
+    return np.array(rows)
+
+
+def _block(rng, eo_true, prior=None, sigma_px=1.0, pix=PIX, size=SIZE):
+    m = len(eo_true)
+    if prior is None:
+        prior = eo_true + rng.standard_normal((m, 6)) * SIG
+    strip = (eo_true[:, 1] > eo_true[0, 1] + 1).astype(int)
+    names = [f"{i:04d}" for i in range(m)]
+    sig = np.tile(SIG, (m, 1))
+    return injected_block(names, strip, eo_true, prior, sig, C_M, pix, size, _height, rng, sigma_px)
+
+
+def _rmse(a):
+    return np.sqrt(np.nanmean(np.asarray(a) ** 2, axis=0))
+
+
+def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
+    eo_true = _true_eo(strips=2, n=10)
+    block, X_true = _block(rng, eo_true)
+    cfg = ATConfig(robust="none")
+    X0, ok, _ = _initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
+    pb = _Problem(block, ok[block.point])
+    ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
+    N, b = normal.full_matrix(ne)
+    full = np.linalg.solve(N, b)
+    red = normal.reduce(ne)
+    solver, order, band = normal.choose_solver("auto", red.N_red, block.images)
+    for name in ("dense", "band", "sparse"):
+        dx = normal.solve_reduced(name, red.N_red, red.b_red, order, band)
+        dX = normal.back_substitute(ne, red, dx)
+        np.testing.assert_allclose(dx, full[: 6 * block.images], rtol=1e-7, atol=1e-9 * np.abs(full).max())
+        np.testing.assert_allclose(dX.ravel(), full[6 * block.images :], rtol=1e-7, atol=1e-9 * np.abs(full).max())
+
+
+def test_noise_free_block_returns_the_truth(rng):
+    eo_true = _true_eo(strips=2, n=10)
+    # exact image points; the GPS/IMU positions carry a common shift and the attitudes are
+    # wrong by up to 2 deg with (almost) no weight: the exact solution is the truth shifted
+    t = np.array([1.5, -0.7, 0.9])
+    prior = eo_true.copy()
+    prior[:, :3] += t
+    prior[:, 3:] += rng.uniform(-0.035, 0.035, (len(prior), 3))
+    block, X_true = _block(rng, eo_true, prior, sigma_px=0.0)
+    block = replace(block, eo_sigma=np.tile([0.01, 0.01, 0.01, 1e3, 1e3, 1e3], (block.images, 1)))
+    res = adjust(block, ATConfig(estimate_image_sigma=False, reject_k=0.0))
+    np.testing.assert_allclose(res.eo[:, :3], eo_true[:, :3] + t, atol=1e-6)
+    np.testing.assert_allclose(res.eo[:, 3:], eo_true[:, 3:], atol=1e-9)
+    np.testing.assert_allclose(res.X_w, X_true + t, atol=1e-6)
+    assert np.nanmax(np.abs(res.residual_m)) < 1e-12
+    # and with exact GPS/IMU as well, the truth itself
+    block2 = replace(block, eo_prior=eo_true.copy(), eo_sigma=np.tile(SIG, (block.images, 1)))
+    res2 = adjust(block2, ATConfig(estimate_image_sigma=False, reject_k=0.0))
+    np.testing.assert_allclose(res2.eo, eo_true, atol=1e-9)
+    np.testing.assert_allclose(res2.X_w, X_true, atol=1e-8)
+
+
+def test_gross_errors_are_found_and_the_solution_stays_close(rng):
+    eo_true = _true_eo(strips=2, n=14)
+    pix = 3.45e-6  # the full-size GD155000C
+    clean, X_true = _block(rng, eo_true, pix=pix, size=(2456, 2058))
+    bad = rng.random(len(clean.image)) < 0.05
+    ang = rng.uniform(0, 2 * np.pi, bad.sum())
+    xy = clean.xy_m.copy()
+    xy[bad] += 25 * pix * np.column_stack([np.cos(ang), np.sin(ang)])
+    dirty = replace(clean, xy_m=xy)
+    r_clean = adjust(clean)
+    r_dirty = adjust(dirty)
+    found = (r_dirty.rejected | ~r_dirty.used) & bad  # rejected, or its point left the adjustment
+    assert found.sum() >= 0.85 * bad.sum()
+    assert (r_dirty.rejected & ~bad).sum() <= 0.01 * (~bad).sum()
+    # what was missed is absorbed: small residual, on a short track
+    length = np.bincount(clean.point, minlength=clean.n_points)
+    assert np.all(length[clean.point[bad & ~found]] <= 5)
+    for sl in (slice(0, 3), slice(3, 6)):
+        a = _rmse((r_clean.eo - eo_true)[:, sl]).mean()
+        b = _rmse((r_dirty.eo - eo_true)[:, sl]).mean()
+        assert abs(b - a) <= 0.2 * a, (sl, a, b)
+    a, b = _rmse(r_clean.X_w - X_true).mean(), _rmse(r_dirty.X_w - X_true).mean()
+    assert abs(b - a) <= 0.2 * a
+    # without the rejection and reweighting, the same errors do matter
+    r_l2 = adjust(dirty, ATConfig(robust="none", reject_k=0.0))
+    assert abs(_rmse(r_l2.X_w - X_true).mean() - a) > abs(b - a)
+
+
+def test_posterior_sigmas_match_the_errors_over_seeds():
+    eo_true = _true_eo(strips=2, n=12)
+    emp, post = [], []
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        block, X_true = _block(rng, eo_true)
+        res = adjust(block)
+        e = res.eo - eo_true
+        emp.append(np.mean(e**2, axis=0))
+        post.append(np.mean(np.diagonal(res.eo_cov, axis1=1, axis2=2), axis=0))
+    ratio = np.sqrt(np.mean(emp, axis=0) / np.mean(post, axis=0))
+    assert 0.6 <= np.sqrt(np.mean(ratio[:3] ** 2)) <= 1.5, ratio
+    assert 0.6 <= np.sqrt(np.mean(ratio[3:] ** 2)) <= 1.5, ratio
+
+
+def test_degenerate_blocks_are_reported_or_refused(rng):
+    eo_true = _true_eo(strips=1, n=10)
+    block, _ = _block(rng, eo_true)
+    # an image without observations keeps its GPS/IMU EO and is named
+    keep = block.image != 4
+    b1 = replace(block, image=block.image[keep], point=block.point[keep], xy_m=block.xy_m[keep])
+    r1 = adjust(b1)
+    assert r1.dropped["images_without_observations"] == ["0004"]
+    np.testing.assert_allclose(r1.eo[4], block.eo_prior[4], atol=1e-9)
+    # two unconnected parts are adjusted, and reported
+    far = _true_eo(strips=1, n=10, offset=5000.0)
+    bf, _ = _block(rng, far)
+    both = Block(
+        block.names + tuple(f"f{n}" for n in bf.names),
+        np.r_[block.strip, bf.strip + 1],
+        C_M,
+        PIX,
+        np.r_[block.eo_prior, bf.eo_prior],
+        np.r_[block.eo_sigma, bf.eo_sigma],
+        np.r_[block.image, bf.image + block.images],
+        np.r_[block.point, bf.point + block.n_points],
+        np.r_[block.xy_m, bf.xy_m],
+        block.n_points + bf.n_points,
+    )
+    assert adjust(both).components == 2
+    # too few tie points: refused with the reason
+    few = block.point < 2
+    b3 = replace(block, image=block.image[few], point=block.point[few], xy_m=block.xy_m[few], n_points=2)
+    with pytest.raises(ATError, match="too few tie points"):
+        adjust(b3)
+    with pytest.raises(ValueError, match="at.robust"):
+        ATConfig(robust="cauchy")
+    with pytest.raises(ValueError, match="block.eo_prior"):
+        replace(block, eo_prior=block.eo_prior[:3])
+
+
+def test_uavbench_at_on_the_rendered_tiny_dataset(matched_tiny):
+    from benchmarks.at import run_at
+
+    root, _ = matched_tiny
+    s = run_at(root, ("a", "b"), seeds=2)
+    for mode in ("a", "b"):
+        r = s["modes"][mode]["seed0"]
+        assert r["after"]["GP_Z"]["rmse"] < r["before"]["GP_Z"]["rmse"]
+        assert r["after"]["X"]["rmse"] < r["before"]["X"]["rmse"]
+        assert s["modes"][mode]["monte_carlo"]["seeds"] == 2
+    a = s["modes"]["a"]["seed0"]
+    assert a["sigma_image_estimated_px"] < 0.5  # rendered tie points are far better than 1 px
+    for f in ("summary.json", "report.md", "eo_adjusted.csv", "points.csv", "residuals.csv", "eo_adjusted_b.csv"):
+        assert (root / "at" / f).is_file()
+    assert "mode a" in (root / "at" / "report.md").read_text()
