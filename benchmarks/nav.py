@@ -146,6 +146,8 @@ def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None) -
                 "epochs": len(log.epochs),
                 "epochs_with_fix": int(upd.sum()),
                 "nees_mean": float(np.mean(nees)) if mode != "ins" else None,
+                # per-epoch NEES (9 states) inside the two-sided 95 % chi-square band [2.70, 19.02]
+                "nees_inside_95pct": float(np.mean((nees > 2.700) & (nees < 19.023))) if mode != "ins" else None,
                 "nis_mean": float(np.mean(nis)) if len(nis) else None,
                 "normalised_error_rms": (
                     np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()

@@ -31,6 +31,19 @@ def tiny_dataset(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def tiny_nav_dataset(tmp_path_factory):
+    """ci-nav (small figure-eight, scaled paper-B camera) with images at 1 Hz, landmarks detected."""
+    from matching.pipeline import detect_landmarks
+    from scenegen.dataset import Dataset
+
+    s = scenario.with_overrides("ci-nav", {"name": "tiny-nav", "flight": {"frame_rate_hz": 1.0}})
+    out = tmp_path_factory.mktemp("nav") / "ds"
+    assert render_dataset(s, out, workers=2).complete
+    summary = detect_landmarks(out, workers=2)
+    return Dataset(out), summary
+
+
+@pytest.fixture(scope="session")
 def matched_tiny(tiny_dataset, tmp_path_factory):
     """A copy of the tiny dataset, matched: ``(root, matching summary)``."""
     import shutil

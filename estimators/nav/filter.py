@@ -31,7 +31,7 @@ from .vision import VisionError, dop, observation_matrix, resect
 class NavConfig:
     """Filter settings (TOML section ``[nav]``; unknown keys are rejected)."""
 
-    sigma_landmark_px: float = 0.5  # landmark-centre detection sigma (px)
+    sigma_landmark_px: float = 0.25  # landmark-centre detection sigma (px); measured corner error median ~0.25 px
     visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
     min_landmarks: int = 3  # fewer: time update only
     cov_every: int = 10  # propagate the covariance every this many IMU samples

@@ -1,0 +1,285 @@
+"""Navigation: mechanisation against the truth and analytic cases, F against a finite-difference
+linearisation of the mechanisation, resection and DOP Jacobians, DOP by hand, filter consistency."""
+
+import io
+import math
+
+import numpy as np
+import pytest
+
+from estimators.nav import errormodel as em
+from estimators.nav.filter import H23, Images, NavConfig, Setup, run
+from estimators.nav.strapdown import NavState, step
+from estimators.nav.vision import diagonal_intersection, dop, observation_matrix, resect
+from scenegen import scenario
+from scenegen.earth import RATE, normal_gravity, radii
+from scenegen.generate import make_plan, metadata_files
+from scenegen.rotations import C_nb_from_rpy, rot_x, rot_z, rpy_from_C_nb
+
+
+@pytest.fixture(scope="module")
+def flight():
+    """Truth and error-free IMU of the paper-B figure-eight (no rendering needed)."""
+    files = metadata_files(make_plan(scenario.load("paper-b-figure8")))
+    imu = np.loadtxt(io.BytesIO(files["imu/truth.csv"]), delimiter=",", comments="#")
+    lines = files["truth/trajectory.csv"].decode().splitlines()
+    col = {h: i for i, h in enumerate(lines[0].split(","))}
+    tr = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    return imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], tr, col
+
+
+def _state(tr, col, k):
+    r = tr[k]
+    rpy = np.radians(r[[col["roll_n_deg"], col["pitch_n_deg"], col["yaw_n_deg"]]])
+    return NavState(
+        math.radians(r[col["lat_deg"]]),
+        math.radians(r[col["lon_deg"]]),
+        r[col["h_m"]],
+        r[[col["vN_mps"], col["vE_mps"], col["vD_mps"]]],
+        C_nb_from_rpy(rpy),
+    )
+
+
+def test_error_free_imu_reproduces_the_truth(flight):
+    t, f, w, tr, col = flight
+    st = _state(tr, col, 0)
+    n = 6000  # 60 s at 100 Hz
+    for k in range(n):
+        st = step(st, f[k], f[k + 1], w[k], w[k + 1], t[k + 1] - t[k])
+    e = em.state_error(st, _state(tr, col, n))
+    assert np.linalg.norm(e[:3]) < 0.01  # m
+    assert np.linalg.norm(e[3:6]) < 1e-3  # m/s
+    assert np.linalg.norm(e[6:9]) < 1e-6  # rad
+
+
+def _stationary(lat, h, C_nb):
+    """Error-free IMU samples of a vehicle at rest on the rotating Earth."""
+    g = normal_gravity(lat, h)
+    f_b = C_nb.T @ np.array([0.0, 0.0, -g])
+    w_b = C_nb.T @ np.array([RATE * math.cos(lat), 0.0, -RATE * math.sin(lat)])
+    return f_b, w_b
+
+
+def test_stationary_imu_stays_and_a_bias_grows_as_schuler_predicts():
+    lat, h = math.radians(37.0), 50.0
+    C = C_nb_from_rpy(np.radians([2.0, -1.0, 30.0]))
+    f_b, w_b = _stationary(lat, h, C)
+    s0 = NavState(lat, 0.3, h, np.zeros(3), C)
+    st = s0
+    for _ in range(6000):
+        st = step(st, f_b, f_b, w_b, w_b, 0.01)
+    e = em.state_error(st, s0)
+    assert np.abs(e[:3]).max() < 1e-3 and np.abs(e[6:]).max() < 1e-9
+    # a north accelerometer bias b: dr_N = b / w_s^2 (1 - cos(w_s t)) (Schuler), 60 s
+    b = 0.049  # 5 mg
+    fb = f_b + C.T @ np.array([b, 0.0, 0.0])
+    st = s0
+    for _ in range(6000):
+        st = step(st, fb, fb, w_b, w_b, 0.01)
+    R_M, _ = radii(lat)
+    ws2 = normal_gravity(lat, h) / (R_M + h)
+    expect = b / ws2 * (1 - math.cos(math.sqrt(ws2) * 60.0))
+    e = em.state_error(st, s0)
+    assert e[0] == pytest.approx(expect, rel=0.01)
+    assert abs(e[1]) < 0.01 * expect  # Coriolis only
+
+
+def test_F_matches_a_finite_difference_linearisation_of_the_mechanisation(flight):
+    t, f, w, tr, col = flight
+    k0, N = 3000, 100  # 1 s in a turn
+    s0 = _state(tr, col, k0)
+
+    def propagate(st, ba, bg):
+        for k in range(k0, k0 + N):
+            st = step(st, f[k] + ba, f[k + 1] + ba, w[k] + bg, w[k + 1] + bg, t[k + 1] - t[k])
+        return st
+
+    ref = propagate(s0, 0.0, 0.0)
+    Phi, st = np.eye(15), s0
+    for k in range(k0, k0 + N):
+        dt = t[k + 1] - t[k]
+        P_, _ = em.discretise(em.F_matrix(st, 0.5 * (f[k] + f[k + 1])), np.zeros((15, 6)), np.zeros((6, 6)), dt)
+        Phi = P_ @ Phi
+        st = step(st, f[k], f[k + 1], w[k], w[k + 1], dt)
+    rng = np.random.default_rng(3)
+    dx = np.concatenate(
+        [rng.normal(0, 1, 3), rng.normal(0, 0.1, 3), rng.normal(0, 1e-3, 3), rng.normal(0, 0.05, 3), rng.normal(0, 5e-4, 3)]
+    )
+    eps = 1e-3
+    plus = em.state_error(propagate(em.perturb(s0, eps * dx), eps * dx[9:12], eps * dx[12:15]), ref)
+    minus = em.state_error(propagate(em.perturb(s0, -eps * dx), -eps * dx[9:12], -eps * dx[12:15]), ref)
+    fd = (plus - minus) / (2 * eps)
+    lin = (Phi @ dx)[:9]
+    assert np.linalg.norm(fd - lin) / np.linalg.norm(lin) < 1e-4
+    # without the f^n x term the same check fails
+    assert np.linalg.norm(fd - lin) < 0.1 * np.linalg.norm(fd - (Phi @ np.r_[dx[:6], 0, 0, 0, dx[9:]])[:9])
+
+
+def _scene(rng, n=6):
+    C_wc = rot_z(0.3) @ rot_x(np.pi + 0.05)  # looking down
+    p = np.array([10.0, -5.0, 300.0])
+    X = np.column_stack([rng.uniform(-120, 120, (n, 2)) + p[:2], rng.uniform(-5, 5, n)])
+    Xc = (X - p) @ C_wc
+    return C_wc, p, X, Xc[:, :2] / Xc[:, 2:3]
+
+
+def test_resection_recovers_the_pose_with_and_without_a_start(rng):
+    C_wc, p, X, xy = _scene(rng)
+    for start in ((None, None), (rot_z(0.01) @ C_wc, p + [3.0, -2.0, 1.0])):
+        sol = resect(xy, X, *start)
+        np.testing.assert_allclose(sol.pos_w, p, atol=1e-6)
+        np.testing.assert_allclose(sol.C_wc, C_wc, atol=1e-9)
+
+
+def test_observation_matrix_matches_central_differences(rng):
+    C_nb = C_nb_from_rpy(np.radians([3.0, -2.0, 40.0]))
+    C_bc = np.eye(3)
+    D = np.column_stack([rng.uniform(-150, 150, (5, 2)), rng.uniform(250, 320, 5)])  # landmarks below
+    from scenegen.axes import C_cv
+
+    def uv(C_nb_, delta):
+        d_v = delta @ ((C_bc @ C_cv).T @ C_nb_.T).T
+        return (d_v[:, 1:] / d_v[:, :1]).ravel()
+
+    H = observation_matrix(C_nb, C_bc, D, 1.0)
+    h = 1e-6
+    for j in range(3):  # camera position (NED): delta = landmark - camera
+        e = np.zeros(3)
+        e[j] = h
+        fd = (uv(C_nb, D - e) - uv(C_nb, D + e)) / (2 * h)
+        np.testing.assert_allclose(H[:, j], fd, rtol=1e-6, atol=1e-9)
+    from estimators.nav.strapdown import exp_so3
+
+    for j in range(3):  # psi: C_nb_ins = (I - [psi x]) C_nb
+        e = np.zeros(3)
+        e[j] = h
+        fd = (uv(exp_so3(-e) @ C_nb, D) - uv(exp_so3(e) @ C_nb, D)) / (2 * h)
+        np.testing.assert_allclose(H[:, 3 + j], fd, rtol=1e-6, atol=1e-9)
+
+
+def test_H23_maps_attitude_errors_to_euler_errors():
+    rpy = np.radians([5.0, -12.0, 130.0])
+    C = C_nb_from_rpy(rpy)
+    h = 1e-7
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        d = (rpy_from_C_nb((np.eye(3) - _sk(e)) @ C) - rpy_from_C_nb((np.eye(3) + _sk(e)) @ C)) / (2 * h)
+        np.testing.assert_allclose(H23(rpy)[:, j], d, atol=1e-6)
+
+
+def _sk(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def _hand_H(x, y, H):
+    """Level nadir camera heading north at height H, landmark at (x, y) north/east: derived on paper."""
+    k = 1.0 / H
+    return np.array(
+        [
+            [-k, 0.0, k * x / H, -k * x * y / H, k * (x * x / H + H), -k * y],
+            [0.0, -k, k * y / H, -k * (y * y / H + H), k * x * y / H, k * x],
+        ]
+    )
+
+
+def test_dop_of_a_symmetric_layout_matches_the_hand_derivation_and_grows_as_the_paper_says():
+    a, H = 100.0, 300.0
+    pts = [(a, 0.0), (-a, 0.0), (0.0, a), (0.0, -a)]
+    D = np.array([[x, y, H] for x, y in pts])
+    Hm = observation_matrix(np.eye(3), np.eye(3), D, 1.0)
+    np.testing.assert_allclose(Hm, np.vstack([_hand_H(x, y, H) for x, y in pts]), rtol=1e-12, atol=1e-15)
+    d0 = dop(Hm)
+    Hh = np.vstack([_hand_H(x, y, H) for x, y in pts])
+    assert d0[0] == pytest.approx(math.sqrt(np.trace(np.linalg.inv(Hh.T @ Hh))), rel=1e-9)
+    # farther away (higher) and closer together: larger DOP
+    d_far = dop(observation_matrix(np.eye(3), np.eye(3), D * [1, 1, 2], 1.0))
+    d_close = dop(observation_matrix(np.eye(3), np.eye(3), D * [0.5, 0.5, 1], 1.0))
+    assert d_far[0] > d0[0] and d_far[1] > d0[1]
+    assert d_close[0] > d0[0] and d_close[2] > d0[2]
+
+
+def test_diagonal_intersection_is_projective():
+    sq = np.array([[[0, 0], [2, 0], [2, 2], [0, 2]]], float)
+    Hm = np.array([[1.1, 0.2, 3.0], [-0.1, 0.9, 1.0], [0.05, 0.02, 1.0]])
+    p = np.c_[sq[0], np.ones(4)] @ Hm.T
+    quad = (p[:, :2] / p[:, 2:])[None]
+    c = np.array([1.0, 1.0, 1.0]) @ Hm.T
+    np.testing.assert_allclose(diagonal_intersection(quad)[0], c[:2] / c[2], atol=1e-12)
+
+
+def test_filter_is_consistent_on_a_seeded_simulation():
+    """Simulated IMU errors and landmark images from the truth: normalised errors near 1."""
+    s = scenario.with_overrides("ci-nav", {"flight": {"frame_rate_hz": 2.0}})
+    plan = make_plan(s)
+    files = metadata_files(plan)
+    imu = np.loadtxt(io.BytesIO(files["imu/data.csv"]), delimiter=",", comments="#")
+    errs = __import__("json").loads(files["imu/errors.json"])
+    it = errs["initial_truth"]
+    init = NavState(
+        math.radians(it["lat_deg"]), math.radians(it["lon_deg"]), it["h_m"], np.array(it["vel_n_mps"]),
+        C_nb_from_rpy(np.radians(errs["initial_ins_rpy_n_deg"])),
+    )  # fmt: skip
+    rng = np.random.default_rng(7)
+    # landmarks on the ground around the path, seen by the true camera, noise of the filter's sigma
+    cam = plan.camera
+    X_all = np.column_stack([rng.uniform(-80, 80, (60, 2)), np.zeros(60)])
+    xy_n, X_w = [], []
+    cfg = NavConfig(sigma_landmark_px=0.25)
+    for k in range(len(plan.C_wc)):
+        Xc = (X_all - plan.pos_w[k]) @ plan.C_wc[k]
+        xy = Xc[:, :2] / Xc[:, 2:3]
+        uv = xy * cam.f_px + [cam.cx_px, cam.cy_px]
+        vis = (Xc[:, 2] > 0) & (uv[:, 0] > 0) & (uv[:, 0] < cam.width_px) & (uv[:, 1] > 0) & (uv[:, 1] < cam.height_px)
+        xy_n.append(xy[vis] + rng.normal(0, cfg.sigma_landmark_px / cam.f_px, (vis.sum(), 2)))
+        X_w.append(X_all[vis])
+    images = Images(plan.flight.exposure_t, xy_n, X_w, cam.f_px)
+    setup = Setup(plan.anchor, plan.C_bc, np.zeros(3), init, np.radians(errs["spec"]["align_sigma_deg"]))
+    sp = errs["spec"]
+    cfg = NavConfig(
+        sigma_landmark_px=0.25, accel_bias_sigma_mps2=sp["accel_bias_mg"] * 9.80665e-3,
+        gyro_bias_sigma_radps=math.radians(sp["gyro_bias_dph"]) / 3600, accel_vrw=sp["accel_vrw_mps_rthr"] / 60,
+        gyro_arw=math.radians(sp["gyro_arw_deg_rthr"]) / 60,
+    )  # fmt: skip
+    log = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", cfg)
+    lines = files["truth/trajectory.csv"].decode().splitlines()
+    col = {h: i for i, h in enumerate(lines[0].split(","))}
+    tr = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    idx = np.searchsorted(tr[:, 0], images.t_s - 1e-9)
+    e = np.array(
+        [
+            em.state_error(
+                NavState(log.lat[j], log.lon[j], log.h[j], log.vel_n[j], C_nb_from_rpy(log.rpy[j])), _state(tr, col, i)
+            )
+            for j, i in enumerate(idx)
+        ]
+    )
+    upd = np.array([r["updated"] for r in log.epochs])
+    assert upd.mean() > 0.8
+    z = e[10:] / log.sigma[10:, :9]
+    rms = np.sqrt(np.mean(z**2, axis=0))
+    # N, E, vN, vE and the attitude within [0.7, 1.5]; the down axis is conservative by design of the
+    # paper's R = (sigma PDOP)^2 / 3 per axis: a nadir fix is better in height than that split says
+    assert np.all((rms[[0, 1, 3, 4, 6, 7, 8]] > 0.7) & (rms[[0, 1, 3, 4, 6, 7, 8]] < 1.5)), rms
+    assert 0.2 < rms[2] < 1.5 and 0.2 < rms[5] < 1.5, rms
+    nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
+    assert 1.0 < nis.mean() < 12.0 and np.percentile(nis, 99) < 60
+
+
+def test_uavbench_nav_on_a_rendered_flight(tiny_nav_dataset):
+    from benchmarks.nav import run_nav
+
+    d, lm = tiny_nav_dataset
+    assert lm["landmark_detections"] > 0 and lm["landmark_corner_error_px"]["median"] < 0.5
+    s = run_nav(d.root, seeds=2)
+    m = s["modes"]
+    assert s["epochs"]["with_fix"] >= 0.5 * s["epochs"]["images"]
+    assert m["with_dop"]["seed0"]["position_rmse_m"] < 0.1 * m["ins_only"]["seed0"]["position_rmse_m"]
+    assert m["with_dop"]["seed0"]["position_rmse_m"] < 2.0
+    assert len(m["with_dop"]["position_rmse_m_over_seeds"]) == 2
+    for f in ("summary.json", "report.md", "with_dop_tum.txt", "ins_only_tum.txt", "with_dop_epochs.csv"):
+        assert (d.root / "nav" / f).is_file()
+    from scenegen.interchange import read_tum
+
+    t, p, _ = read_tum(d.root / "nav" / "with_dop_tum.txt")
+    assert len(t) == s["epochs"]["images"] and np.all(np.isfinite(p))
