@@ -103,7 +103,13 @@ def test_F_matches_a_finite_difference_linearisation_of_the_mechanisation(flight
         st = step(st, f[k], f[k + 1], w[k], w[k + 1], dt)
     rng = np.random.default_rng(3)
     dx = np.concatenate(
-        [rng.normal(0, 1, 3), rng.normal(0, 0.1, 3), rng.normal(0, 1e-3, 3), rng.normal(0, 0.05, 3), rng.normal(0, 5e-4, 3)]
+        [
+            rng.normal(0, 1, 3),
+            rng.normal(0, 0.1, 3),
+            rng.normal(0, 1e-3, 3),
+            rng.normal(0, 0.05, 3),
+            rng.normal(0, 5e-4, 3),
+        ]
     )
     eps = 1e-3
     plus = em.state_error(propagate(em.perturb(s0, eps * dx), eps * dx[9:12], eps * dx[12:15]), ref)
