@@ -95,7 +95,11 @@ def _cmd_at(args) -> int:
             )  # fmt: skip
         ratio = r["monte_carlo"]["empirical_over_posterior_groups"]
         if ratio:
-            print("  empirical / posterior sigma: " + ", ".join(f"{g} {v:.2f}" for g, v in ratio.items()))
+            n = r["monte_carlo"]["seeds"]
+            print(
+                f"  empirical / posterior sigma over {n} seed(s): "
+                + ", ".join(f"{g} {v:.2f}" for g, v in ratio.items())
+            )
     print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
     return 0
 
