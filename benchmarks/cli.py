@@ -107,7 +107,8 @@ def _cmd_at(args) -> int:
 def _cmd_nav(args) -> int:
     from .nav import AXES, run_nav
 
-    s = run_nav(args.dir, args.seeds, progress=lambda m: print(m, file=sys.stderr))
+    over = {"r_model": args.r_model} if args.r_model else None
+    s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr))
     print(f"navigation: {s['scenario']}, {s['epochs']['images']} images ({s['epochs']['with_fix']} with a vision fix)")
     print(f"  {'run':12s} {'':9s} " + " ".join(f"{a:>9s}" for a in AXES))
     for name, m in s["modes"].items():
@@ -175,6 +176,10 @@ def main(argv=None) -> int:
     nv = sub.add_parser("nav", help="INS only and INS/vision (with and without DOP) on a dataset, scored")
     nv.add_argument("dir", help="a dataset with landmark detections ('uavbench match DIR --landmarks-only')")
     nv.add_argument("--seeds", type=int, default=1, help="Monte-Carlo draws of the IMU and alignment errors")
+    nv.add_argument(
+        "--r-model", choices=["dop", "covariance"], dest="r_model",
+        help="with-DOP R: paper B's (sigma PDOP)^2/3 per axis (default) or the fix's full covariance",
+    )  # fmt: skip
     nv.set_defaults(func=_cmd_nav)
     s = sub.add_parser("scenarios", help="list the named scenarios")
     s.set_defaults(func=_cmd_scenarios)

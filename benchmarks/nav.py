@@ -179,7 +179,7 @@ def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None) -
 
 
 def _const_R(log, cfg: NavConfig):
-    Rd = np.array([r["R_diag"] for r in log.epochs if r["updated"]])
+    Rd = np.array([r["R_diag"] for r in log.epochs if r["updated"]])  # the diagonal of the with-DOP R
     med = np.median(Rd, axis=0) if len(Rd) else np.ones(6)
     if cfg.const_sigma_pos_m > 0:
         med[:3] = cfg.const_sigma_pos_m**2

@@ -270,6 +270,21 @@ def test_filter_is_consistent_on_a_seeded_simulation():
     assert 0.2 < rms[2] < 1.5 and 0.2 < rms[5] < 1.5, rms
     nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
     assert 1.0 < nis.mean() < 12.0 and np.percentile(nis, 99) < 60
+    # with the fix's full covariance as R every state is consistent, the down axis too
+    from dataclasses import replace
+
+    log2 = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", replace(cfg, r_model="covariance"))
+    e2 = np.array(
+        [
+            em.state_error(
+                NavState(log2.lat[j], log2.lon[j], log2.h[j], log2.vel_n[j], C_nb_from_rpy(log2.rpy[j])),
+                _state(tr, col, i),
+            )
+            for j, i in enumerate(idx)
+        ]
+    )
+    rms2 = np.sqrt(np.mean((e2[10:] / log2.sigma[10:, :9]) ** 2, axis=0))
+    assert np.all((rms2 > 0.6) & (rms2 < 1.5)), rms2
 
 
 def test_uavbench_nav_on_a_rendered_flight(tiny_nav_dataset):

@@ -35,6 +35,7 @@ class NavConfig:
     visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
     min_landmarks: int = 3  # fewer: time update only
     cov_every: int = 10  # propagate the covariance every this many IMU samples
+    r_model: str = "dop"  # "dop": paper B's diag((sigma PDOP)^2/3, (sigma ADOP)^2/3); "covariance": sigma^2 (H^T H)^-1
     const_sigma_pos_m: float = 0.0  # "const" mode R (m); 0: the median of the DOP-based R over the flight
     const_sigma_att_deg: float = 0.0  # "const" mode R (deg); 0: likewise
     init_sigma_pos_m: float = 0.5  # initial position uncertainty (m, per axis)
@@ -50,6 +51,8 @@ class NavConfig:
                 raise ValueError(f"nav.{k}: expected a positive number, got {getattr(self, k)!r}")
         if self.min_landmarks < 3:
             raise ValueError(f"nav.min_landmarks: expected >= 3 (6 unknowns), got {self.min_landmarks}")
+        if self.r_model not in ("dop", "covariance"):
+            raise ValueError(f"nav.r_model: expected 'dop' or 'covariance', got {self.r_model!r}")
         if self.cov_every < 1:
             raise ValueError(f"nav.cov_every: expected >= 1, got {self.cov_every}")
 
@@ -225,8 +228,13 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     delta_n = (X - p_w) @ C_wn  # landmark minus camera, NED at the vehicle
     Hl = observation_matrix(st.C_nb, setup.C_bc, delta_n, 1.0)
     DOP, PDOP, ADOP = dop(Hl)
-    if mode == "dop":
+    if mode == "dop" and cfg.r_model == "dop":
         R = np.diag([(sig_n * PDOP) ** 2 / 3] * 3 + [(sig_n * ADOP) ** 2 / 3] * 3)
+    elif mode == "dop":  # the full covariance of the fix, attitude mapped to Euler angles by H23
+        T = np.zeros((6, 6))
+        T[:3, :3] = np.eye(3)
+        T[3:, 3:] = H23(rpy_i)
+        R = T @ (sig_n**2 * np.linalg.inv(Hl.T @ Hl)) @ T.T
     else:
         R = R_const
     H = measurement_matrix(rpy_i)
