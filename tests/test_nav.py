@@ -95,12 +95,20 @@ def test_F_matches_a_finite_difference_linearisation_of_the_mechanisation(flight
         return st
 
     ref = propagate(s0, 0.0, 0.0)
-    Phi, st = np.eye(15), s0
-    for k in range(k0, k0 + N):
-        dt = t[k + 1] - t[k]
-        P_, _ = em.discretise(em.F_matrix(st, 0.5 * (f[k] + f[k + 1])), np.zeros((15, 6)), np.zeros((6, 6)), dt)
-        Phi = P_ @ Phi
-        st = step(st, f[k], f[k + 1], w[k], w[k + 1], dt)
+
+    def transition(drop=None):
+        Phi, st = np.eye(15), s0
+        for k in range(k0, k0 + N):
+            dt = t[k + 1] - t[k]
+            F = em.F_matrix(st, 0.5 * (f[k] + f[k + 1]))
+            if drop is not None:
+                F[drop] = 0.0
+            P_, _ = em.discretise(F, np.zeros((15, 6)), np.zeros((6, 6)), dt)
+            Phi = P_ @ Phi
+            st = step(st, f[k], f[k + 1], w[k], w[k + 1], dt)
+        return Phi
+
+    Phi = transition()
     rng = np.random.default_rng(3)
     dx = np.concatenate(
         [
@@ -117,8 +125,10 @@ def test_F_matches_a_finite_difference_linearisation_of_the_mechanisation(flight
     fd = (plus - minus) / (2 * eps)
     lin = (Phi @ dx)[:9]
     assert np.linalg.norm(fd - lin) / np.linalg.norm(lin) < 1e-4
-    # without the f^n x term the same check fails
-    assert np.linalg.norm(fd - lin) < 0.1 * np.linalg.norm(fd - (Phi @ np.r_[dx[:6], 0, 0, 0, dx[9:]])[:9])
+    # without the f^n x term the same check fails (Earth-rate-sized terms, ~1e-4 /s, are below
+    # what a 1 s propagation resolves: dropping the Coriolis block changes it by 2e-5 only)
+    bad = (transition((em.DV, em.PSI)) @ dx)[:9]
+    assert np.linalg.norm(fd - bad) / np.linalg.norm(bad) > 1e-3
 
 
 def _scene(rng, n=6):

@@ -108,9 +108,7 @@ class _Problem:
 
     def degenerate_points(self, eo, X, cfg) -> np.ndarray:
         """Points (compact index) behind a camera or outside the depth band of an image."""
-        z = depth(eo[self.image], X[self.point])
-        med = _image_median(np.where(z > 0, z, np.nan), self.image, self.m)[self.image]
-        bad_obs = ~(z > 0) | ~(z < cfg.depth_band * med) | ~(z > med / cfg.depth_band)
+        bad_obs = _outside_depth_band(eo, self.image, X[self.point], self.m, cfg.depth_band)
         bad = np.zeros(self.p, bool)
         bad[self.point[bad_obs]] = True
         return bad
@@ -219,6 +217,14 @@ def _image_median(values: np.ndarray, image: np.ndarray, m: int) -> np.ndarray:
     return out
 
 
+def _outside_depth_band(eo, image, X_obs, m: int, band: float) -> np.ndarray:
+    """Observations whose point is behind the camera or outside ``band`` times the median
+    depth of the image's points (an intersection gone astray)."""
+    z = depth(eo[image], X_obs)
+    zm = _image_median(np.where(z > 0, z, np.nan), image, m)[image]
+    return ~(z > 0) | ~(z < band * zm) | ~(z > zm / band)
+
+
 def _initial_points(block: Block, eo: np.ndarray, usable: np.ndarray, cfg: ATConfig):
     """Intersect every point from its ``usable`` observations with ``eo`` (section 3.3).
 
@@ -238,10 +244,7 @@ def _initial_points(block: Block, eo: np.ndarray, usable: np.ndarray, cfg: ATCon
     narrow = seen & ~single & ~(spread >= np.radians(cfg.min_ray_angle_deg))
     ok = seen & ~single & ~narrow
     o = ok[pt]
-    z = depth(eo[img[o]], X[pt[o]])
-    med = _image_median(np.where(z > 0, z, np.nan), img[o], block.images)
-    zm = med[img[o]]
-    bad_obs = ~(z > 0) | ~(z < cfg.depth_band * zm) | ~(z > zm / cfg.depth_band)
+    bad_obs = _outside_depth_band(eo, img[o], X[pt[o]], block.images, cfg.depth_band)
     bad = np.zeros(p, bool)
     bad[pt[o][bad_obs]] = True
     ok &= ~bad
@@ -332,10 +335,11 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         omega_i = float(np.sum(w[:, None] * v * v))
         r_total = 2 * len(pb.obs) - 3 * pb.p
         r_i = float(r_total)
+        red = normal.reduce(ne)
+        Q_ee = Qd = None
         if want_cov:
-            Q_ee = normal.eo_cofactor(normal.reduce(ne).N_red)
-            idx = np.arange(block.images)
-            Qd = Q_ee.reshape(block.images, 6, block.images, 6)[idx, :, idx, :]
+            Q_ee = normal.eo_cofactor(red.N_red)
+            Qd = normal.diagonal_blocks(Q_ee, block.images)
             r_i = r_total - float(np.sum(6.0 - np.einsum("mii,mi->m", Qd, pb.prior_w)))
         sig_est = sig * np.sqrt(omega_i / max(r_i, 1.0))
         sig_next = sig_est if cfg.estimate_image_sigma else sig
@@ -383,20 +387,13 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     components = _components(block, in_adj[block.point] & ~rejected)
     per_image = np.bincount(block.image[in_adj[block.point] & ~rejected], minlength=block.images)
     dropped["images_without_observations"] = [block.names[i] for i in np.flatnonzero(per_image == 0)]
-    # final statistics, for the last solved problem
-    Xc = X[pb.points]
+    # final statistics of the last solved problem: the loop left its normal equations,
+    # residuals and cofactors (ne, w, v, red, Q_ee) unchanged when it stopped
     t0 = time.perf_counter()
-    ne, w = pb.normal(eo, Xc, sig, rcfg)
-    red = normal.reduce(ne)
-    v = pb.residuals(eo, Xc)
     vpv = float(np.sum(w[:, None] * v * v) + np.sum(pb.prior_w * _prior_residual(block, eo) ** 2))
-    r_total = 2 * len(pb.obs) - 3 * pb.p
     sigma0 = float(np.sqrt(vpv / r_total)) if r_total > 0 else float("nan")
     eo_cov = X_cov = None
     if want_cov:
-        Q_ee = normal.eo_cofactor(red.N_red)
-        idx = np.arange(block.images)
-        Qd = Q_ee.reshape(block.images, 6, block.images, 6)[idx, :, idx, :]
         eo_cov = sigma0**2 * Qd
         X_cov = np.full((block.n_points, 3, 3), np.nan)
         X_cov[pb.points] = sigma0**2 * normal.point_covariance(ne, red, Q_ee)

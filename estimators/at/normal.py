@@ -216,6 +216,12 @@ def eo_cofactor(N_red: sp.csr_matrix) -> np.ndarray:
     return sla.cho_solve(sla.cho_factor(A), np.diag(s)) * s[:, None]
 
 
+def diagonal_blocks(Q: np.ndarray, m: int) -> np.ndarray:
+    """The ``m`` diagonal 6 x 6 blocks of a ``(6m, 6m)`` matrix, ``(m, 6, 6)``."""
+    idx = np.arange(m)
+    return Q.reshape(m, 6, m, 6)[idx, :, idx, :]
+
+
 def point_covariance(ne: Normal, red: Reduced, Q_ee: np.ndarray, chunk: int = 4000) -> np.ndarray:
     """``Q_pp = N_pp^-1 + N_pp^-1 N_pe Q_ee N_ep N_pp^-1`` per point, ``(p, 3, 3)``."""
     p = len(ne.N_pp)
