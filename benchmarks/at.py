@@ -16,7 +16,10 @@ dataset's own ``eo/measured.csv``), and in mode b the image noise too. Results g
 
 from __future__ import annotations
 
+import contextlib
+import json
 import time
+from concurrent.futures import as_completed
 from dataclasses import asdict, replace
 
 import numpy as np
@@ -26,6 +29,7 @@ from estimators.at.inputs import eo_prior, read_table, tiepoint_block
 from estimators.at.problem import ATConfig, Block, thin
 from estimators.at.synthetic import injected_block
 from scenegen import dataset as ds
+from scenegen import parallel
 from scenegen.camera import camera_from_dict
 from scenegen.errors import DatasetError
 from scenegen.sensors import eo_errors as draw_eo_errors
@@ -213,8 +217,77 @@ def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
     return "\n".join(lines)
 
 
-def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), progress=None) -> dict:
-    """Adjust and score; returns the summary written to ``DIR/at/summary.json``."""
+def _seed_task(root: str, mode: str, k: int, cfg: ATConfig) -> dict:
+    """One Monte-Carlo draw ``k`` of ``mode`` (one task): adjust and score; draw 0 also writes
+    the per-image and per-point files. Returns the scored run (JSON-ready)."""
+    d = ds.Dataset(root, verify=False)
+    eo_true = _true_eo(d)
+    prior, sig = _prior(d, eo_true, k)
+    if mode == "a":
+        full, block, obs, X_true, tp_truth = _mode_a_block(d, cfg)
+        block = replace(block, eo_prior=prior)
+    else:
+        block, X_true = _mode_b_block(d, eo_true, prior, sig, int(d.json("scenario.json")["seed"]), k, cfg)
+    res = adjust(block, replace(cfg, thin_per_cell=0))
+    r = score(res, block, eo_true, X_true)
+    if mode == "a":
+        outl = tp_truth[:, 2] > 0
+        r["true_outliers"] = {
+            "in_block": int(outl.sum()),
+            "rejected": int((outl & res.rejected).sum()),
+            "rejected_but_not_outliers": int((~outl & res.rejected).sum()),
+            "threshold_px": 3.0,
+        }
+        r["counts"]["tie_points_matched"] = int(len(full.image))
+    if k == 0:
+        _write_seed0(d.root / OUT, mode, block, res)
+    return r
+
+
+def _write_seed0(out, mode: str, block: Block, res) -> None:
+    suffix = "" if mode == "a" else "_b"
+    ds.atomic_write_text(out / f"eo_adjusted{suffix}.csv", _csv_eo(block.names, res.eo, res.eo_cov))
+    if mode != "a":
+        return
+    sigp = (
+        np.sqrt(np.diagonal(res.X_cov, axis1=1, axis2=2))
+        if res.X_cov is not None
+        else np.full((block.n_points, 3), np.nan)
+    )
+    nobs = np.bincount(block.point[res.used], minlength=block.n_points)
+    rows = np.column_stack([res.X_w, sigp, nobs, res.point_used.astype(int)])
+    ds.atomic_write_text(
+        out / "points.csv",
+        ds.csv_text(["track", "X_m", "Y_m", "Z_m", "sigma_X_m", "sigma_Y_m", "sigma_Z_m", "observations",
+                     "used"], rows, [str(int(i)) for i in block.point_ids], int_cols=(6, 7)),
+    )  # fmt: skip
+    v = res.residual_m / block.pixel_m
+    rows = np.column_stack([block.point_ids[block.point], v, res.used.astype(int), res.rejected.astype(int)])
+    ds.atomic_write_text(
+        out / "residuals.csv",
+        ds.csv_text(["image", "track", "vx_px", "vy_px", "used", "rejected"], rows,
+                    [block.names[i] for i in block.image], int_cols=(0, 3, 4)),
+    )  # fmt: skip
+
+
+SEED0_FILES = {"a": ("eo_adjusted.csv", "points.csv", "residuals.csv"), "b": ("eo_adjusted_b.csv",)}
+
+
+def _inputs_key(d: ds.Dataset, mode: str, cfg: ATConfig) -> str:
+    """What a cached draw depends on: the scenario, the tie points (mode a) and the config."""
+    parts = {"scenario": ds.sha256_file(d.root / "scenario.json"), "mode": mode, "config": asdict(cfg)}
+    if mode == "a":
+        parts["tiepoints"] = ds.sha256_file(d.root / "matching" / "tiepoints.csv")
+    return ds.json_text(parts)
+
+
+def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), progress=None, executor=None) -> dict:
+    """Adjust and score; returns the summary written to ``DIR/at/summary.json``.
+
+    Every (mode, draw) is an independent task run on ``executor`` (default: in this process
+    for one draw, a local process pool for more; :mod:`scenegen.parallel`). Each finished
+    draw is kept in ``DIR/at/seeds/`` with the inputs it depends on, so a killed run resumes
+    with the draws it had not finished, and a repeated run only re-scores."""
     t_start = time.perf_counter()
     say = progress or (lambda msg: None)
     for m in modes:
@@ -224,75 +297,58 @@ def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), p
         raise ValueError(f"seeds: expected >= 1, got {seeds}")
     d = ds.Dataset(root, verify=False)
     sc = d.json("scenario.json")
-    seed = int(sc["seed"])
     key = paper_a_key(sc.get("name", ""))
     paper = PAPER_A.get(key) if key else None
-    eo_true = _true_eo(d)
     out = d.root / OUT
-    out.mkdir(exist_ok=True)
-    summary = {"dataset": str(d.root), "scenario": sc.get("name"), "paper_a": key, "config": asdict(cfg), "modes": {}}
-    report = [f"# GCP-free AT: {sc.get('name')}", ""]
+    (out / "seeds").mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").unlink(missing_ok=True)  # written last: marks a complete stage
+    if "a" in modes and not (d.root / "matching" / "tiepoints.csv").is_file():
+        raise DatasetError(f"{d.root}: no matching/tiepoints.csv; run 'uavbench match {d.root}' first")
+    runs: dict[tuple[str, int], dict] = {}
+    todo = []
     for mode in modes:
-        runs = []
-        if mode == "a":
-            full, block_a, obs, X_true, tp_truth = _mode_a_block(d, cfg)
+        ikey = _inputs_key(d, mode, cfg)
         for k in range(seeds):
-            prior, sig = _prior(d, eo_true, k)
-            if mode == "a":
-                block = replace(block_a, eo_prior=prior)
+            p = out / "seeds" / f"{mode}-{k:03d}.json"
+            cached = json.loads(p.read_text()) if p.is_file() else None
+            files_ok = k != 0 or all((out / f).is_file() for f in SEED0_FILES[mode])
+            if cached and cached.get("inputs") == ikey and files_ok:
+                runs[(mode, k)] = cached["run"]
             else:
-                block, X_true = _mode_b_block(d, eo_true, prior, sig, seed, k, cfg)
-            tag = f"at {mode} seed {k}"
-            res = adjust(block, replace(cfg, thin_per_cell=0), progress=lambda msg, tag=tag: say(f"{tag}: {msg}"))
-            r = score(res, block, eo_true, X_true)
-            if mode == "a":
-                outl = tp_truth[:, 2] > 0
-                r["true_outliers"] = {
-                    "in_block": int(outl.sum()),
-                    "rejected": int((outl & res.rejected).sum()),
-                    "rejected_but_not_outliers": int((~outl & res.rejected).sum()),
-                    "threshold_px": 3.0,
-                }
-                r["counts"]["tie_points_matched"] = int(len(full.image))
-            runs.append(r)
+                todo.append((mode, k, ikey))
+    if todo:
+        say(f"at: {len(todo)} adjustment(s) to run, {len(runs)} kept from an earlier run")
+    with contextlib.ExitStack() as stack:
+        ex = executor
+        if ex is None and len(todo) > 1:
+            ex = stack.enter_context(parallel.pool(min(len(todo), parallel.cores())))
+        if ex is None:
+            done = ((t, _seed_task(str(d.root), t[0], t[1], cfg)) for t in todo)
+        else:
+            futs = {ex.submit(_seed_task, str(d.root), m, k, cfg): (m, k, ik) for m, k, ik in todo}
+            done = ((futs[f], f.result()) for f in as_completed(futs))
+        for (mode, k, ikey), r in done:
+            ds.atomic_write_text(out / "seeds" / f"{mode}-{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
+            runs[(mode, k)] = r
             say(
                 f"at {mode} seed {k}: EO after {r['after']['X']['rmse']:.3f} {r['after']['Y']['rmse']:.3f} "
                 f"{r['after']['Z']['rmse']:.3f} m, GP after {r['after']['GP_Z']['rmse']:.3f} m (Z), "
-                f"{res.timings_s['total']:.2f} s"
+                f"{r['timings_s']['total']:.2f} s"
             )
-            if k == 0:
-                res0, block0 = res, block
-        agg = _aggregate(runs)
-        summary["modes"][mode] = {"seed0": runs[0], "monte_carlo": agg, "runs": runs}
-        suffix = "" if mode == "a" else "_b"
-        ds.atomic_write_text(out / f"eo_adjusted{suffix}.csv", _csv_eo(block0.names, res0.eo, res0.eo_cov))
-        if mode == "a":
-            sigp = (
-                np.sqrt(np.diagonal(res0.X_cov, axis1=1, axis2=2))
-                if res0.X_cov is not None
-                else np.full((block0.n_points, 3), np.nan)
-            )
-            nobs = np.bincount(block0.point[res0.used], minlength=block0.n_points)
-            rows = np.column_stack([res0.X_w, sigp, nobs, res0.point_used.astype(int)])
-            ds.atomic_write_text(
-                out / "points.csv",
-                ds.csv_text(["track", "X_m", "Y_m", "Z_m", "sigma_X_m", "sigma_Y_m", "sigma_Z_m", "observations",
-                             "used"], rows, [str(int(i)) for i in block0.point_ids], int_cols=(6, 7)),
-            )  # fmt: skip
-            v = res0.residual_m / block0.pixel_m
-            rows = np.column_stack(
-                [block0.point_ids[block0.point], v, res0.used.astype(int), res0.rejected.astype(int)]
-            )
-            ds.atomic_write_text(
-                out / "residuals.csv",
-                ds.csv_text(["image", "track", "vx_px", "vy_px", "used", "rejected"], rows,
-                            [block0.names[i] for i in block0.image], int_cols=(0, 3, 4)),
-            )  # fmt: skip
+    summary = {
+        "dataset": str(d.root), "scenario": sc.get("name"), "paper_a": key, "config": asdict(cfg),
+        "draws_run": len(todo), "modes": {},
+    }  # fmt: skip
+    report = [f"# GCP-free AT: {sc.get('name')}", ""]
+    for mode in modes:
+        mr = [runs[(mode, k)] for k in range(seeds)]
+        agg = _aggregate(mr)
+        summary["modes"][mode] = {"seed0": mr[0], "monte_carlo": agg, "runs": mr}
         title = {
             "a": "mode a: tie points matched in the rendered images",
             "b": "mode b: injected noise (paper A's simulation)",
         }[mode]
-        report.append(_table(runs[0], agg, paper, title))
+        report.append(_table(mr[0], agg, paper, title))
     summary["wall_s"] = time.perf_counter() - t_start
     ds.atomic_write_text(out / "report.md", "\n".join(report))
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))

@@ -83,6 +83,12 @@ def _cmd_at(args) -> int:
     over = {k: v for k, v in (("sigma_image_px", args.sigma_px), ("thin_per_cell", args.per_cell)) if v is not None}
     modes = ("a", "b") if args.mode == "both" else (args.mode,)
     s = run_at(args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr))
+    _print_at(s)
+    print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
+    return 0
+
+
+def _print_at(s: dict) -> None:
     for mode, r in s["modes"].items():
         a, b = r["seed0"]["after"], r["seed0"]["before"]
         print(
@@ -100,15 +106,21 @@ def _cmd_at(args) -> int:
                 f"  empirical / posterior sigma over {n} seed(s): "
                 + ", ".join(f"{g} {v:.2f}" for g, v in ratio.items())
             )
-    print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
-    return 0
 
 
 def _cmd_nav(args) -> int:
-    from .nav import AXES, run_nav
+    from .nav import run_nav
 
     over = {"r_model": args.r_model} if args.r_model else None
     s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr))
+    _print_nav(s)
+    print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
+    return 0
+
+
+def _print_nav(s: dict) -> None:
+    from .nav import AXES
+
     print(f"navigation: {s['scenario']}, {s['epochs']['images']} images ({s['epochs']['with_fix']} with a vision fix)")
     print(f"  {'run':12s} {'':9s} " + " ".join(f"{a:>9s}" for a in AXES))
     for name, m in s["modes"].items():
@@ -120,8 +132,40 @@ def _cmd_nav(args) -> int:
         f"  position RMSE over {b['of']} seed(s): with DOP {b['mean_rmse_with_m']:.3f} m, "
         f"without {b['mean_rmse_without_m']:.3f} m"
     )
-    print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
+
+
+def _cmd_run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from .run import run
+
+    rep = run(
+        args.scenario, args.out, seeds=args.seeds, scheduler=args.scheduler, workers=args.workers,
+        progress=lambda m: print(m, file=sys.stderr),
+    )  # fmt: skip
+    summary = json.loads((Path(args.out) / rep["estimator"] / "summary.json").read_text())
+    (_print_at if rep["estimator"] == "at" else _print_nav)(summary)
+    print("  stage      wall (s)  peak memory (MB)")
+    for st, t in rep["timing"].items():
+        print(f"  {st:9s} {t['wall_s']:9.1f} {t['peak_rss_mb']:12.0f}{'  (kept)' if t['reused'] else ''}")
+    if rep["gates"]:
+        bad = [g for g in rep["gates"] if not g["passed"]]
+        print(f"gates: {len(rep['gates']) - len(bad)} of {len(rep['gates'])} inside their bands"
+              + (f"; outside: {', '.join(g['metric'] for g in bad)}" if bad else ""))  # fmt: skip
+    print(f"report: {args.out}/report.md, report.json, plots/ ({len(rep['plots'])} PNG)")
     return 0
+
+
+def _cmd_gate(args) -> int:
+    from .run import gate
+
+    results = gate(args.dir, args.scenario)
+    for r in results:
+        print(f"{'pass' if r.passed else 'FAIL'}: {r.message}")
+    bad = sum(not r.passed for r in results)
+    print(f"gates: {len(results) - bad} of {len(results)} inside their bands")
+    return 1 if bad else 0
 
 
 def _cmd_scenarios(args) -> int:
@@ -181,6 +225,17 @@ def main(argv=None) -> int:
         help="with-DOP R: paper B's (sigma PDOP)^2/3 per axis (default) or the fix's full covariance",
     )  # fmt: skip
     nv.set_defaults(func=_cmd_nav)
+    rn = sub.add_parser("run", help="render, match, estimate, score and report a scenario (resumable)")
+    rn.add_argument("scenario", help="a scenario name (see 'uavbench scenarios') or a TOML file")
+    rn.add_argument("--out", required=True, help="run folder (the dataset, stage outputs and the report)")
+    rn.add_argument("--seeds", type=int, help="Monte-Carlo draws of the sensor errors (default: the scenario's [run])")
+    rn.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    rn.add_argument("--scheduler", help="run the tasks on this Dask scheduler (tcp://HOST:PORT)")
+    rn.set_defaults(func=_cmd_run)
+    g = sub.add_parser("gate", help="check a run's report against its scenario's accuracy gates")
+    g.add_argument("dir", help="a run folder of 'uavbench run'")
+    g.add_argument("--scenario", help="take the gates from this scenario name or file instead of the report")
+    g.set_defaults(func=_cmd_gate)
     s = sub.add_parser("scenarios", help="list the named scenarios")
     s.set_defaults(func=_cmd_scenarios)
     i = sub.add_parser("info", help="validate a dataset folder and summarise it")

@@ -13,8 +13,12 @@ landmarks, vision fix, DOP, PDOP, ADOP, innovation, NIS, errors and filter sigma
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import time
+from concurrent.futures import as_completed
+from dataclasses import replace
 
 import numpy as np
 
@@ -23,7 +27,9 @@ from estimators.nav import inputs
 from estimators.nav.filter import NavConfig, run
 from estimators.nav.strapdown import NavState
 from scenegen import dataset as ds
+from scenegen import parallel
 from scenegen.earth import radii
+from scenegen.errors import DatasetError
 from scenegen.interchange import tum_text
 from scenegen.rotations import C_nb_from_rpy
 from scenegen.sensors import draw_imu_errors, imu_measurements, sensor_rng
@@ -102,76 +108,121 @@ def _stats(e):
     }
 
 
-def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None) -> dict:
-    """Run the three modes (per seed), score, and write ``DIR/nav/``; returns the summary."""
+def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
+    """Monte-Carlo draw ``k`` (one task): the three modes, scored; draw 0 also writes the
+    trajectories and per-epoch files. Returns ``{mode: scored run}`` (JSON-ready)."""
+    d = ds.Dataset(root, verify=False)
+    imgs = inputs.images(d)
+    truth = _truth(d)
+    t, f, w, rpy0 = _imu_draw(d, k)
+    setup, cfg = inputs.setup(d, rpy0)
+    if cfg_over:
+        cfg = replace(cfg, **cfg_over)
+    idx = np.clip(np.searchsorted(truth[0], imgs.t_s - 1e-9), 0, len(truth[0]) - 1)
+    res, logs = {}, {}
+    for name in ("ins_only", "with_dop", "without_dop"):
+        mode = MODES[name]
+        R_const = _const_R(logs["with_dop"], cfg) if mode == "const" else None
+        log = run(t, f, w, imgs, setup, mode, cfg, R_const)
+        e, full = _errors(log, truth, idx)
+        upd = np.array([r["updated"] for r in log.epochs])
+        nees = (
+            np.array([full[j] @ np.linalg.solve(log.P_nav[j], full[j]) for j in range(len(full))])
+            if mode != "ins"
+            else np.zeros(0)
+        )
+        nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
+        logs[name] = log
+        res[name] = {
+            "stats": _stats(e),
+            "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
+            "epochs": len(log.epochs),
+            "epochs_with_fix": int(upd.sum()),
+            "nees_mean": float(np.mean(nees)) if mode != "ins" else None,
+            # per-epoch NEES (9 states) inside the two-sided 95 % chi-square band [2.70, 19.02]
+            "nees_inside_95pct": float(np.mean((nees > 2.700) & (nees < 19.023))) if mode != "ins" else None,
+            "nis_mean": float(np.mean(nis)) if len(nis) else None,
+            "normalised_error_rms": (
+                np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()
+                if mode != "ins"
+                else None
+            ),
+            "wall_s": log.wall_s,
+            "imu_samples": len(t),
+        }
+        if k == 0:
+            _write_seed0(d, name, log, e)
+    return res
+
+
+def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
+    from scenegen.earth import ecef_from_lla
+
+    anchor = inputs.anchor_of(d)
+    lla = np.column_stack([log.lat, log.lon, log.h])
+    p_w = anchor.w_from_ecef(ecef_from_lla(lla))
+    C_wb = np.stack([anchor.C_wn(lla[j]) @ C_nb_from_rpy(log.rpy[j]) for j in range(len(lla))])
+    ds.atomic_write_text(d.root / OUT / f"{name}_tum.txt", tum_text(log.t_s, p_w, C_wb))
+    ds.atomic_write_text(d.root / OUT / f"{name}_epochs.csv", _epochs_csv(log, e))
+
+
+def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
+    return ds.json_text(
+        {
+            "scenario": ds.sha256_file(d.root / "scenario.json"),
+            "landmarks": ds.sha256_file(d.root / "matching" / "landmarks.csv"),
+            "config": cfg_over or {},
+        }
+    )
+
+
+def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None, executor=None) -> dict:
+    """Run the three modes (per seed), score, and write ``DIR/nav/``; returns the summary.
+
+    Every draw is an independent task on ``executor`` (default: in this process for one draw,
+    a local process pool for more); finished draws are kept in ``DIR/nav/seeds/`` with the
+    inputs they depend on, so a killed run resumes where it stopped."""
     t_start = time.perf_counter()
     say = progress or (lambda m: None)
     if seeds < 1:
         raise ValueError(f"seeds: expected >= 1, got {seeds}")
     d = ds.Dataset(root, verify=False)
-    imgs = inputs.images(d)
-    truth = _truth(d)
+    if not (d.root / "matching" / "landmarks.csv").is_file():
+        raise DatasetError(f"{d.root}: no matching/landmarks.csv; run 'uavbench match {d.root} --landmarks-only'")
+    if cfg_over:
+        replace(NavConfig(), **cfg_over)  # unknown fields fail here, not in a worker
     out = d.root / OUT
-    out.mkdir(exist_ok=True)
-    runs = []
+    (out / "seeds").mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").unlink(missing_ok=True)
+    ikey = _inputs_key(d, cfg_over)
+    runs: dict[int, dict] = {}
+    todo = []
     for k in range(seeds):
-        t, f, w, rpy0 = _imu_draw(d, k)
-        setup, cfg = inputs.setup(d, rpy0)
-        if cfg_over:
-            from dataclasses import replace
-
-            cfg = replace(cfg, **cfg_over)
-        idx = np.clip(np.searchsorted(truth[0], imgs.t_s - 1e-9), 0, len(truth[0]) - 1)
-        res = {}
-        R_const = None
-        for name in ("ins_only", "with_dop", "without_dop"):
-            mode = MODES[name]
-            if mode == "const":
-                R_const = _const_R(res["with_dop"]["log"], cfg)
-            log = run(t, f, w, imgs, setup, mode, cfg, R_const)
-            e, full = _errors(log, truth, idx)
-            upd = np.array([r["updated"] for r in log.epochs])
-            nees = (
-                np.array([full[j] @ np.linalg.solve(log.P_nav[j], full[j]) for j in range(len(full))])
-                if mode != "ins"
-                else np.zeros(0)
+        p = out / "seeds" / f"{k:03d}.json"
+        cached = json.loads(p.read_text()) if p.is_file() else None
+        files_ok = k != 0 or all((out / f"{n}_{x}").is_file() for n in MODES for x in ("tum.txt", "epochs.csv"))
+        if cached and cached.get("inputs") == ikey and files_ok:
+            runs[k] = cached["run"]
+        else:
+            todo.append(k)
+    with contextlib.ExitStack() as stack:
+        ex = executor
+        if ex is None and len(todo) > 1:
+            ex = stack.enter_context(parallel.pool(min(len(todo), parallel.cores())))
+        if ex is None:
+            done = ((k, _seed_task(str(d.root), k, cfg_over)) for k in todo)
+        else:
+            futs = {ex.submit(_seed_task, str(d.root), k, cfg_over): k for k in todo}
+            done = ((futs[f], f.result()) for f in as_completed(futs))
+        for k, r in done:
+            ds.atomic_write_text(out / "seeds" / f"{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
+            runs[k] = r
+            say(
+                f"nav seed {k}: position RMSE INS only {r['ins_only']['position_rmse_m']:.1f} m, with DOP "
+                f"{r['with_dop']['position_rmse_m']:.3f} m, without DOP {r['without_dop']['position_rmse_m']:.3f} m"
             )
-            nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
-            res[name] = {
-                "log": log,
-                "errors": e,
-                "full": full,
-                "stats": _stats(e),
-                "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
-                "epochs": len(log.epochs),
-                "epochs_with_fix": int(upd.sum()),
-                "nees_mean": float(np.mean(nees)) if mode != "ins" else None,
-                # per-epoch NEES (9 states) inside the two-sided 95 % chi-square band [2.70, 19.02]
-                "nees_inside_95pct": float(np.mean((nees > 2.700) & (nees < 19.023))) if mode != "ins" else None,
-                "nis_mean": float(np.mean(nis)) if len(nis) else None,
-                "normalised_error_rms": (
-                    np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()
-                    if mode != "ins"
-                    else None
-                ),
-                "wall_s": log.wall_s,
-                "imu_samples": len(t),
-            }
-            say(f"nav seed {k} {name}: position RMSE {res[name]['position_rmse_m']:.3f} m, {log.wall_s:.2f} s")
-        runs.append(res)
-    # files of seed 0
-    r0 = runs[0]
-    for name, r in r0.items():
-        log = r["log"]
-        anchor = inputs.anchor_of(d)
-        from scenegen.earth import ecef_from_lla
-
-        lla = np.column_stack([log.lat, log.lon, log.h])
-        p_w = anchor.w_from_ecef(ecef_from_lla(lla))
-        C_wb = np.stack([anchor.C_wn(lla[j]) @ C_nb_from_rpy(log.rpy[j]) for j in range(len(lla))])
-        ds.atomic_write_text(out / f"{name}_tum.txt", tum_text(log.t_s, p_w, C_wb))
-        ds.atomic_write_text(out / f"{name}_epochs.csv", _epochs_csv(log, r["errors"]))
-    summary = _summary(d, runs, seeds)
+    summary = _summary(d, [runs[k] for k in range(seeds)], seeds)
+    summary["draws_run"] = len(todo)
     summary["wall_s"] = time.perf_counter() - t_start
     ds.atomic_write_text(out / "report.md", _report(summary))
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
@@ -247,8 +298,9 @@ def _summary(d, runs, seeds) -> dict:
         per = [r[name] for r in runs]
         s0 = per[0]
         entry = {
-            "seed0": {k: v for k, v in s0.items() if k not in ("log", "errors", "full")},
+            "seed0": s0,
             "position_rmse_m_over_seeds": [p["position_rmse_m"] for p in per],
+            "stats_over_seeds": [p["stats"] for p in per],
             "paper": PAPER_B[name],
         }
         if name != "ins_only":

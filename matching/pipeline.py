@@ -7,9 +7,8 @@ Work per image and per pair runs in a process pool; images are loaded per task.
 
 from __future__ import annotations
 
-import os
+import contextlib
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import cv2
 import numpy as np
 
 from scenegen import dataset as ds
+from scenegen import parallel
 from scenegen.axes import C_wc_from_opk
 from scenegen.camera import camera_from_dict, photo_mm_from_px
 from scenegen.errors import UavBenchError
@@ -130,8 +130,11 @@ def _truth_task(args):
 # ----------------------------------------------------------------------------- pipeline
 
 
-def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = None, progress_stream=None) -> dict:
-    """Run the matching stage on a rendered dataset; returns the summary (also written)."""
+def match_dataset(
+    root, cfg: MatchConfig = MatchConfig(), workers: int | None = None, progress_stream=None, executor=None
+) -> dict:
+    """Run the matching stage on a rendered dataset; returns the summary (also written). Images
+    and pairs run as tasks on ``executor`` (default: a local pool, see :mod:`scenegen.parallel`)."""
     from .pairs import select_pairs
 
     d = ds.Dataset(root, verify=False)
@@ -151,11 +154,12 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
     ds.atomic_write_text(cfg_path, fkey)
     (out / "summary.json").unlink(missing_ok=True)  # written last: its presence marks a complete stage
     n = len(b.names)
-    workers = workers or os.cpu_count() or 1
+    workers = workers or parallel.cores()
     cam = b.camera
     marks: dict[int, dict] = {}
     clock = {"t0": time.perf_counter()}
-    with ProcessPoolExecutor(workers) as pool:
+    with contextlib.ExitStack() as stack:
+        pool = executor or stack.enter_context(parallel.pool(workers))
         prog = Progress("match: features", n, progress_stream)
         for k, mk in pool.map(_extract_task, [(root, k, b.names[k], cfg, b.dictionary) for k in range(n)]):
             marks[k] = mk
@@ -212,7 +216,7 @@ def match_dataset(root, cfg: MatchConfig = MatchConfig(), workers: int | None = 
         "pairs": clock["pairs"] - clock["features"],
         "tracks_and_truth": clock["tracks"] - clock["pairs"],
         "write": clock["write"] - clock["tracks"],
-        "workers": workers,
+        "workers": workers if executor is None else "executor",
     }
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
     return summary
@@ -340,7 +344,7 @@ def _landmark_task(args):
     return k, detect_markers(_gray(root, name), dictionary)
 
 
-def detect_landmarks(root, workers: int | None = None, progress_stream=None) -> dict:
+def detect_landmarks(root, workers: int | None = None, progress_stream=None, executor=None) -> dict:
     """Only the landmark detections (ArUco markers) of a rendered dataset, for navigation:
     writes ``matching/landmarks.csv``, ``landmarks_truth.csv`` and ``landmarks_summary.json`` (last)."""
     d = ds.Dataset(root, verify=False)
@@ -355,7 +359,8 @@ def detect_landmarks(root, workers: int | None = None, progress_stream=None) -> 
     prog = Progress("landmarks", n, progress_stream)
     marks: dict[int, dict] = {}
     tasks = [(d.root, k, b.names[k], b.dictionary) for k in range(n)]
-    with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as ex:
+    with contextlib.ExitStack() as stack:
+        ex = executor or stack.enter_context(parallel.pool(workers))
         for k, mk in ex.map(_landmark_task, tasks, chunksize=4):
             marks[k] = mk
             prog.update()

@@ -102,6 +102,17 @@ def read_depth_exr(path: Path) -> np.ndarray:
         raise DatasetError(f"{path}: not a depth EXR with a Z channel ({e})") from None
 
 
+def read_csv(path: Path) -> tuple[list[str], list[str], np.ndarray]:
+    """Header, first column (names) and the numeric columns ``(rows, k)`` of one of our CSV files."""
+    lines = Path(path).read_text().splitlines()
+    if not lines:
+        raise DatasetError(f"{path}: empty; expected a CSV header")
+    header = lines[0].split(",")
+    names = [ln.split(",", 1)[0] for ln in lines[1:]]
+    vals = np.array([[float(v) for v in ln.split(",")[1:]] for ln in lines[1:]]).reshape(len(names), -1)
+    return header, names, vals
+
+
 def sha256_file(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -185,12 +196,8 @@ class Dataset:
         return json.loads(self.path(rel).read_text())
 
     def csv(self, rel: str) -> tuple[list[str], list[str], np.ndarray]:
-        """Header, first column (names) and the numeric columns of one of our CSV files."""
-        lines = self.path(rel).read_text().splitlines()
-        header = lines[0].split(",")
-        names = [ln.split(",", 1)[0] for ln in lines[1:]]
-        vals = np.array([[float(v) for v in ln.split(",")[1:]] for ln in lines[1:]]).reshape(len(names), -1)
-        return header, names, vals
+        """Header, first column (names) and the numeric columns of one of the dataset's CSV files."""
+        return read_csv(self.path(rel))
 
     @property
     def frames(self) -> int:

@@ -9,18 +9,18 @@ every frame is there. Re-running the same command skips complete frames.
 
 from __future__ import annotations
 
+import contextlib
 import json
-import multiprocessing as mp
 import os
 import platform
-import queue as queue_mod
+from concurrent.futures import as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from . import __version__, flights, interchange, markers
+from . import __version__, flights, interchange, markers, parallel
 from . import camera as camera_mod
 from . import dataset as ds
 from .axes import MOUNTS, opk_from_C_wc
@@ -425,28 +425,26 @@ def write_frame(root: Path, k: int, rgb: np.ndarray, depth: np.ndarray | None) -
     return rec
 
 
-_WORKER = {}
+_WORKER: dict = {}
 
 
-def _worker_init(scenario_dict, root, queue, parent_pid):
+def _render_task(scenario_dict: dict, root: str, frames: list[int], parent_pid: int | None) -> list[dict]:
+    """Render and write ``frames`` (one task); the scene is built once per worker process."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    _WORKER["plan"] = make_plan(from_dict(scenario_dict))
-    _WORKER["root"] = Path(root)
-    _WORKER["queue"] = queue
-    _WORKER["parent"] = parent_pid
-    _WORKER["fr"] = None
-
-
-def _worker_run(frames: list[int]) -> int:
-    if _WORKER["fr"] is None:
-        _WORKER["fr"] = FrameRenderer(_WORKER["plan"])
+    key = ds.json_text(scenario_dict)
+    if _WORKER.get("key") != key:
+        _WORKER.clear()
+        _WORKER["key"] = key
+        _WORKER["fr"] = FrameRenderer(make_plan(from_dict(scenario_dict)))
+    fr = _WORKER["fr"]
+    keep = fr.plan.scenario.render.depth
+    out = []
     for k in frames:
-        if os.getppid() != _WORKER["parent"]:  # the parent was killed: stop writing
+        if parent_pid is not None and os.getppid() != parent_pid:  # the parent was killed: stop writing
             os._exit(1)
-        rgb, depth = _WORKER["fr"].render(k)
-        keep = _WORKER["plan"].scenario.render.depth
-        _WORKER["queue"].put(write_frame(_WORKER["root"], k, rgb, depth if keep else None))
-    return len(frames)
+        rgb, depth = fr.render(k)
+        out.append(write_frame(Path(root), k, rgb, depth if keep else None))
+    return out
 
 
 def _parse_frames(spec: str | None, total: int) -> range:
@@ -472,9 +470,10 @@ class RenderResult:
 
 
 def render_dataset(
-    s: Scenario, out, frames: str | None = None, workers: int | None = None, progress_stream=None
+    s: Scenario, out, frames: str | None = None, workers: int | None = None, progress_stream=None, executor=None
 ) -> RenderResult:
-    """Render (or resume) the dataset of scenario ``s`` into ``out``."""
+    """Render (or resume) the dataset of scenario ``s`` into ``out``; frames run as tasks on
+    ``executor`` (default: a local pool of ``workers`` processes, see :mod:`scenegen.parallel`)."""
     root = Path(out)
     plan = make_plan(s)
     meta = metadata_files(plan)
@@ -498,28 +497,23 @@ def render_dataset(
         if r is not None:
             records[k] = r
     todo = [k for k in want if k not in records]
-    n_workers = workers or s.render.workers or os.cpu_count() or 1
-    n_workers = max(1, min(n_workers, len(todo)))
     if todo:
         prog = Progress("render frames", len(todo), progress_stream)
-        ctx = mp.get_context("spawn")
-        queue = ctx.Queue()
-        chunks = [[int(k) for k in c] for c in np.array_split(np.array(todo), n_workers) if len(c)]
-        with ctx.Pool(
-            n_workers, initializer=_worker_init, initargs=(to_dict(s), str(root), queue, os.getpid())
-        ) as pool:
-            result = pool.map_async(_worker_run, chunks)
-            while len(records) < len(want):
-                try:
-                    rec = queue.get(timeout=1.0)
-                except queue_mod.Empty:
-                    if result.ready():
-                        result.get()  # re-raises a worker's exception
-                        break
-                    continue
-                records[rec["frame"]] = rec
-                prog.update()
-            result.get()
+        with contextlib.ExitStack() as stack:
+            ex = executor
+            if ex is None:
+                n = max(1, min(workers or s.render.workers or parallel.cores(), len(todo)))
+                ex = stack.enter_context(parallel.pool(n))
+            parent = os.getpid() if parallel.is_local(ex) else None
+            # small tasks (about 4 frames): even load and a live progress line; the scene is
+            # built once per worker process, not per task
+            size = max(1, min(4, len(todo) // 8))
+            chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+            futs = [ex.submit(_render_task, to_dict(s), str(root), [int(k) for k in c], parent) for c in chunks]
+            for fut in as_completed(futs):
+                for rec in fut.result():  # re-raises a worker's exception
+                    records[rec["frame"]] = rec
+                    prog.update()
     for k in range(plan.frames):
         if k not in records:
             r = frame_done(root, k)

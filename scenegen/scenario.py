@@ -278,13 +278,30 @@ def _raw(name_or_path: str, depth: int = 0) -> dict:
     if base is not None:
         if not isinstance(base, str):
             raise ScenarioError(f"extends: expected a scenario name, got {base!r}")
-        data = _merge(_raw(base, depth + 1), data)
+        parent = _raw(base, depth + 1)
+        if "gates" in data:  # a file's own gates replace its base's (bands are tuned per scenario)
+            parent.pop("gates", None)
+        data = _merge(parent, data)
     return data
+
+
+BENCHMARK_TABLES = ("run", "gates")  # read by the benchmark harness (benchmarks.spec), not part of a dataset
+
+
+def _dataset_part(data: dict) -> dict:
+    return {k: v for k, v in data.items() if k not in BENCHMARK_TABLES}
+
+
+def benchmark_tables(name_or_path: str) -> dict:
+    """The ``[run]`` and ``[gates]`` tables of a scenario (after ``extends``), unvalidated:
+    how the benchmark harness runs and gates it. They do not change the dataset."""
+    data = _raw(str(name_or_path))
+    return {k: data[k] for k in BENCHMARK_TABLES if k in data}
 
 
 def load(name_or_path: str, seed: int | None = None) -> Scenario:
     """The resolved, validated scenario; ``seed`` overrides the file's."""
-    data = _raw(str(name_or_path))
+    data = _dataset_part(_raw(str(name_or_path)))
     if seed is not None:
         data["seed"] = seed
     return validate(_build(Scenario, data, ""))
@@ -296,7 +313,7 @@ def with_overrides(name_or_path: str, *overrides: dict) -> Scenario:
     data = _raw(str(name_or_path))
     for over in overrides:
         data = _merge(data, over)
-    return from_dict(data)
+    return from_dict(_dataset_part(data))
 
 
 def from_dict(data: dict) -> Scenario:

@@ -1,0 +1,47 @@
+"""Two-sided accuracy gates on a report's metrics (``uavbench gate DIR``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .spec import Gate
+
+
+@dataclass(frozen=True)
+class GateResult:
+    gate: Gate
+    value: float | None  # the gated statistic, None if the report lacks it
+    passed: bool
+    message: str  # one line
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def check(metrics: dict, gates: list[Gate]) -> list[GateResult]:
+    """Evaluate every gate against report.json's ``metrics`` (name -> {value, unit, seeds})."""
+    out = []
+    for g in gates:
+        label = f"{g.metric} ({g.stat})"
+        band = f"[{_fmt(g.min)}, {_fmt(g.max)}] {g.unit}"
+        m = metrics.get(g.metric)
+        if m is None:
+            out.append(GateResult(g, None, False, f"{label}: not in the report (a metric name from report.json)"))
+            continue
+        if m["unit"] != g.unit:
+            out.append(GateResult(g, None, False, f"{label}: the gate is in {g.unit}, the metric in {m['unit']}"))
+            continue
+        v = m.get("value") if g.stat == "value" else (m.get("seeds") or {}).get(g.stat)
+        if v is None:
+            out.append(GateResult(g, None, False, f"{label}: no {g.stat} in the report (run more seeds?)"))
+            continue
+        v = float(v)
+        if v < g.min:
+            msg = f"{label} = {_fmt(v)} {g.unit}: below its band {band} by {_fmt(g.min - v)} {g.unit}"
+        elif v > g.max:
+            msg = f"{label} = {_fmt(v)} {g.unit}: above its band {band} by {_fmt(v - g.max)} {g.unit}"
+        else:
+            msg = f"{label} = {_fmt(v)} {g.unit}: inside {band}"
+        out.append(GateResult(g, v, g.min <= v <= g.max, msg))
+    return out

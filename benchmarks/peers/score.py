@@ -1,0 +1,167 @@
+"""Imported poses and points scored against a dataset's truth with our metrics.
+
+``align="none"`` (default): absolute — the estimate is in the map frame w because the GPS
+fixes the datum, and is scored as it is. ``align="sim3"``: after the 7-parameter similarity
+(scale, rotation, translation; Umeyama 1991, least squares on the projection centres) that
+takes the estimate onto the truth — the pipeline's internal accuracy, without its datum
+error. Every result says which (``alignment``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenegen import dataset as ds
+from scenegen.axes import C_wc_from_opk, opk_from_C_wc
+from scenegen.camera import camera_from_dict
+from scenegen.errors import DatasetError
+from scenegen.interchange import read_tum
+
+from .. import metrics
+from .colmap_model import ColmapModel
+
+ALIGNMENTS = ("none", "sim3")
+
+
+@dataclass(frozen=True)
+class Poses:
+    names: list[str]  # (n,) image file names
+    C_wc: np.ndarray  # (n, 3, 3) OpenCV camera axes to w
+    pos_w: np.ndarray  # (n, 3) projection centres (m)
+
+
+@dataclass(frozen=True)
+class Similarity:
+    """``x_target = scale * C @ x_source + t``."""
+
+    scale: float
+    C: np.ndarray  # (3, 3)
+    t: np.ndarray  # (3,) m
+
+    def points(self, X) -> np.ndarray:
+        return self.scale * np.asarray(X, dtype=float) @ self.C.T + self.t
+
+    def poses(self, p: Poses) -> Poses:
+        return Poses(p.names, np.einsum("ij,njk->nik", self.C, p.C_wc), self.points(p.pos_w))
+
+
+def similarity(source, target) -> Similarity:
+    """Least-squares similarity taking points ``source`` (n, 3) onto ``target`` (n, 3), n >= 3
+    and not collinear (Umeyama 1991)."""
+    a, b = np.asarray(source, dtype=float), np.asarray(target, dtype=float)
+    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 3 or len(a) < 3:
+        raise ValueError(f"source, target: expected two (n >= 3, 3) arrays, got {a.shape} and {b.shape}")
+    ma, mb = a.mean(0), b.mean(0)
+    A, B = a - ma, b - mb
+    var = np.mean(np.sum(A * A, axis=1))
+    U, S, Vt = np.linalg.svd(B.T @ A / len(a))
+    if S[1] < 1e-9 * max(S[0], 1e-300):
+        raise ValueError("source: the points are collinear; a similarity is not determined")
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    C = U @ D @ Vt
+    s = float(np.trace(np.diag(S) @ D) / var)
+    return Similarity(s, C, mb - s * C @ ma)
+
+
+def poses_from_colmap(m: ColmapModel) -> Poses:
+    return Poses(list(m.names), m.C_wc, m.pos_w)
+
+
+def poses_from_opk(names, eo) -> Poses:
+    eo = np.asarray(eo, dtype=float)
+    return Poses(list(names), C_wc_from_opk(eo[:, 3:]), eo[:, :3].copy())
+
+
+def poses_from_tum(d: ds.Dataset, path, tol_s: float = 1e-3) -> Poses:
+    """A TUM trajectory of the camera (``T_world_cam``, OpenCV axes, map frame w) at the
+    exposure times; every pose is matched to the exposure within ``tol_s`` of its timestamp."""
+    t, pos, C = read_tum(path)
+    _, names, v = d.csv("eo/true.csv")
+    te = v[:, 0]
+    j = np.clip(np.searchsorted(te, t), 1, len(te) - 1)
+    j = np.where(np.abs(te[j - 1] - t) <= np.abs(te[j] - t), j - 1, j)
+    ok = np.abs(te[j] - t) <= tol_s
+    if not ok.any():
+        raise DatasetError(f"{path}: no timestamp within {tol_s} s of an exposure time of {d.root}")
+    return Poses([names[k] for k in j[ok]], C[ok], pos[ok])
+
+
+def _truth(d: ds.Dataset):
+    _, names, v = d.csv("eo/true.csv")
+    return names, np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+
+
+def score_poses(d: ds.Dataset, est: Poses, align: str = "none") -> tuple[dict, Similarity | None]:
+    """EO errors of the images ``est`` holds (matched by name), with our metrics; the
+    similarity applied (``align="sim3"``) is returned with the scores."""
+    if align not in ALIGNMENTS:
+        raise ValueError(f"align: expected one of {', '.join(ALIGNMENTS)}, got {align!r}")
+    names, eo_true = _truth(d)
+    at = {n: k for k, n in enumerate(names)}
+    unknown = [n for n in est.names if n not in at]
+    if unknown:
+        raise DatasetError(f"{d.root}: the estimate names images the dataset lacks: {', '.join(unknown[:3])}")
+    idx = np.array([at[n] for n in est.names], dtype=int)
+    sim = None
+    if align == "sim3":
+        sim = similarity(est.pos_w, eo_true[idx, :3])
+        est = sim.poses(est)
+    eo = np.column_stack([est.pos_w, opk_from_C_wc(est.C_wc)])
+    e = metrics.eo_errors(eo, eo_true[idx])
+    out = {
+        "alignment": "absolute (the GPS fixes the datum)" if align == "none" else "after a 7-parameter similarity",
+        "eo": metrics.eo_table(e),
+        "images_registered": int(len(idx)),
+        "images_total": int(len(names)),
+    }
+    if sim is not None:
+        out["similarity"] = {"scale": sim.scale, "rotation_deg": float(np.degrees(_angle(sim.C))),
+                             "translation_m": sim.t.tolist()}  # fmt: skip
+    return out, sim
+
+
+def _angle(C) -> float:
+    return float(np.arccos(np.clip((np.trace(C) - 1) / 2, -1, 1)))
+
+
+def true_points(d: ds.Dataset, m: ColmapModel) -> np.ndarray:
+    """The true 3D point (n, 3) of every model point: the rendered depth along the ray of its
+    observation nearest the principal point, through the true pose (NaN without depth)."""
+    from matching.truth import backproject, depth_at
+
+    cam = camera_from_dict(d.json("camera.json")["model"])
+    names, eo_true = _truth(d)
+    at = {n: k for k, n in enumerate(names)}
+    C_true = C_wc_from_opk(eo_true[:, 3:])
+    row = {int(i): k for k, i in enumerate(m.image_ids)}
+    best_img = np.full(len(m.point_ids), -1)
+    best_uv = np.zeros((len(m.point_ids), 2))
+    best_r = np.full(len(m.point_ids), np.inf)
+    for p, tr in enumerate(m.tracks):
+        for img_id, k2 in tr:
+            r = row.get(int(img_id))
+            if r is None:
+                continue
+            uv = m.xy_px[r][k2] - 0.5  # COLMAP -> OpenCV pixels
+            dist = np.hypot(uv[0] - cam.cx_px, uv[1] - cam.cy_px)
+            if dist < best_r[p]:
+                best_r[p], best_img[p], best_uv[p] = dist, r, uv
+    X = np.full((len(m.point_ids), 3), np.nan)
+    for r in np.unique(best_img[best_img >= 0]):
+        sel = np.nonzero(best_img == r)[0]
+        k = at.get(m.names[r])
+        if k is None or f"depth/{k:06d}.exr" not in d.manifest["files"]:
+            continue
+        z = depth_at(d.depth(k), best_uv[sel])
+        X[sel] = backproject(cam, C_true[k], eo_true[k, :3], best_uv[sel], z)
+    return X
+
+
+def score_points(d: ds.Dataset, m: ColmapModel, sim: Similarity | None = None) -> dict:
+    """Ground-point errors of the model's points against :func:`true_points`."""
+    X_true = true_points(d, m)
+    X = sim.points(m.X_w) if sim is not None else m.X_w
+    ok = np.isfinite(X_true[:, 0])
+    return {"gp": metrics.gp_table((X - X_true)[ok]), "points": int(len(X)), "points_with_truth": int(ok.sum())}

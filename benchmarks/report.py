@@ -1,0 +1,158 @@
+"""``DIR/report.json`` and ``DIR/report.md`` of ``uavbench run``: every metric flat, with its
+unit and its Monte-Carlo statistics, and the stage reports side by side with the papers.
+
+``report.json`` (format ``uavbench-report`` version 1)::
+
+    {"format": "uavbench-report", "format_version": 1, "scenario": NAME, "dataset": DIR,
+     "seed": S, "seeds": N, "estimator": "at" | "nav",
+     "metrics": {NAME: {"value": seed-0 value, "unit": UNIT,
+                        "seeds": {"n", "mean", "std", "p5", "p50", "p95"}}},   # seeds: where per draw
+     "gates": [{"metric", "stat", "min", "max", "unit", "value", "passed", "message"}],
+     "plots": [relative PNG paths], "timing": {STAGE: {"wall_s", "peak_rss_mb", "reused"}}}
+
+Metric names: ``at.MODE.{before,after}.AXIS.rmse`` (AXIS X Y Z m, omega phi kappa deg,
+GP_X GP_Y GP_Z m), ``at.MODE.posterior.AXIS``, ``at.MODE.{images,ground_points,image_points,
+rejected,iterations}``, ``at.MODE.sigma0``, ``at.MODE.sigma_image_estimated_px``,
+``at.MODE.empirical_over_posterior.GROUP``; ``nav.RUN.AXIS.{mean,variance}`` (RUN ins_only,
+with_dop, without_dop; AXIS N E D m, roll pitch yaw deg), ``nav.RUN.position_rmse``,
+``nav.RUN.nees_mean``, ``nav.with_dop_better_fraction``; ``match.*`` and ``landmarks.*``
+from the matching stage. Everything but ``timing`` is a pure function of the inputs.
+"""
+
+from __future__ import annotations
+
+from . import metrics as mx
+from .gates import GateResult
+
+FORMAT, FORMAT_VERSION = "uavbench-report", 1
+
+
+def _metric(out: dict, name: str, values: list, unit: str) -> None:
+    vals = [v for v in values]
+    if not vals or vals[0] is None:
+        return
+    entry = {"value": float(vals[0]), "unit": unit}
+    if len(vals) >= 1:
+        entry["seeds"] = mx.across(vals)
+    out[name] = entry
+
+
+def at_metrics(at: dict) -> dict:
+    out: dict = {}
+    for mode, r in at["modes"].items():
+        runs = r["runs"]
+        for phase in ("before", "after"):
+            for axis, st in runs[0][phase].items():
+                _metric(out, f"at.{mode}.{phase}.{axis}.rmse", [x[phase][axis]["rmse"] for x in runs], st["unit"])
+        for axis in runs[0]["posterior_sigma_rms"]:
+            unit = "deg" if axis in ("omega", "phi", "kappa") else "m"
+            _metric(out, f"at.{mode}.posterior.{axis}", [x["posterior_sigma_rms"].get(axis) for x in runs], unit)
+        for c in ("images", "ground_points", "image_points", "rejected", "iterations"):
+            _metric(out, f"at.{mode}.{c}", [x["counts"][c] for x in runs], "count")
+        _metric(out, f"at.{mode}.sigma0", [x["sigma0"] for x in runs], "1")
+        _metric(out, f"at.{mode}.sigma_image_estimated_px", [x["sigma_image_estimated_px"] for x in runs], "px")
+        if "true_outliers" in runs[0]:
+            frac = [x["true_outliers"]["rejected"] / max(1, x["true_outliers"]["in_block"]) for x in runs]
+            _metric(out, f"at.{mode}.true_outliers_rejected_fraction", frac, "1")
+        for g, v in r["monte_carlo"]["empirical_over_posterior_groups"].items():
+            out[f"at.{mode}.empirical_over_posterior.{g.replace(' ', '_')}"] = {"value": float(v), "unit": "1"}
+    return out
+
+
+NAV_UNITS = {"N": "m", "E": "m", "D": "m", "roll": "deg", "pitch": "deg", "yaw": "deg"}
+
+
+def nav_metrics(nav: dict) -> dict:
+    out: dict = {}
+    for name, m in nav["modes"].items():
+        per = m["stats_over_seeds"]
+        for axis, unit in NAV_UNITS.items():
+            _metric(out, f"nav.{name}.{axis}.mean", [p[axis]["mean"] for p in per], unit)
+            _metric(out, f"nav.{name}.{axis}.variance", [p[axis]["variance"] for p in per], f"{unit}^2")
+        _metric(out, f"nav.{name}.position_rmse", m["position_rmse_m_over_seeds"], "m")
+        if "nees_mean_over_seeds" in m:
+            _metric(out, f"nav.{name}.nees_mean", m["nees_mean_over_seeds"], "1")
+    b = nav["with_dop_better_in_position"]
+    out["nav.with_dop_better_fraction"] = {"value": b["seeds"] / b["of"], "unit": "1"}
+    out["nav.epochs_with_fix"] = {"value": float(nav["epochs"]["with_fix"]), "unit": "count"}
+    return out
+
+
+def match_metrics(match: dict | None, landmarks: dict | None) -> dict:
+    out: dict = {}
+    if match:
+        out["match.true_error_median_px"] = {"value": match["true_error_px"]["median"], "unit": "px"}
+        out["match.true_error_rms_px"] = {"value": match["true_error_px"]["rms"], "unit": "px"}
+        out["match.true_outlier_fraction"] = {"value": match["true_outlier_fraction"], "unit": "1"}
+        out["match.tiepoints_per_image_median"] = {"value": match["tiepoints_per_image"]["median"], "unit": "count"}
+        out["match.tracks"] = {"value": float(match["tracks"]), "unit": "count"}
+    lm = landmarks or (match if match and "landmark_detections" in match else None)
+    if lm and lm.get("landmark_corner_error_px", {}).get("median") is not None:
+        out["landmarks.detections"] = {"value": float(lm["landmark_detections"]), "unit": "count"}
+        out["landmarks.corner_error_median_px"] = {"value": lm["landmark_corner_error_px"]["median"], "unit": "px"}
+    return out
+
+
+def gate_records(results: list[GateResult]) -> list[dict]:
+    return [
+        {
+            "metric": r.gate.metric,
+            "stat": r.gate.stat,
+            "min": r.gate.min,
+            "max": r.gate.max,
+            "unit": r.gate.unit,
+            "value": r.value,
+            "passed": r.passed,
+            "message": r.message,
+        }
+        for r in results
+    ]
+
+
+def _demote(md: str) -> str:
+    """A stage report's headings one level down, to sit under the run's."""
+    return "\n".join("#" + ln if ln.startswith("#") else ln for ln in md.splitlines())
+
+
+def markdown(rep: dict, stage_reports: list[str]) -> str:
+    lines = [
+        f"# uavbench run: {rep['scenario']}",
+        "",
+        f"Dataset `{rep['dataset']}`, scenario seed {rep['seed']}, {rep['seeds']} Monte-Carlo draw(s) of the "
+        f"sensor errors, estimator `{rep['estimator']}`. Every metric with its unit: `report.json`.",
+        "",
+        "## Stages",
+        "",
+        "| stage | wall time (s) | peak memory (MB) | |",
+        "| --- | --- | --- | --- |",
+    ]
+    for st, t in rep["timing"].items():
+        kept = "kept from an earlier run" if t["reused"] else ""
+        lines.append(f"| {st} | {t['wall_s']:.1f} | {t['peak_rss_mb']:.0f} | {kept} |")
+    lines += ["", "## Results", ""]
+    for md in stage_reports:
+        lines += [_demote(md), ""]
+    lines += [
+        f"## Monte Carlo over {rep['seeds']} draw(s)",
+        "",
+        "| metric | unit | seed 0 | mean | σ | p5 | p50 | p95 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, m in rep["metrics"].items():
+        s = m.get("seeds")
+        if not s or not any(name.endswith(x) for x in (".rmse", ".position_rmse", ".variance", ".nees_mean")):
+            continue
+        lines.append(
+            f"| {name} | {m['unit']} | {m['value']:.4g} | {s['mean']:.4g} | {s['std']:.3g} | {s['p5']:.4g} | "
+            f"{s['p50']:.4g} | {s['p95']:.4g} |"
+        )
+    if rep["plots"]:
+        lines += ["", "## Plots", ""]
+        for p in rep["plots"]:
+            lines += [f"![{p}]({p})", ""]
+    if rep["gates"]:
+        ok = sum(g["passed"] for g in rep["gates"])
+        lines += ["", f"## Gates: {ok} of {len(rep['gates'])} inside their bands", ""]
+        lines += [f"- {'pass' if g['passed'] else 'FAIL'}: {g['message']}" for g in rep["gates"]]
+    lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,182 @@
+"""``uavbench run SCENARIO --out DIR``: render, match, estimate, score and report in one go.
+
+Stages, each resumable and each skipped when its output is complete for the same inputs:
+
+1. ``render`` — the dataset (a complete dataset of the same resolved scenario is reused;
+   another scenario in DIR is refused);
+2. ``match`` — tie points (AT) or landmark detections only (navigation), reused when
+   ``matching/summary.json`` (``landmarks_summary.json``) exists for the same settings;
+3. ``at`` or ``nav`` — every Monte-Carlo draw a task, finished draws kept in ``DIR/at/seeds``
+   (``DIR/nav/seeds``);
+4. ``report`` — ``report.json`` (written last), ``report.md`` and ``plots/*.png``.
+
+Frames, image pairs and draws run on a local process pool, or with ``scheduler`` on a Dask
+cluster (:mod:`scenegen.parallel`); the results are the same.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from pathlib import Path
+
+from matching.config import MatchConfig
+from scenegen import dataset as ds
+from scenegen import parallel, scenario
+from scenegen.errors import UavBenchError
+
+from . import gates as gates_mod
+from . import plots, report, spec
+from .resources import PeakMemory
+
+
+def _estimator(s: scenario.Scenario, rs: spec.RunSpec) -> str:
+    if rs.estimator != "auto":
+        return rs.estimator
+    return "at" if s.flight.kind == "strips" else "nav"
+
+
+def _json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def run(
+    name_or_path: str,
+    out,
+    seeds: int | None = None,
+    scheduler=None,
+    workers: int | None = None,
+    progress=None,
+    progress_stream=None,
+) -> dict:
+    """Run every stage of a scenario into ``out``; returns the report (``out/report.json``)."""
+    say = progress or (lambda m: None)
+    s = scenario.load(name_or_path)
+    rs, gate_list = spec.load(name_or_path)
+    n_seeds = rs.seeds if seeds is None else seeds
+    if n_seeds < 1:
+        raise ValueError(f"seeds: expected >= 1, got {n_seeds}")
+    est = _estimator(s, rs)
+    if est == "at" and not s.render.depth:
+        raise UavBenchError(f"{s.name}: render.depth = false, but the AT scoring needs depth for tie-point truth")
+    root = Path(out)
+    (root / "report.json").unlink(missing_ok=True)  # written last: marks a complete run
+    timing: dict[str, dict] = {}
+
+    with contextlib.ExitStack() as outer:
+        shared = outer.enter_context(parallel.pool(scheduler=scheduler)) if scheduler is not None else None
+
+        @contextlib.contextmanager
+        def stage(name: str):
+            rec = {"reused": False}
+            t0 = time.perf_counter()
+            with PeakMemory() as mem, contextlib.ExitStack() as st:
+                ex = shared if shared is not None else st.enter_context(parallel.pool(workers))
+                yield ex, rec
+            rec |= {"wall_s": time.perf_counter() - t0, "peak_rss_mb": mem.peak_mb}
+            timing[name] = rec
+            say(f"run: {name} done in {rec['wall_s']:.1f} s{' (kept)' if rec['reused'] else ''}")
+
+        from scenegen.generate import render_dataset
+
+        say(f"run: {s.name} into {root} ({n_seeds} draw(s), estimator {est})")
+        with stage("render") as (ex, rec):
+            res = render_dataset(s, root, executor=ex, progress_stream=progress_stream)
+            rec["reused"] = res.frames_rendered == 0
+        if not res.complete:  # pragma: no cover - render_dataset renders every frame without --frames
+            raise UavBenchError(f"{root}: the dataset is not complete")
+
+        match_summary = landmarks_summary = None
+        with stage("match") as (ex, rec):
+            if est == "at":
+                from matching.pipeline import match_dataset
+
+                cfg = MatchConfig()
+                old = _json(root / "matching" / "summary.json")
+                if old and old.get("config") == cfg.to_dict():
+                    match_summary, rec["reused"] = old, True
+                else:
+                    match_summary = match_dataset(root, cfg, executor=ex, progress_stream=progress_stream)
+            else:
+                from matching.pipeline import detect_landmarks
+
+                old = _json(root / "matching" / "landmarks_summary.json")
+                if old:
+                    landmarks_summary, rec["reused"] = old, True
+                else:
+                    landmarks_summary = detect_landmarks(root, executor=ex, progress_stream=progress_stream)
+
+        with stage(est) as (ex, rec):
+            if est == "at":
+                from estimators.at.problem import ATConfig
+
+                from .at import run_at
+
+                summary = run_at(root, rs.at_modes, n_seeds, ATConfig(), progress=say, executor=ex)
+                metrics = report.at_metrics(summary)
+                rec["reused"] = summary["draws_run"] == 0
+            else:
+                from .nav import run_nav
+
+                summary = run_nav(root, n_seeds, None, progress=say, executor=ex)
+                metrics = report.nav_metrics(summary)
+                rec["reused"] = summary["draws_run"] == 0
+
+        with stage("report") as (ex, rec):
+            d = ds.Dataset(root, verify=False)
+            (root / "plots").mkdir(exist_ok=True)
+            ortho = root / "plots" / "orthophoto.png"
+            if not ortho.is_file():
+                ex.submit(plots.orthophoto_task, str(root), str(ortho)).result()
+            made = ["plots/flight.png"]
+            plots.flight_map(d, ortho, root / made[0], est)
+            if est == "at":
+                for mode in rs.at_modes:
+                    rel = f"plots/at_eo_errors_{mode}.png"
+                    plots.at_eo_errors(d, root / rel, mode)
+                    made.append(rel)
+                if "a" in rs.at_modes:
+                    plots.at_histograms(d, root / "plots" / "at_histograms.png")
+                    made.append("plots/at_histograms.png")
+            else:
+                plots.nav_errors(d, root / "plots" / "nav_errors.png")
+                plots.nav_errors(d, root / "plots" / "nav_ins_only.png", runs=("ins_only",))
+                made += ["plots/nav_errors.png", "plots/nav_ins_only.png"]
+    metrics = report.match_metrics(match_summary, landmarks_summary) | metrics
+    results = gates_mod.check(metrics, gate_list)
+    rep = {
+        "format": report.FORMAT,
+        "format_version": report.FORMAT_VERSION,
+        "scenario": s.name,
+        "dataset": str(root),
+        "seed": s.seed,
+        "seeds": n_seeds,
+        "estimator": est,
+        "metrics": metrics,
+        "gates": report.gate_records(results),
+        "plots": made,
+        "timing": timing,
+    }
+    stage_md = [(root / est / "report.md").read_text()]
+    ds.atomic_write_text(root / "report.md", report.markdown(rep, stage_md))
+    ds.atomic_write_text(root / "report.json", ds.json_text(rep))
+    return rep
+
+
+def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
+    """Check ``root/report.json`` against the gates of its scenario (or of ``name_or_path``)."""
+    p = Path(root) / "report.json"
+    rep = _json(p)
+    if rep is None or rep.get("format") != report.FORMAT:
+        raise UavBenchError(f"{p}: no complete run report (run 'uavbench run SCENARIO --out {root}' first)")
+    if name_or_path is not None:
+        gate_list = spec.load(name_or_path)[1]
+    else:
+        gate_list = [spec.Gate(g["metric"], g["min"], g["max"], g["unit"], g["stat"]) for g in rep.get("gates", [])]
+    if not gate_list:
+        raise UavBenchError(f"{p}: the scenario has no [gates]; give --scenario FILE with a [gates] table")
+    return gates_mod.check(rep["metrics"], gate_list)

@@ -1,0 +1,108 @@
+"""The benchmark part of a scenario file: how ``uavbench run`` runs it and how it is gated.
+
+Two optional tables next to the dataset tables (``scenegen.scenario`` ignores them, so
+changing a gate never invalidates a rendered dataset)::
+
+    [run]
+    seeds = 3                  # Monte-Carlo draws of the sensor errors (>= 1)
+    estimator = "auto"         # auto | at | nav  (auto: strips -> at, figure8 -> nav)
+    at_modes = ["a", "b"]      # AT inputs: a = rendered tie points, b = injected noise
+
+    [gates]                    # two-sided accuracy bands on report.json metrics
+    "at.a.after.GP_Z.rmse" = { min = 0.0, max = 0.05, unit = "m" }
+    "nav.with_dop.position_rmse" = { min = 0.0, max = 0.5, unit = "m", stat = "mean" }
+
+A gate's ``stat`` is ``value`` (seed 0, the default) or a Monte-Carlo statistic over the
+seeds: ``mean``, ``std``, ``p5``, ``p50``, ``p95``. Unknown keys are rejected.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from scenegen import scenario
+from scenegen.errors import ScenarioError
+
+STATS = ("value", "mean", "std", "p5", "p50", "p95")
+ESTIMATORS = ("auto", "at", "nav")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    seeds: int = 1  # Monte-Carlo draws of the sensor errors
+    estimator: str = "auto"  # auto | at | nav
+    at_modes: tuple[str, ...] = ("a", "b")  # a: rendered tie points, b: injected noise
+
+
+@dataclass(frozen=True)
+class Gate:
+    metric: str  # a key of report.json "metrics"
+    min: float  # lower bound, in ``unit``
+    max: float  # upper bound, in ``unit``
+    unit: str  # must equal the metric's unit
+    stat: str = "value"  # value | mean | std | p5 | p50 | p95
+
+
+def _number(path: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ScenarioError(f"{path}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def parse_run(table: dict | None) -> RunSpec:
+    table = table or {}
+    if not isinstance(table, dict):
+        raise ScenarioError(f"run: expected a table, got {table!r}")
+    allowed = ("seeds", "estimator", "at_modes")
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(f"run.{k}: unknown key; allowed: {', '.join(allowed)}")
+    seeds = table.get("seeds", 1)
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= 10000:
+        raise ScenarioError(f"run.seeds: expected an integer in [1, 10000], got {seeds!r}")
+    est = table.get("estimator", "auto")
+    if est not in ESTIMATORS:
+        raise ScenarioError(f"run.estimator: expected one of {', '.join(ESTIMATORS)}, got {est!r}")
+    modes = table.get("at_modes", ["a", "b"])
+    if (
+        not isinstance(modes, list)
+        or not modes
+        or any(m not in ("a", "b") for m in modes)
+        or len(set(modes)) < len(modes)
+    ):
+        raise ScenarioError(f"run.at_modes: expected a non-empty list of distinct 'a', 'b', got {modes!r}")
+    return RunSpec(seeds, est, tuple(modes))
+
+
+def parse_gates(table: dict | None) -> list[Gate]:
+    table = table or {}
+    if not isinstance(table, dict):
+        raise ScenarioError(f"gates: expected a table, got {table!r}")
+    out = []
+    for metric, g in table.items():
+        path = f"gates.{metric!r}" if "." in metric else f"gates.{metric}"
+        if not isinstance(g, dict):
+            raise ScenarioError(f"{path}: expected a table {{ min = ..., max = ..., unit = ... }}, got {g!r}")
+        for k in g:
+            if k not in ("min", "max", "unit", "stat"):
+                raise ScenarioError(f"{path}.{k}: unknown key; allowed: min, max, unit, stat")
+        for k in ("min", "max", "unit"):
+            if k not in g:
+                raise ScenarioError(f"{path}: missing '{k}' (a gate is a two-sided band with its unit)")
+        lo, hi = _number(f"{path}.min", g["min"]), _number(f"{path}.max", g["max"])
+        if lo > hi:
+            raise ScenarioError(f"{path}: expected min <= max, got min {lo} > max {hi}")
+        if not isinstance(g["unit"], str):
+            raise ScenarioError(f"{path}.unit: expected a string, got {g['unit']!r}")
+        stat = g.get("stat", "value")
+        if stat not in STATS:
+            raise ScenarioError(f"{path}.stat: expected one of {', '.join(STATS)}, got {stat!r}")
+        out.append(Gate(metric, lo, hi, g["unit"], stat))
+    return out
+
+
+def load(name_or_path: str) -> tuple[RunSpec, list[Gate]]:
+    """The validated ``[run]`` and ``[gates]`` of a scenario name or file."""
+    t = scenario.benchmark_tables(name_or_path)
+    return parse_run(t.get("run")), parse_gates(t.get("gates"))

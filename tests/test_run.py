@@ -1,0 +1,165 @@
+"""The benchmark harness: `uavbench run` end to end, gates, resume after a kill, Dask."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from benchmarks import gates, spec
+from benchmarks.run import gate, run
+from scenegen.errors import ScenarioError, UavBenchError
+
+TINY_RUN = """
+extends = "ci-at"
+name = "tiny-run"
+description = "one short strip of ci-at, for the harness tests"
+
+[flight]
+strip_count = 1
+strip_length_m = 40.0
+
+[markers]
+spacing_m = 12.0
+
+[run]
+seeds = 2
+at_modes = ["a", "b"]
+
+[gates]
+"at.a.after.X.rmse" = { min = 0.0, max = 5.0, unit = "m", stat = "mean" }
+"at.b.sigma_image_estimated_px" = { min = 0.5, max = 2.0, unit = "px" }
+"match.true_error_median_px" = { min = 0.0, max = 0.5, unit = "px" }
+"""
+
+
+def _comparable(rep: dict) -> dict:
+    """A report without what depends on where and how long it ran."""
+    return {k: v for k, v in rep.items() if k not in ("timing", "dataset")}
+
+
+@pytest.fixture(scope="module")
+def tiny_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("scn") / "tiny-run.toml"
+    p.write_text(TINY_RUN)
+    return p
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tiny_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "r"
+    return out, run(str(tiny_file), out, workers=2)
+
+
+def test_run_writes_every_report_file(tiny_run):
+    out, rep = tiny_run
+    assert json.loads((out / "report.json").read_text()) == rep
+    assert rep["estimator"] == "at" and rep["seeds"] == 2
+    m = rep["metrics"]
+    assert m["at.a.after.GP_Z.rmse"]["unit"] == "m" and m["at.a.after.kappa.rmse"]["unit"] == "deg"
+    assert m["at.a.after.X.rmse"]["seeds"]["n"] == 2
+    assert m["at.a.after.X.rmse"]["value"] < m["at.a.before.X.rmse"]["value"]
+    for p in rep["plots"]:
+        assert (out / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", p
+    assert {"plots/flight.png", "plots/at_eo_errors_a.png", "plots/at_histograms.png"} <= set(rep["plots"])
+    md = (out / "report.md").read_text()
+    assert "Monte Carlo over 2 draw(s)" in md and "## Gates: 3 of 3 inside their bands" in md
+    assert all(g["passed"] for g in rep["gates"])
+
+
+def test_gate_passes_inside_and_fails_outside_naming_the_metric(tiny_run, tiny_file, tmp_path):
+    out, rep = tiny_run
+    assert all(r.passed for r in gate(out))
+    x = rep["metrics"]["at.a.after.X.rmse"]["seeds"]["mean"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        TINY_RUN.split("[gates]")[0]
+        + f'[gates]\n"at.a.after.X.rmse" = {{ min = 0.0, max = {x / 2:.6f}, unit = "m", stat = "mean" }}\n'
+        + f'"at.a.before.X.rmse" = {{ min = {2 * rep["metrics"]["at.a.before.X.rmse"]["value"]:.6f}, '
+        + 'max = 100.0, unit = "m" }\n'
+    )
+    res = gate(out, str(bad))
+    assert [r.passed for r in res] == [False, False]
+    assert res[0].message.startswith("at.a.after.X.rmse (mean) = ") and "above its band" in res[0].message
+    assert f"by {x - x / 2:.3g}"[:6] in res[0].message
+    assert "below its band" in res[1].message
+    # the CLI: exit 1 and the metric's name on stdout; exit 0 with the run's own gates
+    cli = [sys.executable, "-m", "benchmarks.cli", "gate", str(out)]
+    p = subprocess.run([*cli, "--scenario", str(bad)], capture_output=True, text=True)
+    assert p.returncode == 1 and "FAIL: at.a.after.X.rmse (mean)" in p.stdout
+    assert subprocess.run(cli, capture_output=True, text=True).returncode == 0
+
+
+def test_gate_unit_mismatch_and_missing_metric_fail():
+    m = {"a.b": {"value": 1.0, "unit": "m"}}
+    r = gates.check(m, [spec.Gate("a.b", 0, 2, "deg"), spec.Gate("c.d", 0, 2, "m"), spec.Gate("a.b", 0, 2, "m", "p95")])
+    assert [x.passed for x in r] == [False, False, False]
+    assert "the gate is in deg, the metric in m" in r[0].message
+    assert "not in the report" in r[1].message and "no p95" in r[2].message
+
+
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        ({"gates": {"x.y": {"min": 0, "max": 1}}}, r"missing 'unit'"),
+        ({"gates": {"x.y": {"min": 2, "max": 1, "unit": "m"}}}, r"min <= max"),
+        ({"gates": {"x.y": {"min": 0, "max": 1, "unit": "m", "maxx": 3}}}, r"maxx: unknown key"),
+        ({"gates": {"x.y": {"min": 0, "max": 1, "unit": "m", "stat": "median"}}}, r"stat: expected one of"),
+        ({"run": {"seed": 3}}, r"run.seed: unknown key"),
+        ({"run": {"seeds": 0}}, r"run.seeds: expected an integer"),
+        ({"run": {"at_modes": ["c"]}}, r"run.at_modes"),
+    ],
+)
+def test_bad_benchmark_tables_are_rejected(table, match):
+    with pytest.raises(ScenarioError, match=match):
+        spec.parse_run(table.get("run"))
+        spec.parse_gates(table.get("gates"))
+
+
+def test_gate_without_report_is_one_line_error(tmp_path):
+    with pytest.raises(UavBenchError, match="no complete run report"):
+        gate(tmp_path)
+
+
+def _wait_for(pred, proc, timeout=300.0):
+    t0 = time.monotonic()
+    while not pred():
+        assert proc.poll() is None, "the run ended before it could be killed"
+        assert time.monotonic() - t0 < timeout
+        time.sleep(0.05)
+
+
+def test_killed_run_resumes_to_the_same_report(tiny_run, tiny_file, tmp_path):
+    out = tmp_path / "r"
+    cmd = [sys.executable, "-m", "benchmarks.cli", "run", str(tiny_file), "--out", str(out), "--workers", "2"]
+    env = dict(os.environ, PYOPENGL_PLATFORM="osmesa")
+    # kill once while rendering, once while matching
+    for ready in (
+        lambda: len(list((out / "frames").glob("*.json"))) >= 3,
+        lambda: len(list((out / "matching" / "features").glob("*.npz"))) >= 2,
+    ):
+        p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        _wait_for(ready, p)
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        assert not (out / "report.json").exists()
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rep = json.loads((out / "report.json").read_text())
+    assert _comparable(rep) == _comparable(tiny_run[1])
+    ref = json.loads((tiny_run[0] / "manifest.json").read_text())["files"]
+    assert json.loads((out / "manifest.json").read_text())["files"] == ref
+
+
+def test_dask_cluster_gives_the_same_results(tiny_run, tiny_file, tmp_path):
+    import distributed  # a dev dependency: the test must run, not skip
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        rep = run(str(tiny_file), tmp_path / "r", scheduler=c.scheduler_address)
+    assert _comparable(rep) == _comparable(tiny_run[1])
+    ref = json.loads((tiny_run[0] / "manifest.json").read_text())["files"]
+    assert json.loads((tmp_path / "r" / "manifest.json").read_text())["files"] == ref
