@@ -168,6 +168,58 @@ def _cmd_gate(args) -> int:
     return 1 if bad else 0
 
 
+def _cmd_peer(args) -> int:
+    from .peers.colmap_run import run_colmap
+
+    s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr))
+    a = s["scores"]["none"]
+    print(f"COLMAP {s['colmap']}: {a['images_registered']} of {a['images_total']} images registered, "
+          f"{a['points']} points, {s['wall_s']['total']:.1f} s")  # fmt: skip
+    o = s["ours"]
+    rows = (
+        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
+        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
+        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
+    )
+    for label, keys, part in rows:
+        line = f"  {label:26s} COLMAP " + " ".join(f"{a[part][k]['rmse']:8.3f}" for k in keys)
+        if o:
+            line += "   ours " + " ".join(f"{o[part][k]['rmse']:8.3f}" for k in keys)
+        print(line)
+    print(f"results: {args.dir}/peers/colmap/report.md, summary.json")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from .peers.export import export
+
+    made = export(args.dir, args.format, args.out, copy=args.copy)
+    print(f"export: {args.format} of {args.dir} in {args.out}: {', '.join(made)}")
+    return 0
+
+
+def _cmd_score(args) -> int:
+    from .peers.score import score_file
+
+    kinds = [(k, getattr(args, k)) for k in ("colmap", "opk", "tum") if getattr(args, k)]
+    if len(kinds) != 1:
+        raise ValueError("score: give exactly one of --colmap MODEL, --opk FILE, --tum FILE")
+    s = score_file(args.dir, kinds[0][0], kinds[0][1], args.align)
+    print(f"{s['input']}: {s['images_registered']} of {s['images_total']} images, {s['alignment']}")
+    for keys, unit in ((("X", "Y", "Z"), "m"), (("omega", "phi", "kappa"), "deg")):
+        print(f"  EO {' '.join(keys):16s} RMSE " + " ".join(f"{s['eo'][k]['rmse']:8.3f}" for k in keys) + f" {unit}")
+    if s.get("points_with_truth"):
+        print(f"  GP X Y Z{'':9s} RMSE " + " ".join(f"{s['gp'][k]['rmse']:8.3f}" for k in ("GP_X", "GP_Y", "GP_Z"))
+              + f" m ({s['points_with_truth']} points)")  # fmt: skip
+    if args.json:
+        from pathlib import Path
+
+        from scenegen import dataset as ds
+
+        ds.atomic_write_text(Path(args.json), ds.json_text(s))
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from scenegen import scenario
 
@@ -236,6 +288,25 @@ def main(argv=None) -> int:
     g.add_argument("dir", help="a run folder of 'uavbench run'")
     g.add_argument("--scenario", help="take the gates from this scenario name or file instead of the report")
     g.set_defaults(func=_cmd_gate)
+    pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
+    pe.add_argument("pipeline", choices=["colmap"], help="colmap: pycolmap's features, matching and mapping")
+    pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
+    pe.set_defaults(func=_cmd_peer)
+    ex = sub.add_parser("export", help="write a dataset as COLMAP, OPK, EuRoC/ASL or TUM for other pipelines")
+    ex.add_argument("dir", help="a dataset folder")
+    ex.add_argument("--format", required=True, choices=["colmap", "opk", "euroc", "tum"])
+    ex.add_argument("--out", required=True, help="folder to write into")
+    ex.add_argument("--copy", action="store_true", help="copy the images instead of linking them")
+    ex.set_defaults(func=_cmd_export)
+    sc = sub.add_parser("score", help="score another pipeline's result against a dataset's truth")
+    sc.add_argument("dir", help="the dataset the result was computed on")
+    sc.add_argument("--colmap", help="a COLMAP sparse model folder (binary or text)")
+    sc.add_argument("--opk", help="an OPK file (image X Y Z omega phi kappa, degrees)")
+    sc.add_argument("--tum", help="a TUM trajectory of the camera (OpenCV axes) at the exposure times")
+    sc.add_argument("--align", choices=["none", "sim3"], default="none",
+                    help="none: absolute (default); sim3: after a 7-parameter similarity to the truth")  # fmt: skip
+    sc.add_argument("--json", help="also write the scores to this JSON file")
+    sc.set_defaults(func=_cmd_score)
     s = sub.add_parser("scenarios", help="list the named scenarios")
     s.set_defaults(func=_cmd_scenarios)
     i = sub.add_parser("info", help="validate a dataset folder and summarise it")

@@ -190,6 +190,4 @@ def read_model(folder) -> ColmapModel:
         return _read_binary(folder)
     if all((folder / f"{n}.txt").is_file() for n in ("cameras", "images", "points3D")):
         return _read_text(folder)
-    raise DatasetError(
-        f"{folder}: not a COLMAP model (expected cameras, images and points3D as .bin or .txt files)"
-    )
+    raise DatasetError(f"{folder}: not a COLMAP model (expected cameras, images and points3D as .bin or .txt files)")

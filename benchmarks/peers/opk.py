@@ -1,7 +1,7 @@
 """OPK exterior-orientation files, as photogrammetry packages (Pix4D, Metashape, MicMac)
 read and write them: one image per line, whitespace or comma separated, ``#`` comments::
 
-    # image X_m Y_m Z_m omega_deg phi_deg kappa_deg sigma_X_m sigma_Y_m sigma_Z_m sigma_omega_deg sigma_phi_deg sigma_kappa_deg
+    # image X_m Y_m Z_m omega_deg phi_deg kappa_deg sigma_X_m sigma_Y_m sigma_Z_m ...
     000000.png -344.407 2.488 197.175 2.165 1.109 2.719 2.25 2.25 2.25 2.0 2.0 2.0
 
 X Y Z: projection centre in the map frame w (local ENU, m). omega phi kappa (deg):

@@ -94,15 +94,23 @@ def _truth(d: ds.Dataset):
 
 
 def score_poses(d: ds.Dataset, est: Poses, align: str = "none") -> tuple[dict, Similarity | None]:
-    """EO errors of the images ``est`` holds (matched by name), with our metrics; the
-    similarity applied (``align="sim3"``) is returned with the scores."""
+    """EO errors of the images ``est`` holds (matched by name) against the dataset's truth."""
+    names, eo_true = _truth(d)
+    try:
+        return score_against(names, eo_true, est, align)
+    except KeyError as e:
+        raise DatasetError(f"{d.root}: the estimate names images the dataset lacks: {e.args[0]}") from None
+
+
+def score_against(names, eo_true, est: Poses, align: str = "none") -> tuple[dict, Similarity | None]:
+    """EO errors of ``est`` against the true EO ``eo_true`` (n, 6: m, rad) of images ``names``,
+    with our metrics; also the similarity applied (``align="sim3"``), else None."""
     if align not in ALIGNMENTS:
         raise ValueError(f"align: expected one of {', '.join(ALIGNMENTS)}, got {align!r}")
-    names, eo_true = _truth(d)
     at = {n: k for k, n in enumerate(names)}
-    unknown = [n for n in est.names if n not in at]
-    if unknown:
-        raise DatasetError(f"{d.root}: the estimate names images the dataset lacks: {', '.join(unknown[:3])}")
+    for n in est.names:
+        if n not in at:
+            raise KeyError(n)
     idx = np.array([at[n] for n in est.names], dtype=int)
     sim = None
     if align == "sim3":
@@ -165,3 +173,25 @@ def score_points(d: ds.Dataset, m: ColmapModel, sim: Similarity | None = None) -
     X = sim.points(m.X_w) if sim is not None else m.X_w
     ok = np.isfinite(X_true[:, 0])
     return {"gp": metrics.gp_table((X - X_true)[ok]), "points": int(len(X)), "points_with_truth": int(ok.sum())}
+
+
+KINDS = ("colmap", "opk", "tum")
+
+
+def score_file(root, kind: str, path, align: str = "none") -> dict:
+    """Score a result file against dataset ``root``: a COLMAP model folder (poses and points),
+    an OPK file, or a TUM camera trajectory (poses at the exposure times)."""
+    if kind not in KINDS:
+        raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    from .colmap_model import read_model
+    from .opk import read_opk
+
+    d = ds.Dataset(root, verify=False)
+    if kind == "colmap":
+        m = read_model(path)
+        out, sim = score_poses(d, poses_from_colmap(m), align)
+        return out | score_points(d, m, sim) | {"input": f"COLMAP model {path}"}
+    if kind == "opk":
+        names, eo, _ = read_opk(path)
+        return score_poses(d, poses_from_opk(names, eo), align)[0] | {"input": f"OPK {path}"}
+    return score_poses(d, poses_from_tum(d, path), align)[0] | {"input": f"TUM {path}"}

@@ -1,0 +1,192 @@
+"""A dataset in the formats other pipelines read (``uavbench export DIR --format F --out OUT``).
+
+- ``colmap``: ``images/`` (a link to the dataset's images), ``sparse_prior/`` (a COLMAP text
+  model of the GPS/IMU poses, no points: ``colmap point_triangulator`` input),
+  ``pose_priors.txt`` (``NAME X Y Z`` and the 3 x 3 position covariance row-major, m and
+  m^2, map frame w: the pycolmap pose-prior example's format, for ``Database.write_pose_prior``),
+  ``ref_images.txt`` (``NAME X Y Z``: ``colmap model_aligner --ref_images_path``), and when the
+  dataset is matched our verified matches for ``colmap feature_importer`` and
+  ``colmap matches_importer --match_type inliers`` (``features/NAME.txt``, ``matches.txt``).
+- ``opk``: ``eo_gps_imu.opk`` (the GPS/IMU EO with its accuracies) and ``eo_true.opk``
+  (:mod:`.opk`).
+- ``euroc``: the EuRoC/ASL layout ``mav0/cam0/{data/,data.csv,sensor.yaml}``,
+  ``mav0/imu0/{data.csv,sensor.yaml}``, ``mav0/state_groundtruth_estimate0/data.csv``;
+  R = map frame w (ENU), S = body b (FRD), timestamps in ns.
+- ``tum``: ``groundtruth_body.txt``, ``groundtruth_cameras.txt``, ``gps_imu_cameras.txt`` and
+  any navigation estimates (``nav_MODE.txt``).
+
+Images are linked (symbolic links to the dataset's files), not copied, unless ``copy``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from scenegen import dataset as ds
+from scenegen.axes import C_wc_from_opk
+from scenegen.camera import camera_from_dict
+from scenegen.errors import DatasetError
+from scenegen.interchange import colmap_cameras_text, colmap_images_text, colmap_points_text, tum_text
+
+from .opk import write_opk
+
+FORMATS = ("colmap", "opk", "euroc", "tum")
+
+
+def _eo(d: ds.Dataset, rel: str):
+    _, names, v = d.csv(rel)
+    eo = np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+    sig = None
+    if v.shape[1] >= 14:
+        sig = np.column_stack([v[:, 8:11], np.radians(v[:, 11:14])])
+    return names, v[:, 0], eo, sig
+
+
+def _link(src: Path, dst: Path, copy: bool) -> None:
+    if dst.is_symlink() or dst.exists():
+        if dst.is_dir() and not dst.is_symlink():
+            shutil.rmtree(dst)
+        else:
+            dst.unlink()
+    if copy:
+        (shutil.copytree if src.is_dir() else shutil.copy2)(src, dst)
+    else:
+        os.symlink(src.resolve(), dst)
+
+
+def export_colmap(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
+    cam = camera_from_dict(d.json("camera.json")["model"])
+    names, _, eo, sig = _eo(d, "eo/measured.csv")
+    C_wc = C_wc_from_opk(eo[:, 3:])
+    _link(d.root / "images", out / "images", copy)
+    sp = out / "sparse_prior"
+    ds.atomic_write_text(sp / "cameras.txt", colmap_cameras_text(cam))
+    ds.atomic_write_text(sp / "images.txt", colmap_images_text(names, C_wc, eo[:, :3]))
+    ds.atomic_write_text(sp / "points3D.txt", colmap_points_text())
+    cov = np.zeros((len(names), 3, 3))
+    cov[:, [0, 1, 2], [0, 1, 2]] = sig[:, :3] ** 2
+    lines = ["# image X_m Y_m Z_m then the position covariance row-major (m^2), map frame w (local ENU)"]
+    lines += [" ".join([n] + [repr(float(x)) for x in (*eo[k, :3], *cov[k].ravel())]) for k, n in enumerate(names)]
+    ds.atomic_write_text(out / "pose_priors.txt", "\n".join(lines) + "\n")
+    ref = [" ".join([n] + [repr(float(x)) for x in eo[k, :3]]) for k, n in enumerate(names)]
+    ds.atomic_write_text(out / "ref_images.txt", "\n".join(ref) + "\n")
+    made = ["images", "sparse_prior", "pose_priors.txt", "ref_images.txt"]
+    mc = d.root / "matching" / "colmap"
+    if (mc / "matches.txt").is_file():
+        _link(mc / "features", out / "features", True)
+        shutil.copy2(mc / "matches.txt", out / "matches.txt")
+        made += ["features", "matches.txt"]
+    return made
+
+
+def export_opk(d: ds.Dataset, out: Path) -> list[str]:
+    names, _, eo, sig = _eo(d, "eo/measured.csv")
+    write_opk(out / "eo_gps_imu.opk", names, eo, sig)
+    names, _, eo, _ = _eo(d, "eo/true.csv")
+    write_opk(out / "eo_true.opk", names, eo)
+    return ["eo_gps_imu.opk", "eo_true.opk"]
+
+
+def _yaml(obj: dict) -> str:
+    def val(v):
+        if isinstance(v, dict):
+            return "\n" + "\n".join(f"  {k}: {val(x)}" for k, x in v.items())
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(str(x) if isinstance(x, int) else repr(float(x)) for x in v) + "]"
+        return str(v)
+
+    return "%YAML:1.0\n" + "\n".join(f"{k}: {val(v)}" for k, v in obj.items()) + "\n"
+
+
+def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
+    mav = out / "mav0"
+    cj = d.json("camera.json")
+    cam = camera_from_dict(cj["model"])
+    names, t_s, _, _ = _eo(d, "eo/true.csv")
+    (mav / "cam0" / "data").mkdir(parents=True, exist_ok=True)
+    rows = ["#timestamp [ns],filename"]
+    for n, t in zip(names, t_s):
+        ns = int(round(t * 1e9))
+        _link(d.root / "images" / n, mav / "cam0" / "data" / f"{ns}.png", copy)
+        rows.append(f"{ns},{ns}.png")
+    ds.atomic_write_text(mav / "cam0" / "data.csv", "\n".join(rows) + "\n")
+    T_bs = np.eye(4)
+    T_bs[:3, :3] = np.array(cj["C_bc"])
+    T_bs[:3, 3] = cj["lever_arm_b_m"]
+    sc = d.json("scenario.json")
+    ds.atomic_write_text(
+        mav / "cam0" / "sensor.yaml",
+        _yaml({
+            "sensor_type": "camera",
+            "comment": "uavbench: body b is FRD, camera axes OpenCV; T_BS maps camera into body",
+            "T_BS": {"cols": 4, "rows": 4, "data": T_bs.ravel().tolist()},
+            "rate_hz": sc["flight"]["frame_rate_hz"],
+            "resolution": [int(cam.width_px), int(cam.height_px)],
+            "camera_model": "pinhole",
+            "intrinsics": [cam.f_px, cam.f_px, cam.cx_px, cam.cy_px],
+            "distortion_model": "radial-tangential",
+            "distortion_coefficients": [cam.k1, cam.k2, cam.p1, cam.p2],
+        }),
+    )  # fmt: skip
+    (mav / "imu0").mkdir(parents=True, exist_ok=True)
+    shutil.copy2(d.path("imu/data.csv"), mav / "imu0" / "data.csv")
+    err = d.json("imu/errors.json")
+    ds.atomic_write_text(
+        mav / "imu0" / "sensor.yaml",
+        _yaml({
+            "sensor_type": "imu",
+            "comment": "uavbench: biases are random constants (no random walk); IMU frame = body b (FRD)",
+            "T_BS": {"cols": 4, "rows": 4, "data": np.eye(4).ravel().tolist()},
+            "rate_hz": err["rate_hz"],
+            "gyroscope_noise_density": err["gyro_noise_density_rad_rts"],
+            "gyroscope_random_walk": 0.0,
+            "accelerometer_noise_density": err["accel_noise_density_mps_rts"],
+            "accelerometer_random_walk": 0.0,
+        }),
+    )  # fmt: skip
+    head, tn, v = d.csv("truth/trajectory.csv")
+    c = {h: i - 1 for i, h in enumerate(head)}
+    bw, ba = err["gyro_bias_b_radps"], err["accel_bias_b_mps2"]
+    gt = ["#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], "
+          "v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], "
+          "b_w_RS_S_z [rad s^-1], b_a_RS_S_x [m s^-2], b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]"]  # fmt: skip
+    cols = [c[k] for k in ("X_m", "Y_m", "Z_m", "qw_wb", "qx_wb", "qy_wb", "qz_wb", "vX_mps", "vY_mps", "vZ_mps")]
+    for k, t in enumerate(tn):
+        ns = int(round(float(t) * 1e9))
+        gt.append(",".join([str(ns)] + [repr(float(x)) for x in (*v[k, cols], *bw, *ba)]))
+    p = mav / "state_groundtruth_estimate0" / "data.csv"
+    ds.atomic_write_text(p, "\n".join(gt) + "\n")
+    return ["mav0"]
+
+
+def export_tum(d: ds.Dataset, out: Path) -> list[str]:
+    shutil.copy2(d.path("truth/trajectory_tum.txt"), out / "groundtruth_body.txt")
+    shutil.copy2(d.path("truth/cameras_tum.txt"), out / "groundtruth_cameras.txt")
+    names, t_s, eo, _ = _eo(d, "eo/measured.csv")
+    ds.atomic_write_text(out / "gps_imu_cameras.txt", tum_text(t_s, eo[:, :3], C_wc_from_opk(eo[:, 3:])))
+    made = ["groundtruth_body.txt", "groundtruth_cameras.txt", "gps_imu_cameras.txt"]
+    for p in sorted((d.root / "nav").glob("*_tum.txt")):
+        dst = f"nav_{p.name[: -len('_tum.txt')]}.txt"
+        shutil.copy2(p, out / dst)
+        made.append(dst)
+    return made
+
+
+def export(root, fmt: str, out, copy: bool = False) -> list[str]:
+    """Write dataset ``root`` as ``fmt`` (one of :data:`FORMATS`) into ``out``; the paths made."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    d = ds.Dataset(root, verify=False)
+    out = Path(out)
+    if out.resolve() == d.root.resolve():
+        raise DatasetError(f"--out: {out} is the dataset itself; choose another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    made = {"colmap": lambda: export_colmap(d, out, copy), "opk": lambda: export_opk(d, out),
+            "euroc": lambda: export_euroc(d, out, copy), "tum": lambda: export_tum(d, out)}[fmt]()  # fmt: skip
+    ds.atomic_write_text(out / "export.json", json.dumps({"dataset": str(d.root), "format": fmt, "files": made}))
+    return made

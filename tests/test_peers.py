@@ -1,0 +1,218 @@
+"""Exports, imports and scoring of other pipelines' results; COLMAP (pycolmap) as a peer."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from benchmarks.peers.colmap_model import read_model
+from benchmarks.peers.export import export
+from benchmarks.peers.opk import read_opk, write_opk
+from benchmarks.peers.score import (
+    Poses,
+    poses_from_colmap,
+    score_against,
+    score_file,
+    score_points,
+    score_poses,
+    similarity,
+)
+from scenegen import dataset as ds
+from scenegen.axes import C_wc_from_opk
+from scenegen.errors import DatasetError
+from scenegen.interchange import colmap_cameras_text, colmap_from_cv
+from scenegen.rotations import q_wxyz_from_matrix, rotvec_exp
+
+
+def _rot(rng):
+    return rotvec_exp(rng.normal(0, 1.0, 3))
+
+
+def test_similarity_recovers_a_known_transform(rng):
+    src = rng.normal(0, 50, (40, 3))
+    C, s, t = _rot(rng), 1.7, np.array([10.0, -4.0, 300.0])
+    sim = similarity(src, s * src @ C.T + t)
+    assert sim.scale == pytest.approx(s, rel=1e-12)
+    np.testing.assert_allclose(sim.C, C, atol=1e-12)
+    np.testing.assert_allclose(sim.t, t, atol=1e-9)
+    with pytest.raises(ValueError, match="collinear"):
+        similarity(np.outer(np.arange(5.0), [1, 2, 3]), np.outer(np.arange(5.0), [1, 2, 3]))
+
+
+def _block(rng, n=30):
+    """True EO of two strips at 200 m with wobble: names, (n, 6) m and rad."""
+    x = np.tile(np.linspace(-300, 300, n // 2), 2)
+    y = np.repeat([0.0, 80.0], n // 2)
+    eo = np.column_stack([x, y, 200 + rng.normal(0, 1, n), rng.normal(0, 0.02, (n, 2)), rng.normal(0, 0.02, n)])
+    return [f"{k:06d}.png" for k in range(n)], eo
+
+
+def test_sim3_score_is_invariant_to_a_similarity_of_the_estimate(rng):
+    names, truth = _block(rng)
+    est = truth + np.column_stack([rng.normal(0, 0.3, (30, 3)), rng.normal(0, 0.003, (30, 3))])
+    p = Poses(names, C_wc_from_opk(est[:, 3:]), est[:, :3])
+    C, s, t = _rot(rng), 0.3, np.array([5.0, 6.0, -7.0])
+    q = Poses(names, np.einsum("ij,njk->nik", C, p.C_wc), s * p.pos_w @ C.T + t)
+    a, _ = score_against(names, truth, p, "sim3")
+    b, sim = score_against(names, truth, q, "sim3")
+    for k in a["eo"]:
+        assert a["eo"][k]["rmse"] == pytest.approx(b["eo"][k]["rmse"], rel=1e-7, abs=1e-9)
+    assert "similarity" in a["alignment"] and b["similarity"]["scale"] == pytest.approx(1 / s, rel=0.01)
+    c, _ = score_against(names, truth, q, "none")  # absolute: the transform shows
+    assert c["eo"]["X"]["rmse"] > 10 * a["eo"]["X"]["rmse"]
+    # the truth moved by a similarity scores zero after alignment, not before
+    m = Poses(names, C_wc_from_opk(truth[:, 3:]), truth[:, :3] * 1.01 + 3.0)
+    assert score_against(names, truth, m, "none")[0]["eo"]["Z"]["rmse"] > 1.0
+    assert max(v["rmse"] for v in score_against(names, truth, m, "sim3")[0]["eo"].values()) < 1e-9
+    with pytest.raises(KeyError):
+        score_against(names[:-1], truth[:-1], p)
+
+
+def read_opk_of(d, rel):
+    _, names, v = d.csv(rel)
+    eo = np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+    return names, eo, np.column_stack([v[:, 8:11], np.radians(v[:, 11:14])]) if v.shape[1] >= 14 else None
+
+
+def test_opk_round_trip_and_errors(tmp_path, rng):
+    names = [f"{k:06d}.png" for k in range(5)]
+    eo = np.column_stack([rng.normal(0, 100, (5, 3)), rng.uniform(-3, 3, (5, 3))])
+    sig = np.abs(rng.normal(1, 0.1, (5, 6)))
+    write_opk(tmp_path / "a.opk", names, eo, sig)
+    n2, eo2, sig2 = read_opk(tmp_path / "a.opk")
+    assert n2 == names
+    np.testing.assert_allclose(eo2, eo, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sig2, sig, rtol=0, atol=1e-12)
+    (tmp_path / "b.opk").write_text("000000.png,1,2,3,4,5\n")
+    with pytest.raises(DatasetError, match=r"b.opk:1: expected 7 or 13 fields"):
+        read_opk(tmp_path / "b.opk")
+
+
+def test_exports_import_back_to_the_same_poses(matched_tiny, tmp_path):
+    root = matched_tiny[0]
+    d = ds.Dataset(root, verify=False)
+    names, eo, sig = read_opk_of(d, "eo/measured.csv")
+    # OPK: the GPS/IMU EO scores exactly like the AT's "before" (the same errors, another path)
+    export(root, "opk", tmp_path / "opk")
+    s_gps = score_file(root, "opk", tmp_path / "opk" / "eo_gps_imu.opk")
+    e = eo - read_opk_of(d, "eo/true.csv")[1]
+    assert s_gps["eo"]["X"]["rmse"] == pytest.approx(np.sqrt(np.mean(e[:, 0] ** 2)), rel=1e-9)
+    s_true = score_file(root, "opk", tmp_path / "opk" / "eo_true.opk")
+    assert max(s_true["eo"][k]["rmse"] for k in s_true["eo"]) < 1e-9
+    # TUM: the GPS/IMU cameras as a TUM trajectory score as the OPK file does
+    export(root, "tum", tmp_path / "tum")
+    s_tum = score_file(root, "tum", tmp_path / "tum" / "gps_imu_cameras.txt")
+    for k in s_gps["eo"]:
+        assert s_tum["eo"][k]["rmse"] == pytest.approx(s_gps["eo"][k]["rmse"], rel=1e-9, abs=1e-12)
+    # COLMAP: the prior model reads back as the GPS/IMU poses, the priors as the positions
+    made = export(root, "colmap", tmp_path / "colmap")
+    assert {"features", "matches.txt", "pose_priors.txt"} <= set(made)
+    m = read_model(tmp_path / "colmap" / "sparse_prior")
+    np.testing.assert_allclose(m.pos_w, eo[:, :3], atol=1e-9)
+    np.testing.assert_allclose(m.C_wc, C_wc_from_opk(eo[:, 3:]), atol=1e-12)
+    pri = [ln.split() for ln in (tmp_path / "colmap" / "pose_priors.txt").read_text().splitlines()[1:]]
+    assert [r[0] for r in pri] == names
+    np.testing.assert_allclose(np.array([r[1:4] for r in pri], float), eo[:, :3], atol=1e-9)
+    np.testing.assert_allclose(np.array([r[4:] for r in pri], float)[:, 0], sig[:, 0] ** 2)
+    assert os.path.realpath(tmp_path / "colmap" / "images") == os.path.realpath(root / "images")
+    # EuRoC: one camera row and one linked image per exposure, the IMU as it is, the truth at the IMU rate
+    export(root, "euroc", tmp_path / "euroc")
+    mav = tmp_path / "euroc" / "mav0"
+    rows = (mav / "cam0" / "data.csv").read_text().splitlines()[1:]
+    assert len(rows) == len(names) and all((mav / "cam0" / "data" / r.split(",")[1]).is_file() for r in rows)
+    assert (mav / "imu0" / "data.csv").read_bytes() == d.path("imu/data.csv").read_bytes()
+    n_truth = len(d.path("truth/trajectory.csv").read_text().splitlines()) - 1
+    assert len((mav / "state_groundtruth_estimate0" / "data.csv").read_text().splitlines()) - 1 == n_truth
+
+
+def _model_with_points(d, folder, n_points=40):
+    """A COLMAP text model of the true cameras with true tie points and their observations."""
+    from scenegen.camera import camera_from_dict
+
+    cam = camera_from_dict(d.json("camera.json")["model"])
+    names, eo, _ = read_opk_of(d, "eo/true.csv")
+    _, tn, tt = ds.read_csv(d.root / "matching" / "tracks_truth.csv")
+    _, im, tp = ds.read_csv(d.root / "matching" / "tiepoints.csv")  # track, u, v
+    tracks = np.array([int(float(x)) for x in tn])
+    keep = tracks[:: max(1, len(tracks) // n_points)][:n_points]
+    obs = {k: [] for k in range(len(names))}
+    at = {n: k for k, n in enumerate(names)}
+    pts = []
+    for j, tr in enumerate(keep):
+        sel = np.nonzero(tp[:, 0] == tr)[0]
+        track = []
+        for r in sel:
+            k = at[im[r]]
+            track.append((k + 1, len(obs[k])))
+            obs[k].append((float(tp[r, 1]) + 0.5, float(tp[r, 2]) + 0.5, j + 1))
+        pts.append((j + 1, [float(v) for v in tt[np.nonzero(tracks == tr)[0][0], :3]], track))
+    C_cw, t_c = colmap_from_cv(C_wc_from_opk(eo[:, 3:]), eo[:, :3])
+    q = q_wxyz_from_matrix(C_cw)
+    lines = []
+    for k, n in enumerate(names):
+        lines.append(" ".join(map(repr, [k + 1, *map(float, q[k]), *map(float, t_c[k]), 1])) + f" {n}")
+        lines.append(" ".join(f"{x!r} {y!r} {p}" for x, y, p in obs[k]))
+    folder.mkdir(parents=True)
+    (folder / "cameras.txt").write_text(colmap_cameras_text(cam))
+    (folder / "images.txt").write_text("\n".join(lines) + "\n")
+    (folder / "points3D.txt").write_text(
+        "\n".join(f"{i} {X[0]!r} {X[1]!r} {X[2]!r} 128 128 128 0.5 " + " ".join(f"{a} {b}" for a, b in tr)
+                  for i, X, tr in pts) + "\n"
+    )  # fmt: skip
+    return len(pts)
+
+
+def test_truth_model_scores_zero_and_binary_reads_like_text(matched_tiny, tmp_path):
+    import pycolmap  # a dev dependency: the test must run, not skip
+
+    root = matched_tiny[0]
+    d = ds.Dataset(root, verify=False)
+    n = _model_with_points(d, tmp_path / "txt")
+    s = score_file(root, "colmap", tmp_path / "txt")
+    assert s["images_registered"] == d.frames and s["points_with_truth"] == n
+    assert max(s["eo"][k]["rmse"] for k in s["eo"]) < 1e-9
+    assert max(s["gp"][k]["rmse"] for k in s["gp"]) < 0.02  # depth interpolation at the best observation
+    # pycolmap (COLMAP's own writer) converts the text model to binary; ours reads both alike
+    rec = pycolmap.Reconstruction(str(tmp_path / "txt"))
+    (tmp_path / "bin").mkdir()
+    rec.write_binary(str(tmp_path / "bin"))
+    a, b = read_model(tmp_path / "txt"), read_model(tmp_path / "bin")
+    assert a.names == b.names and list(a.image_ids) == list(b.image_ids)
+    np.testing.assert_allclose(b.C_wc, a.C_wc, atol=1e-12)
+    np.testing.assert_allclose(b.pos_w, a.pos_w, atol=1e-9)
+    o = np.argsort(b.point_ids)
+    np.testing.assert_allclose(b.X_w[o], a.X_w[np.argsort(a.point_ids)], atol=1e-12)
+    ta = {int(i): t.tolist() for i, t in zip(a.point_ids, a.tracks)}
+    assert all(sorted(map(tuple, t.tolist())) == sorted(map(tuple, ta[int(i)])) for i, t in zip(b.point_ids, b.tracks))
+    for k in range(len(a.names)):
+        np.testing.assert_allclose(b.xy_px[k], a.xy_px[k], atol=1e-12)
+    p = poses_from_colmap(b)
+    assert max(v["rmse"] for v in score_poses(d, p)[0]["eo"].values()) < 1e-9
+    assert score_points(d, b)["points_with_truth"] == n
+
+
+def test_read_model_rejects_bad_input(tmp_path):
+    with pytest.raises(DatasetError, match="not a COLMAP model"):
+        read_model(tmp_path)
+    for n in ("cameras", "images", "points3D"):
+        (tmp_path / f"{n}.bin").write_bytes(b"\x05\x00")
+    with pytest.raises(DatasetError, match="truncated"):
+        read_model(tmp_path)
+
+
+def test_peer_colmap_on_the_tiny_dataset(matched_tiny, tmp_path):
+    import shutil
+
+    from benchmarks.peers.colmap_run import ColmapConfig, run_colmap
+
+    root = tmp_path / "ds"
+    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    s = run_colmap(root, ColmapConfig(max_num_features=2048, neighbours=10))
+    a = s["scores"]["none"]
+    assert a["images_registered"] >= 0.8 * a["images_total"]
+    # absolute: COLMAP's model sits in the GPS datum, within a few GPS sigmas (2.25 m)
+    assert max(a["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
+    assert a["points_with_truth"] > 100
+    assert json.loads((root / "peers" / "colmap" / "summary.json").read_text())["scores"]["none"] == a
+    assert "COLMAP (absolute)" in (root / "peers" / "colmap" / "report.md").read_text()
