@@ -461,6 +461,15 @@ def _parse_frames(spec: str | None, total: int) -> range:
     return range(lo, hi)
 
 
+def _same_scenario(path: Path, s: Scenario) -> bool:
+    """True if ``path`` (a dataset's scenario.json) resolves to ``s``: written by an older
+    version that lacked a field whose default ``s`` keeps, it is the same dataset."""
+    try:
+        return from_dict(json.loads(path.read_text())) == s
+    except (ScenarioError, ValueError, TypeError):
+        return False
+
+
 @dataclass(frozen=True)
 class RenderResult:
     root: Path
@@ -478,7 +487,7 @@ def render_dataset(
     plan = make_plan(s)
     meta = metadata_files(plan)
     existing = root / "scenario.json"
-    if existing.is_file() and existing.read_bytes() != meta["scenario.json"]:
+    if existing.is_file() and existing.read_bytes() != meta["scenario.json"] and not _same_scenario(existing, s):
         raise DatasetError(
             f"{root}: holds a dataset of another scenario or seed; choose another --out or delete the folder"
         )

@@ -151,3 +151,21 @@ def test_other_scenario_in_folder_is_refused(tiny_dataset, tmp_path):
     s = scenario.from_dict({**tiny_dataset.manifest["scenario"], "seed": 2})
     with pytest.raises(DatasetError, match="another scenario or seed"):
         render_dataset(s, out)
+
+
+def test_dataset_of_an_older_version_without_a_defaulted_field_is_reused(tiny_dataset, tmp_path):
+    import json
+
+    out = tmp_path / "x"
+    shutil.copytree(tiny_dataset.root, out)
+    old = json.loads((out / "scenario.json").read_text())
+    del old["render"]["depth"]  # written before render.depth existed; its default is the value used
+    (out / "scenario.json").write_text(json.dumps(old))
+    s = scenario.from_dict(tiny_dataset.manifest["scenario"])
+    res = render_dataset(s, out)
+    assert res.complete and res.frames_rendered == 0
+    assert (out / "manifest.json").read_bytes() == (tiny_dataset.root / "manifest.json").read_bytes()
+    old["render"]["depth"] = False  # a different value is another dataset
+    (out / "scenario.json").write_text(json.dumps(old))
+    with pytest.raises(DatasetError, match="another scenario or seed"):
+        render_dataset(s, out)
