@@ -204,13 +204,16 @@ def _cmd_score(args) -> int:
     kinds = [(k, getattr(args, k)) for k in ("colmap", "opk", "tum") if getattr(args, k)]
     if len(kinds) != 1:
         raise ValueError("score: give exactly one of --colmap MODEL, --opk FILE, --tum FILE")
-    s = score_file(args.dir, kinds[0][0], kinds[0][1], args.align)
-    print(f"{s['input']}: {s['images_registered']} of {s['images_total']} images, {s['alignment']}")
-    for keys, unit in ((("X", "Y", "Z"), "m"), (("omega", "phi", "kappa"), "deg")):
-        print(f"  EO {' '.join(keys):16s} RMSE " + " ".join(f"{s['eo'][k]['rmse']:8.3f}" for k in keys) + f" {unit}")
-    if s.get("points_with_truth"):
-        print(f"  GP X Y Z{'':9s} RMSE " + " ".join(f"{s['gp'][k]['rmse']:8.3f}" for k in ("GP_X", "GP_Y", "GP_Z"))
-              + f" m ({s['points_with_truth']} points)")  # fmt: skip
+    kind = "tum-body" if kinds[0][0] == "tum" and args.tum_kind == "body" else kinds[0][0]
+    s = score_file(args.dir, kind, kinds[0][1], args.align)
+    if kind == "tum-body":
+        print(f"{s['input']}: {s['epochs']} of {s['epochs_total']} poses matched to the truth, absolute")
+        print(f"  {'':9s} " + " ".join(f"{a:>9s}" for a in s["navigation"]))
+        for stat in ("mean", "variance", "rmse"):
+            print(f"  {stat:9s} " + " ".join(f"{v[stat]:9.3g}" for v in s["navigation"].values()))
+        print(f"  position RMSE {s['position_rmse_m']:.3f} m")
+    else:
+        _print_scores(s)
     if args.json:
         from pathlib import Path
 
@@ -218,6 +221,15 @@ def _cmd_score(args) -> int:
 
         ds.atomic_write_text(Path(args.json), ds.json_text(s))
     return 0
+
+
+def _print_scores(s: dict) -> None:
+    print(f"{s['input']}: {s['images_registered']} of {s['images_total']} images, {s['alignment']}")
+    for keys, unit in ((("X", "Y", "Z"), "m"), (("omega", "phi", "kappa"), "deg")):
+        print(f"  EO {' '.join(keys):16s} RMSE " + " ".join(f"{s['eo'][k]['rmse']:8.3f}" for k in keys) + f" {unit}")
+    if s.get("points_with_truth"):
+        print(f"  GP X Y Z{'':9s} RMSE " + " ".join(f"{s['gp'][k]['rmse']:8.3f}" for k in ("GP_X", "GP_Y", "GP_Z"))
+              + f" m ({s['points_with_truth']} points)")  # fmt: skip
 
 
 def _cmd_scenarios(args) -> int:
@@ -302,7 +314,9 @@ def main(argv=None) -> int:
     sc.add_argument("dir", help="the dataset the result was computed on")
     sc.add_argument("--colmap", help="a COLMAP sparse model folder (binary or text)")
     sc.add_argument("--opk", help="an OPK file (image X Y Z omega phi kappa, degrees)")
-    sc.add_argument("--tum", help="a TUM trajectory of the camera (OpenCV axes) at the exposure times")
+    sc.add_argument("--tum", help="a TUM trajectory: of the camera at the exposure times, or of the body")
+    sc.add_argument("--tum-kind", choices=["camera", "body"], default="camera", dest="tum_kind",
+                    help="camera (OpenCV axes; AT metrics, default) or body (FRD; navigation metrics)")  # fmt: skip
     sc.add_argument("--align", choices=["none", "sim3"], default="none",
                     help="none: absolute (default); sim3: after a 7-parameter similarity to the truth")  # fmt: skip
     sc.add_argument("--json", help="also write the scores to this JSON file")

@@ -51,19 +51,36 @@ def _truth(d: ds.Dataset):
     return t, lla, vel, rpy
 
 
+def truth_of(d: ds.Dataset):
+    """The dataset's true trajectory: ``t_s (n,)``, ``lla (n, 3)`` rad/m, ``vel_n (n, 3)``, ``rpy (n, 3)`` rad."""
+    return _truth(d)
+
+
+def nav_errors(lat, lon, h, rpy, truth, idx) -> np.ndarray:
+    """Errors (n, 6) of estimated positions (rad, rad, m) and Z-Y-X attitudes (rad) against the
+    truth samples ``idx``: N, E, D (m, on the local radii of curvature), roll, pitch, yaw (deg)."""
+    _, lla, _, rpy_t = truth
+    R_M, R_N = radii(lla[idx, 0])
+    ht = lla[idx, 2]
+    return np.column_stack(
+        [
+            (lat - lla[idx, 0]) * (R_M + ht),
+            (lon - lla[idx, 1]) * (R_N + ht) * np.cos(lla[idx, 0]),
+            -(h - ht),
+            np.degrees((rpy - rpy_t[idx] + np.pi) % (2 * np.pi) - np.pi),
+        ]
+    )
+
+
+def stats(e) -> dict:
+    """Mean, variance and RMSE per axis of :func:`nav_errors` output (paper B, Table 3)."""
+    return _stats(e)
+
+
 def _errors(log, truth, idx):
     """Errors at the image times: N, E, D (m), roll, pitch, yaw (deg), and the 9-state error."""
     _, lla, vel, rpy = truth
-    R_M, R_N = radii(lla[idx, 0])
-    h = lla[idx, 2]
-    e = np.column_stack(
-        [
-            (log.lat - lla[idx, 0]) * (R_M + h),
-            (log.lon - lla[idx, 1]) * (R_N + h) * np.cos(lla[idx, 0]),
-            -(log.h - h),
-            np.degrees((log.rpy - rpy[idx] + np.pi) % (2 * np.pi) - np.pi),
-        ]
-    )
+    e = nav_errors(log.lat, log.lon, log.h, log.rpy, truth, idx)
     full = np.array(
         [
             em.state_error(

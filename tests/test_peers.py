@@ -216,3 +216,27 @@ def test_peer_colmap_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert a["points_with_truth"] > 100
     assert json.loads((root / "peers" / "colmap" / "summary.json").read_text())["scores"]["none"] == a
     assert "COLMAP (absolute)" in (root / "peers" / "colmap" / "report.md").read_text()
+
+
+def test_tum_body_trajectories_score_like_our_navigation(tiny_nav_dataset, tmp_path):
+    import shutil
+
+    from benchmarks.nav import run_nav
+
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_nav_dataset[0].root, root)
+    # the generator's TUM truth (from the body quaternions in w) scores zero against the
+    # truth table (geodetic positions and Z-Y-X angles): two constructions of one trajectory
+    z = score_file(root, "tum-body", root / "truth" / "trajectory_tum.txt")
+    assert z["epochs"] == z["epochs_total"] > 100
+    assert max(abs(v[s]) for v in z["navigation"].values() for s in ("mean", "rmse")) < 1e-6
+    # our own navigation output, exported as TUM and imported, scores exactly as we scored it
+    s = run_nav(root, 1)
+    for mode in ("with_dop", "ins_only"):
+        got = score_file(root, "tum-body", root / "nav" / f"{mode}_tum.txt")["navigation"]
+        ref = s["modes"][mode]["seed0"]["stats"]
+        for a, v in ref.items():
+            assert got[a]["mean"] == pytest.approx(v["mean"], rel=1e-6, abs=1e-8), (mode, a)
+            assert got[a]["variance"] == pytest.approx(v["variance"], rel=1e-6, abs=1e-10), (mode, a)
+    with pytest.raises(ValueError, match="absolute only"):
+        score_file(root, "tum-body", root / "truth" / "trajectory_tum.txt", align="sim3")

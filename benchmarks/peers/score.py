@@ -175,12 +175,43 @@ def score_points(d: ds.Dataset, m: ColmapModel, sim: Similarity | None = None) -
     return {"gp": metrics.gp_table((X - X_true)[ok]), "points": int(len(X)), "points_with_truth": int(ok.sum())}
 
 
-KINDS = ("colmap", "opk", "tum")
+KINDS = ("colmap", "opk", "tum", "tum-body")
+
+
+def score_tum_body(d: ds.Dataset, path, tol_s: float = 1e-3) -> dict:
+    """A TUM trajectory of the body (``T_world_body``, FRD axes, map frame w), e.g. another INS
+    or VIO, scored like our navigation: N E D and roll pitch yaw errors at its timestamps
+    (each matched to the truth sample within ``tol_s``), mean, variance and RMSE per axis."""
+    from estimators.nav.inputs import anchor_of
+    from scenegen.rotations import rpy_from_C_nb
+
+    from ..nav import nav_errors, stats, truth_of
+
+    t, pos_w, C_wb = read_tum(path)
+    truth = truth_of(d)
+    tt = truth[0]
+    j = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    j = np.where(np.abs(tt[j - 1] - t) <= np.abs(tt[j] - t), j - 1, j)
+    ok = np.abs(tt[j] - t) <= tol_s
+    if not ok.any():
+        raise DatasetError(f"{path}: no timestamp within {tol_s} s of the dataset's truth samples")
+    a = anchor_of(d)
+    lla = a.lla_from_w(pos_w[ok])
+    C_nb = np.swapaxes(a.C_wn(lla), -1, -2) @ C_wb[ok]
+    e = nav_errors(lla[:, 0], lla[:, 1], lla[:, 2], rpy_from_C_nb(C_nb), truth, j[ok])
+    return {
+        "alignment": "absolute",
+        "navigation": stats(e),
+        "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
+        "epochs": int(ok.sum()),
+        "epochs_total": int(len(t)),
+    }
 
 
 def score_file(root, kind: str, path, align: str = "none") -> dict:
     """Score a result file against dataset ``root``: a COLMAP model folder (poses and points),
-    an OPK file, or a TUM camera trajectory (poses at the exposure times)."""
+    an OPK file, a TUM camera trajectory (poses at the exposure times), or a TUM body
+    trajectory (``tum-body``: navigation metrics)."""
     if kind not in KINDS:
         raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {kind!r}")
     from .colmap_model import read_model
@@ -191,6 +222,10 @@ def score_file(root, kind: str, path, align: str = "none") -> dict:
         m = read_model(path)
         out, sim = score_poses(d, poses_from_colmap(m), align)
         return out | score_points(d, m, sim) | {"input": f"COLMAP model {path}"}
+    if kind == "tum-body":
+        if align != "none":
+            raise ValueError("align: a body trajectory is scored absolute only")
+        return score_tum_body(d, path) | {"input": f"TUM body trajectory {path}"}
     if kind == "opk":
         names, eo, _ = read_opk(path)
         return score_poses(d, poses_from_opk(names, eo), align)[0] | {"input": f"OPK {path}"}
