@@ -195,9 +195,12 @@ def render_orthophoto(scene: SceneModel, x0: float, x1: float, y0: float, y1: fl
     helper = Renderer.__new__(Renderer)
     helper._pr, helper._shared, helper.model = pr, {}, scene
     S = scene.spec.tile_m
+    texels = 16  # two texels per output pixel are enough: coarser tile textures, same ground
+    while texels < 2 * S / gsd_m and texels < scene.spec.tile_texels:
+        texels *= 2
     for i in range(int(np.floor(x0 / S)), int(np.floor(x1 / S)) + 1):
         for j in range(int(np.floor(y0 / S)), int(np.floor(y1 / S)) + 1):
-            parts, tex = scene.tile_parts(i, j)
+            parts, tex = scene.tile_parts(i, j, texels)
             for p in parts:
                 sc.add(helper._mesh(p, tex if p.texture.startswith("tile_") else scene.textures[p.texture]))
     for p in scene.marker_parts:

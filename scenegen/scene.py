@@ -7,6 +7,8 @@ knows about OpenGL.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from . import objects, terrain
@@ -76,13 +78,17 @@ class SceneModel:
         r = self.spec.relief_m + 1.0
         return -r, r + MAX_OBJECT_HEIGHT_M
 
-    def tile_parts(self, i: int, j: int) -> tuple[list[MeshPart], np.ndarray]:
-        """The terrain part of tile (i, j), its objects, and the tile's texture."""
+    def tile_parts(self, i: int, j: int, texels: int | None = None) -> tuple[list[MeshPart], np.ndarray]:
+        """The terrain part of tile (i, j), its objects, and the tile's texture; ``texels``
+        (< ``spec.tile_texels``) gives a coarser texture of the same ground (overviews)."""
         v, f, uv = terrain.tile_mesh(self.spec, i, j)
         parts = [MeshPart(f"terrain_{i}_{j}", v, f, uv, f"tile_{i}_{j}")]
         parts += objects.buildings(self.spec, i, j, self.exclusions)
         parts += objects.trees(self.spec, i, j, self.exclusions)
-        return parts, terrain.tile_texture(self.spec, i, j)
+        spec = self.spec
+        if texels is not None and texels < spec.tile_texels:
+            spec = dataclasses.replace(spec, tile_texels=int(texels), texel_m=spec.tile_m / int(texels))
+        return parts, terrain.tile_texture(spec, i, j)
 
     def tiles_in_view(self, cam: Camera, C_wc, pos_w, max_range_m: float) -> list[tuple[int, int]]:
         """Tiles whose (margin-grown) extent meets the view frustum, sorted.

@@ -68,3 +68,21 @@ def test_texture_has_features_except_on_water():
 def test_uniform_texture_would_fail_the_feature_check():
     flat = np.full((1024, 1024), 120, np.uint8)
     assert len(cv2.SIFT_create().detect(flat, None)) == 0
+
+
+def test_coarse_texture_is_the_same_ground():
+    """The orthophoto's coarse tile textures show the same ground as the full textures:
+    equal at the 8 x 8 block level (the fine micro-structure differs by design)."""
+    from scenegen.scene import SceneModel
+
+    scene = SceneModel(SPEC, None)
+
+    def blocks(a):
+        return cv2.resize(a, (8, 8), interpolation=cv2.INTER_AREA).astype(float)
+
+    for ij in ((0, 0), (1, 0), (3, 2), (5, 5)):
+        full, coarse = scene.tile_parts(*ij)[1], scene.tile_parts(*ij, texels=64)[1]
+        assert coarse.shape == (64, 64, 3) and full.shape == (SPEC.tile_texels, SPEC.tile_texels, 3)
+        assert np.abs(blocks(full) - blocks(coarse)).mean() < 8.0, ij
+    # the comparison can fail: another tile's ground is far off
+    assert np.abs(blocks(scene.tile_parts(5, 5)[1]) - blocks(scene.tile_parts(0, 0, texels=64)[1])).mean() > 30
