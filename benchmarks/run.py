@@ -92,7 +92,9 @@ def run(
 
         match_summary = landmarks_summary = None
         with stage("match") as (ex, rec):
-            if est == "at":
+            if est == "at" and "a" not in rs.at_modes:
+                rec["reused"] = True  # mode b alone needs no tie points
+            elif est == "at":
                 from matching.pipeline import match_dataset
 
                 cfg = MatchConfig()
