@@ -29,7 +29,7 @@ from scenegen.errors import UavBenchError
 
 from .. import metrics
 from .colmap_model import read_model
-from .score import poses_from_colmap, score_points, score_poses
+from .score import poses_from_colmap, poses_from_opk, score_points, score_poses
 
 OUT = "peers/colmap"
 
@@ -192,12 +192,26 @@ def _ours(d: ds.Dataset) -> dict | None:
     r = a["modes"]["a"]["seed0"]
     w = json.loads(mt.read_text())["wall_s"]
     match_s = sum(v for k, v in w.items() if k != "workers")
-    return {
+    out = {
         "eo": {k: r["after"][k] for k in metrics.EO_AXES},
         "gp": {k: r["after"][k] for k in metrics.GP_AXES},
         "images_registered": r["counts"]["images"],
         "wall_s": {"matching": match_s, "at": r["timings_s"]["total"], "total": match_s + r["timings_s"]["total"]},
     }
+    # the same after a similarity to the truth, for the like-for-like internal accuracy
+    _, names, v = ds.read_csv(d.root / "at" / "eo_adjusted.csv")
+    est = poses_from_opk(names, np.column_stack([v[:, :3], np.radians(v[:, 3:6])]))
+    try:
+        sc, sim = score_poses(d, est, "sim3")
+    except ValueError:  # one straight strip
+        return out
+    _, pid, p = ds.read_csv(d.root / "at" / "points.csv")
+    _, tid, tt = ds.read_csv(d.root / "matching" / "tracks_truth.csv")
+    truth = dict(zip(tid, tt[:, :3]))
+    use = [i for i in range(len(pid)) if p[i, -1] > 0 and pid[i] in truth]
+    e = sim.points(p[use, :3]) - np.array([truth[pid[i]] for i in use]).reshape(-1, 3)
+    out["sim3"] = {"eo": sc["eo"], "gp": metrics.gp_table(e)}
+    return out
 
 
 def _report(s: dict) -> str:
@@ -211,25 +225,40 @@ def _report(s: dict) -> str:
         "COLMAP's own SIFT, spatial matching and incremental mapping with GPS position priors, the true "
         "camera held fixed, no ground control; our pipeline: our tie points and GCP-free AT (mode a, seed 0).",
         "",
-        "| metric | unit | ours (absolute) | COLMAP (absolute) | COLMAP (after 7-parameter similarity) |",
-        "| --- | --- | --- | --- | --- |",
+        "| metric | unit | ours (absolute) | COLMAP (absolute) | ours (after 7-parameter similarity) "
+        "| COLMAP (after 7-parameter similarity) |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
+    o_sim = (ours or {}).get("sim3")
+
+    def cell(block, part, k, key="rmse"):
+        if not block or part not in block:
+            return "-"
+        v = block[part][k] if key is None else block[part][k][key]
+        return "-" if v is None else f"{v:.3f}"
+
     for k in metrics.EO_AXES:
-        o = f"{ours['eo'][k]['rmse']:.3f}" if ours else "-"
-        c2 = f"{b['eo'][k]['rmse']:.3f}" if b else "-"
-        lines.append(f"| EO {k} RMSE | {a['eo'][k]['unit']} | {o} | {a['eo'][k]['rmse']:.3f} | {c2} |")
+        lines.append(f"| EO {k} RMSE | {a['eo'][k]['unit']} | {cell(ours, 'eo', k)} | {cell(a, 'eo', k)} | "
+                     f"{cell(o_sim, 'eo', k)} | {cell(b, 'eo', k)} |")  # fmt: skip
     for k in metrics.GP_AXES:
-        o = f"{ours['gp'][k]['rmse']:.3f}" if ours else "-"
-        g1 = a["gp"][k]["rmse"]
-        g2 = f"{b['gp'][k]['rmse']:.3f}" if b else "-"
-        lines.append(f"| {k.replace('_', ' ')} RMSE | m | {o} | {g1:.3f} | {g2} |")
+        name = k.replace("_", " ")
+        lines.append(f"| {name} RMSE | m | {cell(ours, 'gp', k)} | {cell(a, 'gp', k)} | {cell(o_sim, 'gp', k)} | "
+                     f"{cell(b, 'gp', k)} |")  # fmt: skip
+    for k in metrics.GP_AXES:
+        name = k.replace("_", " ")
+        lines.append(f"| {name} RMSE, COLMAP points in 3+ images | m | | {cell(a, 'gp_3plus', k)} | | "
+                     f"{cell(b, 'gp_3plus', k)} |")  # fmt: skip
+    for k in metrics.GP_AXES:
+        name = k.replace("_", " ")
+        lines.append(f"| {name} median absolute error, COLMAP | m | | {cell(a, 'gp_median_abs_m', k, None)} | | "
+                     f"{cell(b, 'gp_median_abs_m', k, None)} |")  # fmt: skip
     reg = f"{ours['images_registered']}" if ours else "-"
     lines.append(f"| images registered | - | {reg} of {a['images_total']} | {a['images_registered']} of "
-                 f"{a['images_total']} | |")  # fmt: skip
-    lines.append(f"| ground points scored | - | | {a['points_with_truth']} | |")
+                 f"{a['images_total']} | | |")  # fmt: skip
+    lines.append(f"| ground points scored (in 3+ images) | - | | {a['points_with_truth']} ({a['points_3plus']}) | | |")
     w = s["wall_s"]
     ow = f"{ours['wall_s']['total']:.1f}" if ours else "-"
-    lines.append(f"| wall time, matching to model | s | {ow} | {w['total']:.1f} | |")
+    lines.append(f"| wall time, matching to model | s | {ow} | {w['total']:.1f} | | |")
     lines += [
         "",
         f"COLMAP wall time: features {w['features']:.1f} s, matching {w['matches']:.1f} s, mapping "

@@ -172,7 +172,19 @@ def score_points(d: ds.Dataset, m: ColmapModel, sim: Similarity | None = None) -
     X_true = true_points(d, m)
     X = sim.points(m.X_w) if sim is not None else m.X_w
     ok = np.isfinite(X_true[:, 0])
-    return {"gp": metrics.gp_table((X - X_true)[ok]), "points": int(len(X)), "points_with_truth": int(ok.sum())}
+    e = X - X_true
+    n_obs = np.array([len(t) for t in m.tracks], dtype=int)
+    long = ok & (n_obs >= 3)
+    return {
+        "gp": metrics.gp_table(e[ok]),
+        "gp_3plus": metrics.gp_table(e[long]),  # points seen in 3 or more images (a usual filter)
+        "gp_median_abs_m": {
+            a: float(np.median(np.abs(e[ok, i]))) if ok.any() else None for i, a in enumerate(metrics.GP_AXES)
+        },  # fmt: skip
+        "points": int(len(X)),
+        "points_with_truth": int(ok.sum()),
+        "points_3plus": int(long.sum()),
+    }
 
 
 KINDS = ("colmap", "opk", "tum", "tum-body")
