@@ -16,10 +16,8 @@ dataset's own ``eo/measured.csv``), and in mode b the image noise too. Results g
 
 from __future__ import annotations
 
-import contextlib
 import json
 import time
-from concurrent.futures import as_completed
 from dataclasses import asdict, replace
 
 import numpy as np
@@ -42,8 +40,7 @@ OUT = "at"
 
 
 def _true_eo(d: ds.Dataset) -> np.ndarray:
-    _, _, v = d.csv("eo/true.csv")
-    return np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+    return d.eo("eo/true.csv")[2]
 
 
 def _prior(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarray, np.ndarray]:
@@ -161,6 +158,17 @@ def _csv_eo(names, eo, cov) -> str:
     head = ["image", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg",
             "sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg"]  # fmt: skip
     return ds.csv_text(head, rows, list(names))
+
+
+def read_eo_adjusted(path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """``eo_adjusted.csv`` as written by :func:`_csv_eo`: names, EO ``(n, 6)`` and posterior
+    sigmas ``(n, 6)`` (NaN without covariance), X Y Z in m, omega phi kappa in rad."""
+    _, names, v = ds.read_csv(path)
+    return (
+        names,
+        np.column_stack([v[:, :3], np.radians(v[:, 3:6])]),
+        np.column_stack([v[:, 6:9], np.radians(v[:, 9:12])]),
+    )
 
 
 def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
@@ -305,9 +313,9 @@ def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), p
     if "a" in modes and not (d.root / "matching" / "tiepoints.csv").is_file():
         raise DatasetError(f"{d.root}: no matching/tiepoints.csv; run 'uavbench match {d.root}' first")
     runs: dict[tuple[str, int], dict] = {}
-    todo = []
+    todo, ikeys = [], {}
     for mode in modes:
-        ikey = _inputs_key(d, mode, cfg)
+        ikey = ikeys[mode] = _inputs_key(d, mode, cfg)
         for k in range(seeds):
             p = out / "seeds" / f"{mode}-{k:03d}.json"
             cached = json.loads(p.read_text()) if p.is_file() else None
@@ -315,26 +323,18 @@ def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), p
             if cached and cached.get("inputs") == ikey and files_ok:
                 runs[(mode, k)] = cached["run"]
             else:
-                todo.append((mode, k, ikey))
+                todo.append((str(d.root), mode, k, cfg))
     if todo:
         say(f"at: {len(todo)} adjustment(s) to run, {len(runs)} kept from an earlier run")
-    with contextlib.ExitStack() as stack:
-        ex = executor
-        if ex is None and len(todo) > 1:
-            ex = stack.enter_context(parallel.pool(min(len(todo), parallel.cores())))
-        if ex is None:
-            done = ((t, _seed_task(str(d.root), t[0], t[1], cfg)) for t in todo)
-        else:
-            futs = {ex.submit(_seed_task, str(d.root), m, k, cfg): (m, k, ik) for m, k, ik in todo}
-            done = ((futs[f], f.result()) for f in as_completed(futs))
-        for (mode, k, ikey), r in done:
-            ds.atomic_write_text(out / "seeds" / f"{mode}-{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
-            runs[(mode, k)] = r
-            say(
-                f"at {mode} seed {k}: EO after {r['after']['X']['rmse']:.3f} {r['after']['Y']['rmse']:.3f} "
-                f"{r['after']['Z']['rmse']:.3f} m, GP after {r['after']['GP_Z']['rmse']:.3f} m (Z), "
-                f"{r['timings_s']['total']:.2f} s"
-            )
+    for (_, mode, k, _), r in parallel.each(_seed_task, todo, executor):
+        rec = {"inputs": ikeys[mode], "run": r}
+        ds.atomic_write_text(out / "seeds" / f"{mode}-{k:03d}.json", ds.json_text(rec))
+        runs[(mode, k)] = r
+        say(
+            f"at {mode} seed {k}: EO after {r['after']['X']['rmse']:.3f} {r['after']['Y']['rmse']:.3f} "
+            f"{r['after']['Z']['rmse']:.3f} m, GP after {r['after']['GP_Z']['rmse']:.3f} m (Z), "
+            f"{r['timings_s']['total']:.2f} s"
+        )
     summary = {
         "dataset": str(d.root), "scenario": sc.get("name"), "paper_a": key, "config": asdict(cfg),
         "draws_run": len(todo), "modes": {},

@@ -13,11 +13,9 @@ landmarks, vision fix, DOP, PDOP, ADOP, innovation, NIS, errors and filter sigma
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
-from concurrent.futures import as_completed
 from dataclasses import replace
 
 import numpy as np
@@ -41,7 +39,8 @@ MODES = {"ins_only": "ins", "with_dop": "dop", "without_dop": "const"}
 AXES = ("N", "E", "D", "roll", "pitch", "yaw")
 
 
-def _truth(d: ds.Dataset):
+def truth_of(d: ds.Dataset):
+    """The dataset's true trajectory: ``t_s (n,)``, ``lla (n, 3)`` rad/m, ``vel_n (n, 3)``, ``rpy (n, 3)`` rad."""
     head, tn, v = d.csv("truth/trajectory.csv")
     col = {h: i - 1 for i, h in enumerate(head)}
     t = np.array([float(x) for x in tn])
@@ -49,11 +48,6 @@ def _truth(d: ds.Dataset):
     vel = v[:, [col["vN_mps"], col["vE_mps"], col["vD_mps"]]]
     rpy = np.radians(v[:, [col["roll_n_deg"], col["pitch_n_deg"], col["yaw_n_deg"]]])
     return t, lla, vel, rpy
-
-
-def truth_of(d: ds.Dataset):
-    """The dataset's true trajectory: ``t_s (n,)``, ``lla (n, 3)`` rad/m, ``vel_n (n, 3)``, ``rpy (n, 3)`` rad."""
-    return _truth(d)
 
 
 def nav_errors(lat, lon, h, rpy, truth, idx) -> np.ndarray:
@@ -70,11 +64,6 @@ def nav_errors(lat, lon, h, rpy, truth, idx) -> np.ndarray:
             np.degrees((rpy - rpy_t[idx] + np.pi) % (2 * np.pi) - np.pi),
         ]
     )
-
-
-def stats(e) -> dict:
-    """Mean, variance and RMSE per axis of :func:`nav_errors` output (paper B, Table 3)."""
-    return _stats(e)
 
 
 def _errors(log, truth, idx):
@@ -113,7 +102,8 @@ def _imu_draw(d: ds.Dataset, draw: int):
     return t, fa, wg, np.radians(e["initial_truth"]["rpy_n_deg"]) + align
 
 
-def _stats(e):
+def stats(e) -> dict:
+    """Mean, variance and RMSE per axis of :func:`nav_errors` output (paper B, Table 3)."""
     return {
         a: {
             "mean": float(np.mean(e[:, i])),
@@ -130,7 +120,7 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
     trajectories and per-epoch files. Returns ``{mode: scored run}`` (JSON-ready)."""
     d = ds.Dataset(root, verify=False)
     imgs = inputs.images(d)
-    truth = _truth(d)
+    truth = truth_of(d)
     t, f, w, rpy0 = _imu_draw(d, k)
     setup, cfg = inputs.setup(d, rpy0)
     if cfg_over:
@@ -151,7 +141,7 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
         nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
         logs[name] = log
         res[name] = {
-            "stats": _stats(e),
+            "stats": stats(e),
             "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
             "epochs": len(log.epochs),
             "epochs_with_fix": int(upd.sum()),
@@ -221,23 +211,14 @@ def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None, e
         if cached and cached.get("inputs") == ikey and files_ok:
             runs[k] = cached["run"]
         else:
-            todo.append(k)
-    with contextlib.ExitStack() as stack:
-        ex = executor
-        if ex is None and len(todo) > 1:
-            ex = stack.enter_context(parallel.pool(min(len(todo), parallel.cores())))
-        if ex is None:
-            done = ((k, _seed_task(str(d.root), k, cfg_over)) for k in todo)
-        else:
-            futs = {ex.submit(_seed_task, str(d.root), k, cfg_over): k for k in todo}
-            done = ((futs[f], f.result()) for f in as_completed(futs))
-        for k, r in done:
-            ds.atomic_write_text(out / "seeds" / f"{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
-            runs[k] = r
-            say(
-                f"nav seed {k}: position RMSE INS only {r['ins_only']['position_rmse_m']:.1f} m, with DOP "
-                f"{r['with_dop']['position_rmse_m']:.3f} m, without DOP {r['without_dop']['position_rmse_m']:.3f} m"
-            )
+            todo.append((str(d.root), k, cfg_over))
+    for (_, k, _), r in parallel.each(_seed_task, todo, executor):
+        ds.atomic_write_text(out / "seeds" / f"{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
+        runs[k] = r
+        say(
+            f"nav seed {k}: position RMSE INS only {r['ins_only']['position_rmse_m']:.1f} m, with DOP "
+            f"{r['with_dop']['position_rmse_m']:.3f} m, without DOP {r['without_dop']['position_rmse_m']:.3f} m"
+        )
     summary = _summary(d, [runs[k] for k in range(seeds)], seeds)
     summary["draws_run"] = len(todo)
     summary["wall_s"] = time.perf_counter() - t_start

@@ -35,8 +35,8 @@ def _save(plt, fig, path: Path) -> None:
 
 def ortho_extent(d: ds.Dataset, margin_m: float = 40.0) -> tuple[float, float, float, float, float]:
     """``(x0, x1, y0, y1, gsd_m)`` of the orthophoto around the flight (map frame w, m)."""
-    _, _, v = d.csv("eo/true.csv")
-    lo, hi = v[:, 1:3].min(0) - margin_m, v[:, 1:3].max(0) + margin_m
+    xy = d.eo("eo/true.csv")[2][:, :2]
+    lo, hi = xy.min(0) - margin_m, xy.max(0) + margin_m
     gsd = max((hi - lo).max() / ORTHO_MAX_PX, 0.05)
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(gsd)
 
@@ -64,8 +64,8 @@ def flight_map(d: ds.Dataset, ortho_png: Path, out: Path, estimator: str) -> Non
     head, _, tr = d.csv("truth/trajectory.csv")
     c = {h: i - 1 for i, h in enumerate(head)}
     ax.plot(tr[:, c["X_m"]], tr[:, c["Y_m"]], "-", color="white", lw=1.0, label="flight (truth)")
-    _, _, eo = d.csv("eo/true.csv")
-    ax.plot(eo[:, 1], eo[:, 2], ".", color="yellow", ms=3, label=f"exposures ({len(eo)})")
+    eo = d.eo("eo/true.csv")[2]
+    ax.plot(eo[:, 0], eo[:, 1], ".", color="yellow", ms=3, label=f"exposures ({len(eo)})")
     if estimator == "at" and (d.root / "at" / "points.csv").is_file():
         _, _, p = ds.read_csv(d.root / "at/points.csv")
         p = p[p[:, -1] > 0]
@@ -88,27 +88,18 @@ def flight_map(d: ds.Dataset, ortho_png: Path, out: Path, estimator: str) -> Non
 EO_LABELS = (("X", "m"), ("Y", "m"), ("Z", "m"), ("omega", "deg"), ("phi", "deg"), ("kappa", "deg"))
 
 
-def _eo_table(d: ds.Dataset, rel: str) -> np.ndarray:
-    _, _, v = ds.read_csv(d.root / rel)
-    return v
-
-
 def at_eo_errors(d: ds.Dataset, out: Path, mode: str = "a") -> None:
     """Per-image EO error before (GPS/IMU) and after AT, one panel per parameter."""
+    from .at import read_eo_adjusted
     from .metrics import eo_errors
 
-    t = _eo_table(d, "eo/true.csv")
-    m = _eo_table(d, "eo/measured.csv")
-    a = _eo_table(d, "at/eo_adjusted.csv" if mode == "a" else "at/eo_adjusted_b.csv")
-
-    def eo(v, off):
-        return np.column_stack([v[:, off : off + 3], np.radians(v[:, off + 3 : off + 6])])
-
-    before = eo_errors(eo(m, 1), eo(t, 1))
-    after = eo_errors(eo(a, 0), eo(t, 1))
-    sig = a[:, 6:12]
+    _, _, true, _ = d.eo("eo/true.csv")
+    _, _, meas, _ = d.eo("eo/measured.csv")
+    _, adj, sig = read_eo_adjusted(d.root / "at" / ("eo_adjusted.csv" if mode == "a" else "eo_adjusted_b.csv"))
+    before, after = eo_errors(meas, true), eo_errors(adj, true)
+    sig = np.column_stack([sig[:, :3], np.degrees(sig[:, 3:])])
     plt, fig, axes = _figure(6, 1, figsize=(10, 13), sharex=True)
-    k = np.arange(len(t))
+    k = np.arange(len(true))
     for i, (ax, (name, unit)) in enumerate(zip(axes, EO_LABELS)):
         ax.plot(k, before[:, i], ".", color="0.6", ms=3, label="before (GPS/IMU)")
         ax.plot(k, after[:, i], ".-", color="C3", ms=3, lw=0.6, label="after AT")

@@ -28,13 +28,11 @@ FORMAT, FORMAT_VERSION = "uavbench-report", 1
 
 
 def _metric(out: dict, name: str, values: list, unit: str) -> None:
-    vals = [v for v in values]
-    if not vals or vals[0] is None:
-        return
-    entry = {"value": float(vals[0]), "unit": unit}
-    if len(vals) >= 1:
-        entry["seeds"] = mx.across(vals)
-    out[name] = entry
+    """``out[name]``: the seed-0 value of ``values`` (one per draw), its unit and the
+    statistics over the draws; nothing when seed 0 has no value."""
+    vals = list(values)
+    if vals and vals[0] is not None:
+        out[name] = {"value": float(vals[0]), "unit": unit, "seeds": mx.across(vals)}
 
 
 def at_metrics(at: dict) -> dict:

@@ -199,6 +199,18 @@ class Dataset:
         """Header, first column (names) and the numeric columns of one of the dataset's CSV files."""
         return read_csv(self.path(rel))
 
+    def eo(self, rel: str) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray | None]:
+        """An exterior-orientation table (``eo/true.csv``, ``eo/measured.csv``): image names,
+        exposure times ``(n,)`` s, EO ``(n, 6)`` X Y Z (m) omega phi kappa (rad), and the
+        sigmas ``(n, 6)`` in the same units where the table has them (else None)."""
+        head, names, v = self.csv(rel)
+        eo = np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+        sig = None
+        if "sigma_X_m" in head:
+            c = head.index("sigma_X_m") - 1
+            sig = np.column_stack([v[:, c : c + 3], np.radians(v[:, c + 3 : c + 6])])
+        return names, v[:, 0], eo, sig
+
     @property
     def frames(self) -> int:
         return self.manifest["frames"]

@@ -19,7 +19,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 
 from .errors import UavBenchError
 
@@ -64,6 +64,21 @@ def pool(workers: int | None = None, scheduler=None) -> Iterator[Executor]:
         yield client.get_executor(pure=False)
     finally:
         client.close()
+
+
+def each(fn, tasks: list[tuple], executor: Executor | None = None) -> Iterator[tuple[tuple, object]]:
+    """``(args, fn(*args))`` for every argument tuple of ``tasks``, in completion order: on
+    ``executor``; without one in this process for a single task (no pool to start), else on
+    a local pool of up to one process per core."""
+    if executor is None and len(tasks) <= 1:
+        for t in tasks:
+            yield t, fn(*t)
+        return
+    with contextlib.ExitStack() as stack:
+        ex = executor or stack.enter_context(pool(min(len(tasks), cores())))
+        futs = {ex.submit(fn, *t): t for t in tasks}
+        for f in as_completed(futs):
+            yield futs[f], f.result()
 
 
 def is_local(ex: Executor) -> bool:

@@ -28,6 +28,7 @@ from scenegen.camera import camera_from_dict
 from scenegen.errors import UavBenchError
 
 from .. import metrics
+from ..at import read_eo_adjusted
 from .colmap_model import read_model
 from .score import poses_from_colmap, poses_from_opk, score_points, score_poses
 
@@ -83,7 +84,7 @@ def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
     threads = cfg.threads or parallel.cores()
-    _, names, meas = d.csv("eo/measured.csv")
+    names, _, meas, meas_sig = d.eo("eo/measured.csv")
     model, params = _camera_args(d)
     key = ds.json_text({"config": asdict(cfg), "scenario": ds.sha256_file(d.root / "scenario.json")})
     db_path = out / "database.db"
@@ -110,10 +111,10 @@ def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None) -> dict:
         try:
             for im in db.read_all_images():
                 k = at[im.name]
-                cov = np.diag(meas[k, 8:11] ** 2)  # sigma_X_m, sigma_Y_m, sigma_Z_m
+                cov = np.diag(meas_sig[k, :3] ** 2)
                 db.write_pose_prior(
                     pc.PosePrior(
-                        corr_data_id=im.data_id, position=meas[k, 1:4].astype(float), position_covariance=cov,
+                        corr_data_id=im.data_id, position=meas[k, :3].astype(float), position_covariance=cov,
                         coordinate_system=pc.PosePriorCoordinateSystem.CARTESIAN,
                     )
                 )  # fmt: skip
@@ -199,8 +200,8 @@ def _ours(d: ds.Dataset) -> dict | None:
         "wall_s": {"matching": match_s, "at": r["timings_s"]["total"], "total": match_s + r["timings_s"]["total"]},
     }
     # the same after a similarity to the truth, for the like-for-like internal accuracy
-    _, names, v = ds.read_csv(d.root / "at" / "eo_adjusted.csv")
-    est = poses_from_opk(names, np.column_stack([v[:, :3], np.radians(v[:, 3:6])]))
+    names, eo, _ = read_eo_adjusted(d.root / "at" / "eo_adjusted.csv")
+    est = poses_from_opk(names, eo)
     try:
         sc, sim = score_poses(d, est, "sim3")
     except ValueError:  # one straight strip
@@ -240,18 +241,16 @@ def _report(s: dict) -> str:
     for k in metrics.EO_AXES:
         lines.append(f"| EO {k} RMSE | {a['eo'][k]['unit']} | {cell(ours, 'eo', k)} | {cell(a, 'eo', k)} | "
                      f"{cell(o_sim, 'eo', k)} | {cell(b, 'eo', k)} |")  # fmt: skip
-    for k in metrics.GP_AXES:
-        name = k.replace("_", " ")
-        lines.append(f"| {name} RMSE | m | {cell(ours, 'gp', k)} | {cell(a, 'gp', k)} | {cell(o_sim, 'gp', k)} | "
-                     f"{cell(b, 'gp', k)} |")  # fmt: skip
-    for k in metrics.GP_AXES:
-        name = k.replace("_", " ")
-        lines.append(f"| {name} RMSE, COLMAP points in 3+ images | m | | {cell(a, 'gp_3plus', k)} | | "
-                     f"{cell(b, 'gp_3plus', k)} |")  # fmt: skip
-    for k in metrics.GP_AXES:
-        name = k.replace("_", " ")
-        lines.append(f"| {name} median absolute error, COLMAP | m | | {cell(a, 'gp_median_abs_m', k, None)} | | "
-                     f"{cell(b, 'gp_median_abs_m', k, None)} |")  # fmt: skip
+    rows = (  # label, part, statistic key (None: the value itself), with our columns
+        ("RMSE", "gp", "rmse", True),
+        ("RMSE, COLMAP points in 3+ images", "gp_3plus", "rmse", False),
+        ("median absolute error, COLMAP", "gp_median_abs_m", None, False),
+    )
+    for label, part, key, with_ours in rows:
+        for k in metrics.GP_AXES:
+            o1, o2 = (cell(ours, part, k, key), cell(o_sim, part, k, key)) if with_ours else ("", "")
+            lines.append(f"| {k.replace('_', ' ')} {label} | m | {o1} | {cell(a, part, k, key)} | {o2} | "
+                         f"{cell(b, part, k, key)} |")  # fmt: skip
     reg = f"{ours['images_registered']}" if ours else "-"
     lines.append(f"| images registered | - | {reg} of {a['images_total']} | {a['images_registered']} of "
                  f"{a['images_total']} | | |")  # fmt: skip

@@ -38,15 +38,6 @@ from .opk import write_opk
 FORMATS = ("colmap", "opk", "euroc", "tum")
 
 
-def _eo(d: ds.Dataset, rel: str):
-    _, names, v = d.csv(rel)
-    eo = np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
-    sig = None
-    if v.shape[1] >= 14:
-        sig = np.column_stack([v[:, 8:11], np.radians(v[:, 11:14])])
-    return names, v[:, 0], eo, sig
-
-
 def _link(src: Path, dst: Path, copy: bool) -> None:
     if dst.is_symlink() or dst.exists():
         if dst.is_dir() and not dst.is_symlink():
@@ -61,7 +52,7 @@ def _link(src: Path, dst: Path, copy: bool) -> None:
 
 def export_colmap(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     cam = camera_from_dict(d.json("camera.json")["model"])
-    names, _, eo, sig = _eo(d, "eo/measured.csv")
+    names, _, eo, sig = d.eo("eo/measured.csv")
     C_wc = C_wc_from_opk(eo[:, 3:])
     _link(d.root / "images", out / "images", copy)
     sp = out / "sparse_prior"
@@ -85,9 +76,9 @@ def export_colmap(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
 
 
 def export_opk(d: ds.Dataset, out: Path) -> list[str]:
-    names, _, eo, sig = _eo(d, "eo/measured.csv")
+    names, _, eo, sig = d.eo("eo/measured.csv")
     write_opk(out / "eo_gps_imu.opk", names, eo, sig)
-    names, _, eo, _ = _eo(d, "eo/true.csv")
+    names, _, eo, _ = d.eo("eo/true.csv")
     write_opk(out / "eo_true.opk", names, eo)
     return ["eo_gps_imu.opk", "eo_true.opk"]
 
@@ -107,7 +98,7 @@ def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     mav = out / "mav0"
     cj = d.json("camera.json")
     cam = camera_from_dict(cj["model"])
-    names, t_s, _, _ = _eo(d, "eo/true.csv")
+    names, t_s, _, _ = d.eo("eo/true.csv")
     (mav / "cam0" / "data").mkdir(parents=True, exist_ok=True)
     rows = ["#timestamp [ns],filename"]
     for n, t in zip(names, t_s):
@@ -167,7 +158,7 @@ def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
 def export_tum(d: ds.Dataset, out: Path) -> list[str]:
     shutil.copy2(d.path("truth/trajectory_tum.txt"), out / "groundtruth_body.txt")
     shutil.copy2(d.path("truth/cameras_tum.txt"), out / "groundtruth_cameras.txt")
-    names, t_s, eo, _ = _eo(d, "eo/measured.csv")
+    names, t_s, eo, _ = d.eo("eo/measured.csv")
     ds.atomic_write_text(out / "gps_imu_cameras.txt", tum_text(t_s, eo[:, :3], C_wc_from_opk(eo[:, 3:])))
     made = ["groundtruth_body.txt", "groundtruth_cameras.txt", "gps_imu_cameras.txt"]
     for p in sorted((d.root / "nav").glob("*_tum.txt")):

@@ -78,19 +78,25 @@ def poses_from_tum(d: ds.Dataset, path, tol_s: float = 1e-3) -> Poses:
     """A TUM trajectory of the camera (``T_world_cam``, OpenCV axes, map frame w) at the
     exposure times; every pose is matched to the exposure within ``tol_s`` of its timestamp."""
     t, pos, C = read_tum(path)
-    _, names, v = d.csv("eo/true.csv")
-    te = v[:, 0]
-    j = np.clip(np.searchsorted(te, t), 1, len(te) - 1)
-    j = np.where(np.abs(te[j - 1] - t) <= np.abs(te[j] - t), j - 1, j)
-    ok = np.abs(te[j] - t) <= tol_s
+    names, te, _, _ = d.eo("eo/true.csv")
+    j, ok = _nearest(te, t, tol_s)
     if not ok.any():
         raise DatasetError(f"{path}: no timestamp within {tol_s} s of an exposure time of {d.root}")
     return Poses([names[k] for k in j[ok]], C[ok], pos[ok])
 
 
+def _nearest(t_ref, t, tol_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """For every time ``t`` the index of the nearest of the sorted ``t_ref``, and whether it
+    lies within ``tol_s``."""
+    t_ref = np.asarray(t_ref, dtype=float)
+    j = np.clip(np.searchsorted(t_ref, t), 1, len(t_ref) - 1)
+    j = np.where(np.abs(t_ref[j - 1] - t) <= np.abs(t_ref[j] - t), j - 1, j)
+    return j, np.abs(t_ref[j] - t) <= tol_s
+
+
 def _truth(d: ds.Dataset):
-    _, names, v = d.csv("eo/true.csv")
-    return names, np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+    names, _, eo, _ = d.eo("eo/true.csv")
+    return names, eo
 
 
 def score_poses(d: ds.Dataset, est: Poses, align: str = "none") -> tuple[dict, Similarity | None]:
@@ -201,10 +207,7 @@ def score_tum_body(d: ds.Dataset, path, tol_s: float = 1e-3) -> dict:
 
     t, pos_w, C_wb = read_tum(path)
     truth = truth_of(d)
-    tt = truth[0]
-    j = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
-    j = np.where(np.abs(tt[j - 1] - t) <= np.abs(tt[j] - t), j - 1, j)
-    ok = np.abs(tt[j] - t) <= tol_s
+    j, ok = _nearest(truth[0], t, tol_s)
     if not ok.any():
         raise DatasetError(f"{path}: no timestamp within {tol_s} s of the dataset's truth samples")
     a = anchor_of(d)
