@@ -175,6 +175,14 @@ def test_truth_model_scores_zero_and_binary_reads_like_text(matched_tiny, tmp_pa
     assert max(s["gp"][k]["rmse"] for k in s["gp"]) < 0.02  # depth interpolation at the best observation
     # pycolmap (COLMAP's own writer) converts the text model to binary; ours reads both alike
     rec = pycolmap.Reconstruction(str(tmp_path / "txt"))
+    # COLMAP's own projection of the true points through our exported poses lands on the
+    # tie points (their true error is ~0.05 px): an independent check of the pose convention
+    err = []
+    for pid, pt in rec.points3D.items():
+        for el in pt.track.elements:
+            im = rec.images[el.image_id]
+            err.append(np.linalg.norm(im.project_point(pt.xyz) - im.points2D[el.point2D_idx].xy))
+    assert len(err) > 2 * n and np.median(err) < 0.2
     (tmp_path / "bin").mkdir()
     rec.write_binary(str(tmp_path / "bin"))
     a, b = read_model(tmp_path / "txt"), read_model(tmp_path / "bin")
