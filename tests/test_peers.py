@@ -178,7 +178,7 @@ def test_truth_model_scores_zero_and_binary_reads_like_text(matched_tiny, tmp_pa
     # COLMAP's own projection of the true points through our exported poses lands on the
     # tie points (their true error is ~0.05 px): an independent check of the pose convention
     err = []
-    for pid, pt in rec.points3D.items():
+    for pt in rec.points3D.values():
         for el in pt.track.elements:
             im = rec.images[el.image_id]
             err.append(np.linalg.norm(im.project_point(pt.xyz) - im.points2D[el.point2D_idx].xy))
