@@ -16,7 +16,6 @@ dataset's own ``eo/measured.csv``), and in mode b the image noise too. Results g
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, replace
 
@@ -26,6 +25,7 @@ from estimators.at.bundle import adjust
 from estimators.at.inputs import eo_prior, read_table, tiepoint_block
 from estimators.at.problem import ATConfig, Block, thin
 from estimators.at.synthetic import injected_block
+from matching.pipeline import checked_outputs
 from scenegen import dataset as ds
 from scenegen import parallel
 from scenegen.camera import camera_from_dict
@@ -34,7 +34,9 @@ from scenegen.sensors import eo_errors as draw_eo_errors
 from scenegen.sensors import sensor_rng
 
 from . import metrics
+from .cache import cached_draw
 from .papers import PAPER_A, paper_a_key
+from .spec import check_seeds
 
 OUT = "at"
 
@@ -50,9 +52,9 @@ def _prior(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarray, n
         return eo, sig
     sc = d.json("scenario.json")
     se = sc["sensors"]
-    _, _, v = d.csv("eo/true.csv")
+    t_s = d.eo("eo/true.csv")[1]
     dpos, dang = draw_eo_errors(
-        int(sc["seed"]), v[:, 0], se["eo_position_sigma_m"], np.radians(se["eo_attitude_sigma_deg"]),
+        int(sc["seed"]), t_s, se["eo_position_sigma_m"], np.radians(se["eo_attitude_sigma_deg"]),
         se["eo_correlation_s"], draw,
     )  # fmt: skip
     return eo_true + np.column_stack([dpos, dang]), sig
@@ -102,13 +104,20 @@ def _mode_a_block(d: ds.Dataset, cfg: ATConfig):
     full = tiepoint_block(d)
     block, obs = thin(full, cfg.thin_cells, cfg.thin_per_cell)
     root = d.root / "matching"
-    _, tid, tv = read_table(root / "tracks_truth.csv", name_dtype=np.int64)
+    tr = read_table(root / "tracks_truth.csv", finite=False)
+    try:
+        tid = np.array(tr.names, dtype=np.int64)
+    except ValueError:
+        raise DatasetError(f"{root}/tracks_truth.csv: the track column must hold integers") from None
+    tv = tr.cols("X_m", "Y_m", "Z_m")
     pos = np.searchsorted(tid, block.point_ids)
     if np.any(pos >= len(tid)) or np.any(tid[np.minimum(pos, len(tid) - 1)] != block.point_ids):
         raise DatasetError(f"{root}/tracks_truth.csv: does not hold every track of tiepoints.csv")
     X_true = tv[pos, :3]
-    _, _, tt = read_table(root / "tiepoints_truth.csv")
-    return full, block, obs, X_true, tt[obs, 1:4]
+    tt = read_table(root / "tiepoints_truth.csv", finite=False)
+    if len(tt.names) != len(full.image):
+        raise DatasetError(f"{root}/tiepoints_truth.csv: {len(tt.names)} rows, tiepoints.csv has {len(full.image)}")
+    return full, block, obs, X_true, tt.cols("err_u_px", "err_v_px", "outlier")[obs]
 
 
 def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg: ATConfig):
@@ -163,7 +172,7 @@ def _csv_eo(names, eo, cov) -> str:
 def read_eo_adjusted(path) -> tuple[list[str], np.ndarray, np.ndarray]:
     """``eo_adjusted.csv`` as written by :func:`_csv_eo`: names, EO ``(n, 6)`` and posterior
     sigmas ``(n, 6)`` (NaN without covariance), X Y Z in m, omega phi kappa in rad."""
-    _, names, v = ds.read_csv(path)
+    _, names, v = ds.read_csv(path, finite=False)
     return (
         names,
         np.column_stack([v[:, :3], np.radians(v[:, 3:6])]),
@@ -228,7 +237,7 @@ def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
 def _seed_task(root: str, mode: str, k: int, cfg: ATConfig) -> dict:
     """One Monte-Carlo draw ``k`` of ``mode`` (one task): adjust and score; draw 0 also writes
     the per-image and per-point files. Returns the scored run (JSON-ready)."""
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root)
     eo_true = _true_eo(d)
     prior, sig = _prior(d, eo_true, k)
     if mode == "a":
@@ -281,15 +290,22 @@ def _write_seed0(out, mode: str, block: Block, res) -> None:
 SEED0_FILES = {"a": ("eo_adjusted.csv", "points.csv", "residuals.csv"), "b": ("eo_adjusted_b.csv",)}
 
 
+CACHE_FORMAT = 2  # version of the per-draw cache; part of its key
+
+
 def _inputs_key(d: ds.Dataset, mode: str, cfg: ATConfig) -> str:
-    """What a cached draw depends on: the scenario, the tie points (mode a) and the config."""
-    parts = {"scenario": ds.sha256_file(d.root / "scenario.json"), "mode": mode, "config": asdict(cfg)}
+    """What a cached draw depends on: the content of every dataset file (its verified
+    manifest), the matching outputs (mode a), the mode, the config and the cache format."""
+    parts = {"dataset": d.content_key, "mode": mode, "config": asdict(cfg), "format": CACHE_FORMAT}
     if mode == "a":
-        parts["tiepoints"] = ds.sha256_file(d.root / "matching" / "tiepoints.csv")
+        parts["matching"] = checked_outputs(d)
     return ds.json_text(parts)
 
 
-def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), progress=None, executor=None) -> dict:
+def run_at(
+    root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), progress=None, executor=None,
+    verify: bool = True,
+) -> dict:  # fmt: skip
     """Adjust and score; returns the summary written to ``DIR/at/summary.json``.
 
     Every (mode, draw) is an independent task run on ``executor`` (default: in this process
@@ -301,27 +317,24 @@ def run_at(root, modes=("a", "b"), seeds: int = 1, cfg: ATConfig = ATConfig(), p
     for m in modes:
         if m not in ("a", "b"):
             raise ValueError(f"modes: expected 'a' and/or 'b', got {m!r}")
-    if seeds < 1:
-        raise ValueError(f"seeds: expected >= 1, got {seeds}")
-    d = ds.Dataset(root, verify=False)
+    check_seeds(seeds)
+    d = ds.Dataset(root, verify=verify)
     sc = d.json("scenario.json")
     key = paper_a_key(sc.get("name", ""))
     paper = PAPER_A.get(key) if key else None
     out = d.root / OUT
     (out / "seeds").mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)  # written last: marks a complete stage
-    if "a" in modes and not (d.root / "matching" / "tiepoints.csv").is_file():
-        raise DatasetError(f"{d.root}: no matching/tiepoints.csv; run 'uavbench match {d.root}' first")
     runs: dict[tuple[str, int], dict] = {}
     todo, ikeys = [], {}
+    eo_prior(d), _true_eo(d), camera_from_dict(d.json("camera.json")["model"])  # refused here, not in a worker
     for mode in modes:
         ikey = ikeys[mode] = _inputs_key(d, mode, cfg)
         for k in range(seeds):
-            p = out / "seeds" / f"{mode}-{k:03d}.json"
-            cached = json.loads(p.read_text()) if p.is_file() else None
+            cached = cached_draw(out / "seeds" / f"{mode}-{k:03d}.json", ikey)
             files_ok = k != 0 or all((out / f).is_file() for f in SEED0_FILES[mode])
-            if cached and cached.get("inputs") == ikey and files_ok:
-                runs[(mode, k)] = cached["run"]
+            if cached is not None and files_ok:
+                runs[(mode, k)] = cached
             else:
                 todo.append((str(d.root), mode, k, cfg))
     if todo:

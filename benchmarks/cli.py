@@ -7,7 +7,34 @@ validation) print one line ``uavbench: error: ...`` and exit with code 1.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit code 1, like every other refusal."""
+
+    def error(self, message):
+        self.exit(1, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _os_error_line(e: OSError) -> str:
+    """One line for a failed file operation, naming the file and what the system said."""
+    where = " -> ".join(str(f) for f in (e.filename, e.filename2) if f is not None) or "a file"
+    why = e.strerror or str(e)
+    if e.errno == errno.ENOSPC:
+        why += " (free space and run the same command again: it resumes)"
+    return f"{where}: {why}"
 
 
 def _cmd_render(args) -> int:
@@ -41,7 +68,7 @@ def _cmd_match(args) -> int:
     from matching.pipeline import detect_landmarks, match_dataset
 
     if args.landmarks_only:
-        s = detect_landmarks(args.dir, workers=args.workers)
+        s = detect_landmarks(args.dir, workers=args.workers, verify=not args.no_verify)
         print(
             f"landmarks: {args.dir}/matching/landmarks.csv  ({s['landmark_detections']} detections in "
             f"{s['images']} images, markers per image median {s['markers_per_image']['median']:.0f}, "
@@ -54,7 +81,7 @@ def _cmd_match(args) -> int:
         for k, v in (("detector", args.detector), ("max_features", args.max_features), ("cap_per_image", args.cap))
         if v is not None
     }
-    s = match_dataset(args.dir, MatchConfig(**over), workers=args.workers)
+    s = match_dataset(args.dir, MatchConfig(**over), workers=args.workers, verify=not args.no_verify)
     e = s["true_error_px"]
     print(
         f"matching: {args.dir}/matching  ({s['images']} images, {s['pairs_verified']}/{s['pairs']} pairs verified, "
@@ -82,7 +109,10 @@ def _cmd_at(args) -> int:
 
     over = {k: v for k, v in (("sigma_image_px", args.sigma_px), ("thin_per_cell", args.per_cell)) if v is not None}
     modes = ("a", "b") if args.mode == "both" else (args.mode,)
-    s = run_at(args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr))
+    s = run_at(
+        args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr),
+        verify=not args.no_verify,
+    )  # fmt: skip
     _print_at(s)
     print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
     return 0
@@ -112,7 +142,7 @@ def _cmd_nav(args) -> int:
     from .nav import run_nav
 
     over = {"r_model": args.r_model} if args.r_model else None
-    s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr))
+    s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr), verify=not args.no_verify)
     _print_nav(s)
     print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
     return 0
@@ -253,25 +283,27 @@ def _cmd_info(args) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="uavbench", description="Rendered UAV photogrammetry and navigation benchmarks")
-    sub = p.add_subparsers(dest="cmd", required=True)
+    p = _Parser(prog="uavbench", description="Rendered UAV photogrammetry and navigation benchmarks")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     r = sub.add_parser("render", help="render a scenario into a dataset folder (resumable)")
     r.add_argument("scenario", help="a scenario name (see 'uavbench scenarios') or a TOML file")
     r.add_argument("--out", required=True, help="dataset folder")
     r.add_argument("--frames", help="only frames A:B (half-open, 0-based)")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
-    r.add_argument("--workers", type=int, help="render processes (default: one per core)")
+    r.add_argument("--workers", type=_positive_int, help="render processes (default: one per core)")
     r.set_defaults(func=_cmd_render)
     m = sub.add_parser("match", help="tie points and landmark detections of a rendered dataset")
     m.add_argument("dir", help="a dataset folder made by 'uavbench render'")
     m.add_argument("--detector", choices=["sift", "orb", "akaze"])
     m.add_argument("--max-features", type=int, dest="max_features", help="features per image (default 4000)")
     m.add_argument("--cap", type=int, help="at most this many tie points per image, evenly spread")
-    m.add_argument("--workers", type=int)
+    m.add_argument("--workers", type=_positive_int)
     m.add_argument(
         "--landmarks-only", action="store_true", dest="landmarks_only", help="only the marker detections (navigation)"
     )
     m.set_defaults(func=_cmd_match)
+    no_verify = "trust the dataset's files by size (skip the sha256 check against its manifest)"
+    m.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     a = sub.add_parser("at", help="GCP-free aerial triangulation of a matched dataset, scored against the truth")
     a.add_argument("dir", help="a dataset folder matched by 'uavbench match'")
     a.add_argument(
@@ -280,6 +312,7 @@ def main(argv=None) -> int:
     a.add_argument("--seeds", type=int, default=1, help="Monte-Carlo draws of the GPS/IMU errors (default 1)")
     a.add_argument("--sigma-px", type=float, dest="sigma_px", help="a-priori image sigma (px, default 1)")
     a.add_argument("--per-cell", type=int, dest="per_cell", help="tracks kept per 5 x 5 image cell (0: all)")
+    a.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     a.set_defaults(func=_cmd_at)
     nv = sub.add_parser("nav", help="INS only and INS/vision (with and without DOP) on a dataset, scored")
     nv.add_argument("dir", help="a dataset with landmark detections ('uavbench match DIR --landmarks-only')")
@@ -288,12 +321,13 @@ def main(argv=None) -> int:
         "--r-model", choices=["dop", "covariance"], dest="r_model",
         help="with-DOP R: paper B's (sigma PDOP)^2/3 per axis (default) or the fix's full covariance",
     )  # fmt: skip
+    nv.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     nv.set_defaults(func=_cmd_nav)
     rn = sub.add_parser("run", help="render, match, estimate, score and report a scenario (resumable)")
     rn.add_argument("scenario", help="a scenario name (see 'uavbench scenarios') or a TOML file")
     rn.add_argument("--out", required=True, help="run folder (the dataset, stage outputs and the report)")
     rn.add_argument("--seeds", type=int, help="Monte-Carlo draws of the sensor errors (default: the scenario's [run])")
-    rn.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    rn.add_argument("--workers", type=_positive_int, help="local processes (default: one per core)")
     rn.add_argument("--scheduler", help="run the tasks on this Dask scheduler (tcp://HOST:PORT)")
     rn.set_defaults(func=_cmd_run)
     g = sub.add_parser("gate", help="check a run's report against its scenario's accuracy gates")
@@ -327,13 +361,23 @@ def main(argv=None) -> int:
     i.add_argument("dir")
     i.add_argument("--quick", action="store_true", help="check sizes, not sha256")
     i.set_defaults(func=_cmd_info)
-    args = p.parse_args(argv)
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as e:  # --help, or a usage error already printed on one line
+        return int(e.code or 0)
     from scenegen.errors import UavBenchError
 
     try:
         return args.func(args)
     except (UavBenchError, ValueError) as e:
         print(f"uavbench: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:
+        print(f"uavbench: error: {_os_error_line(e)}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print("uavbench: error: out of memory (a scenario or option asks for more than this machine has)",
+              file=sys.stderr)  # fmt: skip
         return 1
     except KeyboardInterrupt:
         print("uavbench: interrupted; run the same command again to resume", file=sys.stderr)

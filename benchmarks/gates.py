@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .spec import Gate
@@ -26,7 +27,10 @@ def check(metrics: dict, gates: list[Gate]) -> list[GateResult]:
         label = f"{g.metric} ({g.stat})"
         band = f"[{_fmt(g.min)}, {_fmt(g.max)}] {g.unit}"
         m = metrics.get(g.metric)
-        if m is None:
+        if not isinstance(m, dict) or "unit" not in m:
+            if m is not None:
+                out.append(GateResult(g, None, False, f"{label}: malformed in the report (expected value and unit)"))
+                continue
             out.append(GateResult(g, None, False, f"{label}: not in the report (a metric name from report.json)"))
             continue
         if m["unit"] != g.unit:
@@ -36,7 +40,13 @@ def check(metrics: dict, gates: list[Gate]) -> list[GateResult]:
         if v is None:
             out.append(GateResult(g, None, False, f"{label}: no {g.stat} in the report (run more seeds?)"))
             continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            out.append(GateResult(g, None, False, f"{label}: {v!r} in the report is not a number"))
+            continue
         v = float(v)
+        if not math.isfinite(v):
+            out.append(GateResult(g, None, False, f"{label} = {v}: not a finite number, outside {band}"))
+            continue
         if v < g.min:
             msg = f"{label} = {_fmt(v)} {g.unit}: below its band {band} by {_fmt(g.min - v)} {g.unit}"
         elif v > g.max:

@@ -13,7 +13,6 @@ landmarks, vision fix, DOP, PDOP, ADOP, innovation, NIS, errors and filter sigma
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import replace
@@ -24,15 +23,17 @@ from estimators.nav import errormodel as em
 from estimators.nav import inputs
 from estimators.nav.filter import NavConfig, run
 from estimators.nav.strapdown import NavState
+from matching.pipeline import checked_outputs
 from scenegen import dataset as ds
 from scenegen import parallel
 from scenegen.earth import radii
-from scenegen.errors import DatasetError
 from scenegen.interchange import tum_text
 from scenegen.rotations import C_nb_from_rpy
 from scenegen.sensors import draw_imu_errors, imu_measurements, sensor_rng
 
+from .cache import cached_draw
 from .papers import PAPER_B
+from .spec import check_seeds
 
 OUT = "nav"
 MODES = {"ins_only": "ins", "with_dop": "dop", "without_dop": "const"}
@@ -118,7 +119,7 @@ def stats(e) -> dict:
 def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
     """Monte-Carlo draw ``k`` (one task): the three modes, scored; draw 0 also writes the
     trajectories and per-epoch files. Returns ``{mode: scored run}`` (JSON-ready)."""
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root)
     imgs = inputs.images(d)
     truth = truth_of(d)
     t, f, w, rpy0 = _imu_draw(d, k)
@@ -173,17 +174,25 @@ def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
     ds.atomic_write_text(d.root / OUT / f"{name}_epochs.csv", _epochs_csv(log, e))
 
 
+CACHE_FORMAT = 2  # version of the per-draw cache; part of its key
+
+
 def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
+    """What a cached draw depends on: every dataset file's content (the verified manifest),
+    the landmark detections, the config overrides and the cache format."""
     return ds.json_text(
         {
-            "scenario": ds.sha256_file(d.root / "scenario.json"),
-            "landmarks": ds.sha256_file(d.root / "matching" / "landmarks.csv"),
+            "dataset": d.content_key,
+            "landmarks": checked_outputs(d, landmarks_only=True),
             "config": cfg_over or {},
+            "format": CACHE_FORMAT,
         }
     )
 
 
-def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None, executor=None) -> dict:
+def run_nav(
+    root, seeds: int = 1, cfg_over: dict | None = None, progress=None, executor=None, verify: bool = True
+) -> dict:
     """Run the three modes (per seed), score, and write ``DIR/nav/``; returns the summary.
 
     Every draw is an independent task on ``executor`` (default: in this process for one draw,
@@ -191,25 +200,22 @@ def run_nav(root, seeds: int = 1, cfg_over: dict | None = None, progress=None, e
     inputs they depend on, so a killed run resumes where it stopped."""
     t_start = time.perf_counter()
     say = progress or (lambda m: None)
-    if seeds < 1:
-        raise ValueError(f"seeds: expected >= 1, got {seeds}")
-    d = ds.Dataset(root, verify=False)
-    if not (d.root / "matching" / "landmarks.csv").is_file():
-        raise DatasetError(f"{d.root}: no matching/landmarks.csv; run 'uavbench match {d.root} --landmarks-only'")
+    check_seeds(seeds)
+    d = ds.Dataset(root, verify=verify)
     if cfg_over:
         replace(NavConfig(), **cfg_over)  # unknown fields fail here, not in a worker
     out = d.root / OUT
     (out / "seeds").mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
+    inputs.imu(d), inputs.setup(d), ds.read_survey(d)  # damaged inputs are refused here, not in a worker
     ikey = _inputs_key(d, cfg_over)
     runs: dict[int, dict] = {}
     todo = []
     for k in range(seeds):
-        p = out / "seeds" / f"{k:03d}.json"
-        cached = json.loads(p.read_text()) if p.is_file() else None
+        cached = cached_draw(out / "seeds" / f"{k:03d}.json", ikey)
         files_ok = k != 0 or all((out / f"{n}_{x}").is_file() for n in MODES for x in ("tum.txt", "epochs.csv"))
-        if cached and cached.get("inputs") == ikey and files_ok:
-            runs[k] = cached["run"]
+        if cached is not None and files_ok:
+            runs[k] = cached
         else:
             todo.append((str(d.root), k, cfg_over))
     for (_, k, _), r in parallel.each(_seed_task, todo, executor):

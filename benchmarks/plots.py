@@ -50,7 +50,7 @@ def orthophoto_task(root: str, path: str) -> str:
     from scenegen.render import render_orthophoto
     from scenegen.scenario import from_dict
 
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root)
     x0, x1, y0, y1, gsd = ortho_extent(d)
     img = render_orthophoto(make_plan(from_dict(d.json("scenario.json"))).scene(), x0, x1, y0, y1, gsd)
     ds.atomic_write_bytes(Path(path), ds.encode_png(img))
@@ -67,7 +67,7 @@ def flight_map(d: ds.Dataset, ortho_png: Path, out: Path, estimator: str) -> Non
     eo = d.eo("eo/true.csv")[2]
     ax.plot(eo[:, 0], eo[:, 1], ".", color="yellow", ms=3, label=f"exposures ({len(eo)})")
     if estimator == "at" and (d.root / "at" / "points.csv").is_file():
-        _, _, p = ds.read_csv(d.root / "at/points.csv")
+        _, _, p = ds.read_csv(d.root / "at/points.csv", finite=False)
         p = p[p[:, -1] > 0]
         ax.plot(p[:, 0], p[:, 1], ".", color="red", ms=1.0, alpha=0.7, label=f"adjusted tie points ({len(p)})")
     if "markers/survey.csv" in d.manifest["files"]:
@@ -115,12 +115,12 @@ def at_eo_errors(d: ds.Dataset, out: Path, mode: str = "a") -> None:
 
 def at_histograms(d: ds.Dataset, out: Path) -> None:
     """Ground-point errors after AT (mode a) per axis, and the image residuals."""
-    _, pid, p = ds.read_csv(d.root / "at/points.csv")
-    _, tid, tt = ds.read_csv(d.root / "matching/tracks_truth.csv")
+    _, pid, p = ds.read_csv(d.root / "at/points.csv", finite=False)
+    _, tid, tt = ds.read_csv(d.root / "matching/tracks_truth.csv", finite=False)
     truth = dict(zip(tid, tt[:, :3]))
     use = p[:, -1] > 0
     e = np.array([p[i, :3] - truth[pid[i]] for i in np.nonzero(use)[0] if pid[i] in truth]).reshape(-1, 3)
-    _, _, r = ds.read_csv(d.root / "at/residuals.csv")
+    _, _, r = ds.read_csv(d.root / "at/residuals.csv", finite=False)
     res = r[(r[:, 3] > 0) & (r[:, 4] == 0), 1:3]
     plt, fig, axes = _figure(1, 4, figsize=(15, 3.6))
     for i, name in enumerate(("X", "Y", "Z")):
@@ -140,7 +140,7 @@ def nav_errors(d: ds.Dataset, out: Path, runs=("with_dop", "without_dop")) -> No
     """Navigation error against time, with the first run's ±3σ (paper B, figures 5-7)."""
     plt, fig, axes = _figure(6, 1, figsize=(10, 13), sharex=True)
     for j, run in enumerate(runs):
-        _, t, v = ds.read_csv(d.root / f"nav/{run}_epochs.csv")
+        _, t, v = ds.read_csv(d.root / f"nav/{run}_epochs.csv", finite=False)
         t = np.array(t, dtype=float)
         for ax, (name, unit, ce, cs) in zip(axes, NAV_AXES):
             ax.plot(t, v[:, ce - 1], "-", color=f"C{j}", lw=0.9, label=run.replace("_", " "))

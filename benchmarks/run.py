@@ -44,6 +44,22 @@ def _json(path: Path):
         return None
 
 
+def _matched(root: Path, config: dict | None, landmarks_only: bool) -> dict | None:
+    """The matching summary to reuse: the stage finished on this dataset as it is now, with
+    ``config`` (None: any), and its outputs are unchanged; else None (match again)."""
+    from matching.pipeline import MatchingError, checked_outputs
+
+    name = "landmarks_summary.json" if landmarks_only else "summary.json"
+    old = _json(root / "matching" / name)
+    if not isinstance(old, dict) or (config is not None and old.get("config") != config):
+        return None
+    try:
+        checked_outputs(ds.Dataset(root), landmarks_only)
+    except MatchingError:
+        return None
+    return old
+
+
 def run(
     name_or_path: str,
     out,
@@ -57,18 +73,21 @@ def run(
     say = progress or (lambda m: None)
     s = scenario.load(name_or_path)
     rs, gate_list = spec.load(name_or_path)
-    n_seeds = rs.seeds if seeds is None else seeds
-    if n_seeds < 1:
-        raise ValueError(f"seeds: expected >= 1, got {n_seeds}")
+    n_seeds = spec.check_seeds(rs.seeds if seeds is None else seeds)
     est = _estimator(s, rs)
     if est == "at" and not s.render.depth:
         raise UavBenchError(f"{s.name}: render.depth = false, but the AT scoring needs depth for tie-point truth")
     root = Path(out)
-    (root / "report.json").unlink(missing_ok=True)  # written last: marks a complete run
+    from scenegen.generate import claim_folder, render_dataset
+
+    claim_folder(root, s)  # another scenario's folder, a file, someone's files: refused, nothing touched
     timing: dict[str, dict] = {}
 
     with contextlib.ExitStack() as outer:
         shared = outer.enter_context(parallel.pool(scheduler=scheduler)) if scheduler is not None else None
+        # every argument checked and the scheduler reached: only now does the old report go
+        # (it is written last, so its presence marks a complete run of the current inputs)
+        (root / "report.json").unlink(missing_ok=True)
 
         @contextlib.contextmanager
         def stage(name: str):
@@ -80,8 +99,6 @@ def run(
             rec |= {"wall_s": time.perf_counter() - t0, "peak_rss_mb": mem.peak_mb}
             timing[name] = rec
             say(f"run: {name} done in {rec['wall_s']:.1f} s{' (kept)' if rec['reused'] else ''}")
-
-        from scenegen.generate import render_dataset
 
         say(f"run: {s.name} into {root} ({n_seeds} draw(s), estimator {est})")
         with stage("render") as (ex, rec):
@@ -98,15 +115,15 @@ def run(
                 from matching.pipeline import match_dataset
 
                 cfg = MatchConfig()
-                old = _json(root / "matching" / "summary.json")
-                if old and old.get("config") == cfg.to_dict():
+                old = _matched(root, cfg.to_dict(), False)
+                if old:
                     match_summary, rec["reused"] = old, True
                 else:
                     match_summary = match_dataset(root, cfg, executor=ex, progress_stream=progress_stream)
             else:
                 from matching.pipeline import detect_landmarks
 
-                old = _json(root / "matching" / "landmarks_summary.json")
+                old = _matched(root, None, True)
                 if old:
                     landmarks_summary, rec["reused"] = old, True
                 else:
@@ -129,7 +146,7 @@ def run(
                 rec["reused"] = summary["draws_run"] == 0
 
         with stage("report") as (ex, rec):
-            d = ds.Dataset(root, verify=False)
+            d = ds.Dataset(root)
             (root / "plots").mkdir(exist_ok=True)
             ortho = root / "plots" / "orthophoto.png"
             if not ortho.is_file():

@@ -25,6 +25,16 @@ from scenegen import scenario
 from scenegen.errors import ScenarioError
 
 STATS = ("value", "mean", "std", "p5", "p50", "p95")
+MAX_SEEDS = 10_000  # Monte-Carlo draws per run: 10,000 AT draws of a 141-image block take ~16 h here
+
+
+def check_seeds(n) -> int:
+    """``n`` Monte-Carlo draws, refused unless an integer in [1, MAX_SEEDS]."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_SEEDS:
+        raise ScenarioError(f"seeds: expected an integer from 1 to {MAX_SEEDS}, got {n!r}")
+    return n
+
+
 ESTIMATORS = ("auto", "at", "nav")
 
 
@@ -59,8 +69,8 @@ def parse_run(table: dict | None) -> RunSpec:
         if k not in allowed:
             raise ScenarioError(f"run.{k}: unknown key; allowed: {', '.join(allowed)}")
     seeds = table.get("seeds", 1)
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= 10000:
-        raise ScenarioError(f"run.seeds: expected an integer in [1, 10000], got {seeds!r}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise ScenarioError(f"run.seeds: expected an integer from 1 to {MAX_SEEDS}, got {seeds!r}")
     est = table.get("estimator", "auto")
     if est not in ESTIMATORS:
         raise ScenarioError(f"run.estimator: expected one of {', '.join(ESTIMATORS)}, got {est!r}")

@@ -32,6 +32,8 @@ class MatchConfig:
         for name in ("max_features", "grid", "neighbours", "min_inliers", "min_track", "cap_grid"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected a positive integer, got {getattr(self, name)!r}")
+        if self.cap_per_image < 0:
+            raise ValueError(f"cap_per_image: expected 0 (no cap) or a positive integer, got {self.cap_per_image}")
         if self.min_track < 2:
             raise ValueError(f"min_track: expected at least 2, got {self.min_track}")
         if not 0 < self.ratio < 1:

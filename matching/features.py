@@ -8,6 +8,7 @@ uint8 for the binary ORB and AKAZE).
 from __future__ import annotations
 
 import io
+import zipfile
 from dataclasses import dataclass
 
 import cv2
@@ -77,12 +78,30 @@ def extract(gray: np.ndarray, cfg: MatchConfig) -> Features:
     )
 
 
-def to_bytes(f: Features) -> bytes:
+def to_bytes(f: Features, key: str = "") -> bytes:
+    """An ``.npz`` of the features and the cache ``key`` they were computed for."""
     buf = io.BytesIO()
-    np.savez(buf, xy=f.xy, size=f.size, angle=f.angle, response=f.response, desc=f.desc)
+    np.savez(buf, xy=f.xy, size=f.size, angle=f.angle, response=f.response, desc=f.desc, key=np.array(key))
     return buf.getvalue()
 
 
 def from_bytes(data: bytes) -> Features:
     with np.load(io.BytesIO(data)) as z:
         return Features(z["xy"], z["size"], z["angle"], z["response"], z["desc"])
+
+
+def cached(path, key: str) -> Features | None:
+    """The features cached at ``path`` if the file is whole and was computed for ``key``
+    (the image's content and the settings), else None: a truncated, damaged or stale
+    entry is recomputed, never used."""
+    try:
+        with np.load(path) as z:
+            if "key" not in z.files or str(z["key"]) != key:
+                return None
+            f = Features(z["xy"], z["size"], z["angle"], z["response"], z["desc"])
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        return None
+    n = len(f.xy)
+    if f.xy.shape != (n, 2) or any(len(a) != n for a in (f.size, f.angle, f.response, f.desc)):
+        return None
+    return f

@@ -8,6 +8,7 @@ Work per image and per pair runs in a process pool; images are loaded per task.
 from __future__ import annotations
 
 import contextlib
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,10 @@ from .tracks import build_tracks, cap_per_image
 from .truth import backproject, depth_at, project_w
 
 OUT = "matching"
+FEATURE_FORMAT = 2  # version of the feature-cache layout; part of every cache key
+OUTPUTS = ("tiepoints.csv", "tiepoints_truth.csv", "tracks_truth.csv", "pairs.csv", "landmarks.csv",
+           "landmarks_truth.csv")  # fmt: skip
+LANDMARK_OUTPUTS = ("landmarks.csv", "landmarks_truth.csv")
 
 
 class MatchingError(UavBenchError):
@@ -54,23 +59,21 @@ class Block:
 
 def load_block(d: ds.Dataset) -> Block:
     cam = camera_from_dict(d.json("camera.json")["model"])
-    _, names, meas = d.csv("eo/measured.csv")
-    _, _, true = d.csv("eo/true.csv")
+    names, _, meas, _ = d.eo("eo/measured.csv")
+    _, _, true, _ = d.eo("eo/true.csv")
     dictionary, survey = None, {}
     if "markers/survey.json" in d.manifest["files"]:
         dictionary = d.json("markers/survey.json")["dictionary"]
-        _, ids, rows = d.csv("markers/survey.csv")
-        for mid, r in zip(ids, rows):
-            survey.setdefault(int(mid), np.zeros((4, 3)))[int(r[0])] = r[1:4]
+        survey = ds.read_survey(d)
     return Block(
         d.root,
         cam,
         names,
-        meas[:, 7].astype(int),
-        C_wc_from_opk(np.radians(meas[:, 4:7])),
-        meas[:, 1:4],
-        C_wc_from_opk(np.radians(true[:, 4:7])),
-        true[:, 1:4],
+        d.csv("eo/measured.csv").col("strip").astype(int),
+        C_wc_from_opk(meas[:, 3:]),
+        meas[:, :3],
+        C_wc_from_opk(true[:, 3:]),
+        true[:, :3],
         dictionary,
         survey,
     )
@@ -90,12 +93,18 @@ def _feature_path(root: Path, k: int) -> Path:
     return root / OUT / "features" / f"{k:06d}.npz"
 
 
+def feature_cache_key(image_sha256: str, cfg: MatchConfig) -> str:
+    """What an image's cached features depend on: the image's content, the feature settings
+    and the cache format."""
+    return ds.json_text({"image": image_sha256, "features": cfg.feature_key(), "format": FEATURE_FORMAT}).strip()
+
+
 def _extract_task(args):
-    root, k, name, cfg, dictionary = args
+    root, k, name, cfg, dictionary, key = args
     gray = _gray(root, name)
     path = _feature_path(root, k)
-    if not path.is_file():
-        ds.atomic_write_bytes(path, feat.to_bytes(feat.extract(gray, cfg)))
+    if feat.cached(path, key) is None:  # missing, damaged, or of other inputs: recompute
+        ds.atomic_write_bytes(path, feat.to_bytes(feat.extract(gray, cfg), key))
     marks = detect_markers(gray, dictionary) if dictionary else {}
     return k, marks
 
@@ -131,13 +140,18 @@ def _truth_task(args):
 
 
 def match_dataset(
-    root, cfg: MatchConfig = MatchConfig(), workers: int | None = None, progress_stream=None, executor=None
+    root,
+    cfg: MatchConfig = MatchConfig(),
+    workers: int | None = None,
+    progress_stream=None,
+    executor=None,
+    verify: bool = True,
 ) -> dict:
     """Run the matching stage on a rendered dataset; returns the summary (also written). Images
     and pairs run as tasks on ``executor`` (default: a local pool, see :mod:`scenegen.parallel`)."""
     from .pairs import select_pairs
 
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root, verify=verify)
     if not d.json("scenario.json")["render"].get("depth", True):
         raise MatchingError(
             f"{d.root}: rendered without depth (render.depth = false), which the tie-point truth needs; "
@@ -146,12 +160,6 @@ def match_dataset(
     b = load_block(d)
     root = d.root
     out = root / OUT
-    cfg_path = out / "features" / "config.json"
-    fkey = ds.json_text(cfg.feature_key())
-    if cfg_path.is_file() and cfg_path.read_text() != fkey:
-        for p in (out / "features").glob("*.npz"):  # other feature settings: recompute
-            p.unlink()
-    ds.atomic_write_text(cfg_path, fkey)
     (out / "summary.json").unlink(missing_ok=True)  # written last: its presence marks a complete stage
     n = len(b.names)
     workers = workers or parallel.cores()
@@ -161,7 +169,9 @@ def match_dataset(
     with contextlib.ExitStack() as stack:
         pool = executor or stack.enter_context(parallel.pool(workers))
         prog = Progress("match: features", n, progress_stream)
-        for k, mk in pool.map(_extract_task, [(root, k, b.names[k], cfg, b.dictionary) for k in range(n)]):
+        keys = [feature_cache_key(d.sha256(f"images/{b.names[k]}"), cfg) for k in range(n)]
+        tasks = [(root, k, b.names[k], cfg, b.dictionary, keys[k]) for k in range(n)]
+        for k, mk in pool.map(_extract_task, tasks):
             marks[k] = mk
             prog.update()
         clock["features"] = time.perf_counter()
@@ -218,8 +228,38 @@ def match_dataset(
         "write": clock["write"] - clock["tracks"],
         "workers": workers if executor is None else "executor",
     }
+    summary["inputs"] = {"dataset": d.content_key}
+    summary["files"] = {f: ds.sha256_file(out / f) for f in OUTPUTS}
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
     return summary
+
+
+def checked_outputs(d: ds.Dataset, landmarks_only: bool = False) -> dict[str, str]:
+    """The sha256 of the matching stage's outputs, after checking that the stage finished
+    (its summary is there), was run on this dataset as it is now, and that no output has
+    changed since; raises :class:`MatchingError` naming what is wrong."""
+    name = "landmarks_summary.json" if landmarks_only else "summary.json"
+    path = d.root / OUT / name
+    hint = f"run 'uavbench match {d.root}{' --landmarks-only' if landmarks_only else ''}'"
+    try:
+        s = json.loads(path.read_text())
+    except FileNotFoundError:
+        if landmarks_only and (d.root / OUT / "summary.json").is_file():
+            return checked_outputs(d, False)  # a full match has the landmarks too
+        raise MatchingError(f"{d.root}: not matched (no {OUT}/{name}); {hint} first") from None
+    except (OSError, ValueError):
+        raise MatchingError(f"{path}: damaged (not valid JSON); {hint} again") from None
+    if not isinstance(s, dict) or not isinstance(s.get("files"), dict) or not isinstance(s.get("inputs"), dict):
+        raise MatchingError(f"{path}: written by an older version (no file hashes); {hint} again")
+    if s["inputs"].get("dataset") != d.content_key:
+        raise MatchingError(f"{path}: the dataset changed after it was matched; {hint} again")
+    for rel, h in s["files"].items():
+        p = d.root / OUT / rel
+        if not p.is_file():
+            raise MatchingError(f"{p}: missing; {hint} again")
+        if ds.sha256_file(p) != h:
+            raise MatchingError(f"{p}: changed after matching (sha256 differs from {name}); {hint} again")
+    return dict(s["files"])
 
 
 def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts) -> dict:
@@ -344,10 +384,12 @@ def _landmark_task(args):
     return k, detect_markers(_gray(root, name), dictionary)
 
 
-def detect_landmarks(root, workers: int | None = None, progress_stream=None, executor=None) -> dict:
+def detect_landmarks(
+    root, workers: int | None = None, progress_stream=None, executor=None, verify: bool = True
+) -> dict:
     """Only the landmark detections (ArUco markers) of a rendered dataset, for navigation:
     writes ``matching/landmarks.csv``, ``landmarks_truth.csv`` and ``landmarks_summary.json`` (last)."""
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root, verify=verify)
     b = load_block(d)
     if b.dictionary is None:
         raise MatchingError(f"{d.root}: the dataset has no markers (markers/survey.json)")
@@ -380,6 +422,8 @@ def detect_landmarks(root, workers: int | None = None, progress_stream=None, exe
             "max": float(np.max(e)) if len(e) else None,
         },
         "wall_s": time.perf_counter() - t0,
+        "inputs": {"dataset": d.content_key},
+        "files": {f: ds.sha256_file(out / f) for f in LANDMARK_OUTPUTS},
     }
     ds.atomic_write_text(out / "landmarks_summary.json", ds.json_text(summary))
     return summary

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -102,15 +103,74 @@ def read_depth_exr(path: Path) -> np.ndarray:
         raise DatasetError(f"{path}: not a depth EXR with a Z channel ({e})") from None
 
 
-def read_csv(path: Path) -> tuple[list[str], list[str], np.ndarray]:
-    """Header, first column (names) and the numeric columns ``(rows, k)`` of one of our CSV files."""
-    lines = Path(path).read_text().splitlines()
-    if not lines:
+@dataclass(frozen=True)
+class Table:
+    """One of our CSV files: its header, the first column (names) and the numeric columns
+    ``values (rows, len(header) - 1)``; unpacks as ``header, names, values``. Read columns
+    by their header names (:meth:`cols`): a file with its columns reordered reads right."""
+
+    header: list[str]
+    names: list[str]
+    values: np.ndarray
+    path: Path
+
+    def __iter__(self):
+        return iter((self.header, self.names, self.values))
+
+    def has(self, column: str) -> bool:
+        return column in self.header[1:]
+
+    def col(self, column: str) -> np.ndarray:
+        """The numeric column named ``column`` ``(rows,)``."""
+        try:
+            return self.values[:, self.header.index(column, 1) - 1]
+        except ValueError:
+            raise DatasetError(f"{self.path}: no column {column!r} (header: {','.join(self.header)})") from None
+
+    def cols(self, *columns: str) -> np.ndarray:
+        """The numeric columns named ``columns``, ``(rows, len(columns))``."""
+        return np.column_stack([self.col(c) for c in columns]) if columns else self.values[:, :0]
+
+
+def read_csv(path: Path, finite: bool = True, rows: int | None = None) -> Table:
+    """One of our CSV files (a header line, then a name and numbers per line).
+
+    A cell that is not a number, a line with the wrong number of fields, and (``finite``)
+    NaN or inf are refused with the file, line and column named; ``rows`` checks the count.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a text (UTF-8) CSV file") from None
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot read ({e.strerror})") from None
+    if not lines or not lines[0].strip():
         raise DatasetError(f"{path}: empty; expected a CSV header")
     header = lines[0].split(",")
-    names = [ln.split(",", 1)[0] for ln in lines[1:]]
-    vals = np.array([[float(v) for v in ln.split(",")[1:]] for ln in lines[1:]]).reshape(len(names), -1)
-    return header, names, vals
+    body = [ln for ln in lines[1:] if ln.strip()]
+    split = [ln.split(",") for ln in body]
+    width = len(header)
+    for k, f in enumerate(split):
+        if len(f) != width:
+            raise DatasetError(f"{path}:{k + 2}: {len(f)} fields, the header has {width}")
+    names = [f[0] for f in split]
+    try:
+        vals = np.array([f[1:] for f in split], dtype=float).reshape(len(split), width - 1)
+    except ValueError:
+        vals = None
+    if vals is None or (finite and not np.all(np.isfinite(vals))):
+        for k, f in enumerate(split):
+            for c, cell in enumerate(f[1:], start=1):
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise DatasetError(f"{path}:{k + 2}: column {header[c]!r}: {cell!r} is not a number") from None
+                if finite and not np.isfinite(v):
+                    raise DatasetError(f"{path}:{k + 2}: column {header[c]!r}: {cell} (expected a finite number)")
+    if rows is not None and len(names) != rows:
+        raise DatasetError(f"{path}: {len(names)} rows, expected {rows} (one per image)")
+    return Table(header, names, vals, path)
 
 
 def sha256_file(path: Path) -> str:
@@ -149,21 +209,41 @@ _SCHEMA = {
 }
 
 
+VERIFIED = ".verified.json"  # size, mtime and sha256 of files already checked (the fast path)
+
+
+def _read_verified(root: Path) -> dict:
+    try:
+        rec = json.loads((root / VERIFIED).read_text())
+        return rec if isinstance(rec, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
 class Dataset:
     """A complete dataset folder, validated on opening.
 
-    ``verify=True`` recomputes every file's sha256 against the manifest.
+    ``verify=True`` (the default) checks every file against its sha256 in the manifest. A
+    file whose size and modification time match a record of an earlier check
+    (``.verified.json`` in the folder, kept beside the manifest, never part of it) is
+    trusted without hashing it again, as make and rsync trust timestamps; any edit
+    changes the time, and the file is hashed again. ``verify=False`` checks sizes only
+    (``--no-verify``).
     """
 
     def __init__(self, root, verify: bool = True):
         self.root = Path(root)
+        if self.root.exists() and not self.root.is_dir():
+            raise DatasetError(f"{self.root}: not a folder")
         mpath = self.root / MANIFEST
         if not mpath.is_file():
             raise DatasetError(f"{self.root}: no {MANIFEST} (not a dataset, or its generation has not finished)")
         try:
             m = json.loads(mpath.read_text())
-        except json.JSONDecodeError as e:
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise DatasetError(f"{mpath}: not valid JSON ({e})") from None
+        if not isinstance(m, dict):
+            raise DatasetError(f"{mpath}: expected a JSON object, got {type(m).__name__}")
         for key, typ in _SCHEMA.items():
             if not isinstance(m.get(key), typ):
                 raise DatasetError(f"{mpath}: field {key!r} must be {typ.__name__}, got {type(m.get(key)).__name__}")
@@ -171,6 +251,8 @@ class Dataset:
             raise DatasetError(
                 f"{mpath}: format {m['format']!r} v{m['format_version']}, expected {FORMAT!r} v{FORMAT_VERSION}"
             )
+        known = _read_verified(self.root) if verify else {}
+        checked: dict[str, list] = {}
         for rel, entry in m["files"].items():
             p = safe_path(self.root, rel)
             if (
@@ -181,35 +263,70 @@ class Dataset:
                 raise DatasetError(f"{mpath}: files[{rel!r}] must hold sha256 and bytes")
             if not p.is_file():
                 raise DatasetError(f"{self.root}: {rel} is listed in the manifest but missing")
-            if p.stat().st_size != entry["bytes"]:
-                raise DatasetError(f"{self.root}: {rel} has {p.stat().st_size} bytes, manifest says {entry['bytes']}")
-            if verify and sha256_file(p) != entry["sha256"]:
-                raise DatasetError(f"{self.root}: {rel} does not match its sha256 in the manifest")
+            st = p.stat()
+            if st.st_size != entry["bytes"]:
+                raise DatasetError(f"{self.root}: {rel} has {st.st_size} bytes, manifest says {entry['bytes']}")
+            if verify:
+                stamp = [st.st_size, st.st_mtime_ns, entry["sha256"]]
+                if known.get(rel) != stamp and sha256_file(p) != entry["sha256"]:
+                    raise DatasetError(
+                        f"{self.root}: {rel} does not match its sha256 in the manifest (changed after rendering)"
+                    )
+                checked[rel] = stamp
+        images = sum(1 for rel in m["files"] if rel.startswith("images/"))
+        if images != m["frames"]:
+            raise DatasetError(f"{mpath}: field 'frames' is {m['frames']}, but the manifest lists {images} images")
+        if verify and checked != known:
+            try:
+                atomic_write_text(self.root / VERIFIED, json.dumps(checked, sort_keys=True))
+            except OSError:  # a read-only dataset: verify in full each time
+                pass
         self.manifest = m
+        self.verified = verify
 
     def path(self, rel: str) -> Path:
         if rel not in self.manifest["files"]:
             raise DatasetError(f"{self.root}: {rel} is not part of this dataset")
         return safe_path(self.root, rel)
 
-    def json(self, rel: str):
-        return json.loads(self.path(rel).read_text())
+    def sha256(self, rel: str) -> str:
+        """The manifest's sha256 of ``rel`` (verified on opening unless ``verify=False``)."""
+        self.path(rel)
+        return self.manifest["files"][rel]["sha256"]
 
-    def csv(self, rel: str) -> tuple[list[str], list[str], np.ndarray]:
-        """Header, first column (names) and the numeric columns of one of the dataset's CSV files."""
-        return read_csv(self.path(rel))
+    @property
+    def content_key(self) -> str:
+        """A sha256 over every file of the dataset (its manifest entries): what a cache of
+        anything computed from the dataset is keyed by."""
+        return hashlib.sha256(json.dumps(self.manifest["files"], sort_keys=True).encode()).hexdigest()
+
+    def json(self, rel: str):
+        try:
+            return json.loads(self.path(rel).read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise DatasetError(f"{self.root}/{rel}: not valid JSON ({e})") from None
+
+    def csv(self, rel: str, finite: bool = True, per_image: bool = False) -> Table:
+        """One of the dataset's CSV files (:func:`read_csv`); ``per_image``: one row per frame."""
+        return read_csv(self.path(rel), finite=finite, rows=self.frames if per_image else None)
 
     def eo(self, rel: str) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray | None]:
         """An exterior-orientation table (``eo/true.csv``, ``eo/measured.csv``): image names,
         exposure times ``(n,)`` s, EO ``(n, 6)`` X Y Z (m) omega phi kappa (rad), and the
         sigmas ``(n, 6)`` in the same units where the table has them (else None)."""
-        head, names, v = self.csv(rel)
-        eo = np.column_stack([v[:, 1:4], np.radians(v[:, 4:7])])
+        t = self.csv(rel, per_image=True)
+        eo = np.column_stack([t.cols("X_m", "Y_m", "Z_m"), np.radians(t.cols("omega_deg", "phi_deg", "kappa_deg"))])
         sig = None
-        if "sigma_X_m" in head:
-            c = head.index("sigma_X_m") - 1
-            sig = np.column_stack([v[:, c : c + 3], np.radians(v[:, c + 3 : c + 6])])
-        return names, v[:, 0], eo, sig
+        if t.has("sigma_X_m"):
+            sig = np.column_stack(
+                [
+                    t.cols("sigma_X_m", "sigma_Y_m", "sigma_Z_m"),
+                    np.radians(t.cols("sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg")),
+                ]
+            )
+            if np.any(sig <= 0):
+                raise DatasetError(f"{t.path}: sigma columns must be positive")
+        return t.names, t.col("t_s"), eo, sig
 
     @property
     def frames(self) -> int:
@@ -220,3 +337,23 @@ class Dataset:
 
     def depth(self, k: int) -> np.ndarray:
         return read_depth_exr(self.path(f"depth/{k:06d}.exr"))
+
+
+def read_survey(d: Dataset) -> dict[int, np.ndarray]:
+    """``markers/survey.csv``: marker id -> its four corners ``(4, 3)`` in w (m), ArUco order."""
+    t = d.csv("markers/survey.csv")
+    corner = t.col("corner").astype(int)
+    if np.any((corner < 0) | (corner > 3)):
+        raise DatasetError(f"{t.path}: column 'corner' must be 0..3")
+    xyz = t.cols("X_m", "Y_m", "Z_m")
+    survey: dict[int, np.ndarray] = {}
+    for mid, c, X in zip(t.names, corner, xyz):
+        try:
+            key = int(mid)
+        except ValueError:
+            raise DatasetError(f"{t.path}: marker id {mid!r} is not an integer") from None
+        survey.setdefault(key, np.full((4, 3), np.nan))[c] = X
+    for key, C in survey.items():
+        if not np.all(np.isfinite(C)):
+            raise DatasetError(f"{t.path}: marker {key} lacks one of its four corners")
+    return survey

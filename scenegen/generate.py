@@ -470,6 +470,25 @@ def _same_scenario(path: Path, s: Scenario) -> bool:
         return False
 
 
+def claim_folder(root: Path, s: Scenario, scenario_json: bytes | None = None) -> None:
+    """Refuse to write the dataset of ``s`` into ``root`` unless the folder is new, empty, or
+    already holds this scenario's dataset (resume): never into a file, another scenario's
+    dataset, or a folder of someone else's files."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise DatasetError(f"--out: {root} is a file, not a folder")
+    existing = root / "scenario.json"
+    if existing.is_file():
+        if scenario_json is None:
+            scenario_json = ds.json_text(to_dict(s)).encode()
+        if existing.read_bytes() != scenario_json and not _same_scenario(existing, s):
+            raise DatasetError(
+                f"{root}: holds a dataset of another scenario or seed; choose another --out or delete the folder"
+            )
+    elif root.is_dir() and any(not p.name.startswith(".") for p in root.iterdir()):
+        raise DatasetError(f"--out: {root} is not empty and holds no dataset; choose a new or empty folder")
+
+
 @dataclass(frozen=True)
 class RenderResult:
     root: Path
@@ -485,12 +504,9 @@ def render_dataset(
     ``executor`` (default: a local pool of ``workers`` processes, see :mod:`scenegen.parallel`)."""
     root = Path(out)
     plan = make_plan(s)
+    want = _parse_frames(frames, plan.frames)
     meta = metadata_files(plan)
-    existing = root / "scenario.json"
-    if existing.is_file() and existing.read_bytes() != meta["scenario.json"] and not _same_scenario(existing, s):
-        raise DatasetError(
-            f"{root}: holds a dataset of another scenario or seed; choose another --out or delete the folder"
-        )
+    claim_folder(root, s, meta["scenario.json"])
     if (root / ds.MANIFEST).is_file():
         (root / ds.MANIFEST).unlink()  # re-validated and re-written at the end
     for stale in root.rglob(".*.tmp*"):  # left by a killed run
@@ -499,7 +515,6 @@ def render_dataset(
         p = root / rel
         if not (p.is_file() and p.read_bytes() == data):
             ds.atomic_write_bytes(p, data)
-    want = _parse_frames(frames, plan.frames)
     records: dict[int, dict] = {}
     for k in want:
         r = frame_done(root, k)

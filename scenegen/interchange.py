@@ -144,11 +144,38 @@ def euroc_imu_text(t_ns, omega_b, f_b) -> str:
 
 
 def read_euroc_imu(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Timestamps (n,) ns int64, angular rate (n, 3) rad/s, specific force (n, 3) m/s^2."""
-    with open(path) as fh:
-        head = fh.readline().strip()
-    if head != EUROC_IMU_HEADER:
+    """Timestamps (n,) ns int64, angular rate (n, 3) rad/s, specific force (n, 3) m/s^2.
+
+    Refuses (file, line and column named) a cell that is not a number, NaN or inf, and
+    timestamps that do not increase."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{path}: cannot read as text ({e})") from None
+    if not lines or lines[0].strip() != EUROC_IMU_HEADER:
         raise DatasetError(f"{path}: expected the EuRoC IMU header {EUROC_IMU_HEADER!r}")
-    t = np.loadtxt(path, delimiter=",", comments="#", usecols=0, dtype=np.int64, ndmin=1)
-    a = np.loadtxt(path, delimiter=",", comments="#", usecols=range(1, 7), ndmin=2)
+    cols = EUROC_IMU_HEADER.lstrip("#").split(",")
+    body = [ln.split(",") for ln in lines[1:] if ln.strip() and not ln.startswith("#")]
+    try:
+        t = np.array([f[0] for f in body], dtype=np.int64)
+        a = np.array([f[1:] for f in body], dtype=float).reshape(len(body), 6)
+        ok = bool(np.all(np.isfinite(a)))
+    except ValueError:
+        ok = False
+    if not ok:
+        for k, f in enumerate(body):
+            if len(f) != 7:
+                raise DatasetError(f"{path}:{k + 2}: {len(f)} fields, expected 7")
+            for c, cell in enumerate(f):
+                try:
+                    v = int(cell) if c == 0 else float(cell)
+                except ValueError:
+                    raise DatasetError(
+                        f"{path}:{k + 2}: column {cols[c].strip()!r}: {cell!r} is not a number"
+                    ) from None
+                if not np.isfinite(v):
+                    raise DatasetError(f"{path}:{k + 2}: column {cols[c].strip()!r}: {cell} (expected a finite number)")
+    bad = np.nonzero(np.diff(t) <= 0)[0]
+    if len(bad):
+        raise DatasetError(f"{path}:{bad[0] + 3}: timestamp does not increase")
     return t, a[:, :3], a[:, 3:]

@@ -57,7 +57,7 @@ def pool(workers: int | None = None, scheduler=None) -> Iterator[Executor]:
         ) from None
     try:
         client = Client(scheduler, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError) as e:
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
         raise UavBenchError(f"--scheduler: cannot reach the Dask scheduler {scheduler!r} ({e})") from None
     try:
         client.run(_init_worker)

@@ -6,6 +6,7 @@ keeps its default. Each field's unit is in its comment and in its name.
 """
 
 import dataclasses
+import math
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -128,7 +129,13 @@ def _coerce(path: str, hint, value):
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{path}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            v = math.inf
+        if not math.isfinite(v):
+            raise ScenarioError(f"{path}: expected a finite number, got {value!r}")
+        return v
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{path}: expected an integer, got {value!r}")
@@ -244,7 +251,41 @@ def validate(s: Scenario) -> Scenario:
     _check_range("render.noise_sigma_dn", s.render.noise_sigma_dn, 0.0, 50.0)
     _check_range("render.workers", s.render.workers, 0, 256)
     _check_range("seed", s.seed, 0, 2**63 - 1)
+    _check_size(s)
     return s
+
+
+MAX_FLIGHT_S = 6 * 3600.0  # longest flight (s): a UAV battery's hours, many times over
+MAX_FRAMES = 100_000  # exposures per dataset
+MAX_IMU_SAMPLES = 20_000_000  # IMU samples per dataset (about 1.5 GB of CSV)
+
+
+def _check_size(s: Scenario) -> None:
+    """Refuse, before anything is allocated, a flight longer than the limits above (the
+    path length is bounded from the plan's parameters: strips plus their turns, or the
+    figure-eight's loops)."""
+    f = s.flight
+    if f.kind == "strips":
+        turn = math.pi * max(f.turn_radius_m, 0.5 * f.strip_length_m) + 2 * f.ramp_m
+        length = f.strip_count * (f.strip_length_m + 2 * f.run_in_m) + (f.strip_count - 1) * turn
+    else:
+        length = f.laps * (4 * math.pi * f.radius_m + 4 * f.radius_m + 4 * f.ramp_m)
+    duration = length / f.speed_mps
+    if duration > MAX_FLIGHT_S:
+        raise ScenarioError(
+            f"flight.speed_mps: {f.speed_mps} m/s over about {length:.0f} m is a {duration / 3600:.1f} h flight; "
+            f"the limit is {MAX_FLIGHT_S / 3600:.0f} h"
+        )
+    if duration * f.frame_rate_hz > MAX_FRAMES:
+        raise ScenarioError(
+            f"flight.frame_rate_hz: {f.frame_rate_hz} Hz over a {duration:.0f} s flight is about "
+            f"{duration * f.frame_rate_hz:.0f} frames; the limit is {MAX_FRAMES}"
+        )
+    if duration * s.sensors.imu_rate_hz > MAX_IMU_SAMPLES:
+        raise ScenarioError(
+            f"sensors.imu_rate_hz: {s.sensors.imu_rate_hz} Hz over a {duration:.0f} s flight is about "
+            f"{duration * s.sensors.imu_rate_hz:.0f} samples; the limit is {MAX_IMU_SAMPLES}"
+        )
 
 
 def _named_dir():
@@ -270,7 +311,15 @@ def _raw(name_or_path: str, depth: int = 0) -> dict:
         data = _read_toml((_named_dir() / f"{name_or_path}.toml").read_text(), name_or_path)
         data.setdefault("name", name_or_path)
     elif p.suffix == ".toml" and p.is_file():
-        data = _read_toml(p.read_text(), str(p))
+        try:
+            text = p.read_text()
+        except UnicodeDecodeError:
+            raise ScenarioError(f"{p}: not a text (UTF-8) TOML file") from None
+        data = _read_toml(text, str(p))
+        if not data:
+            raise ScenarioError(
+                f'{p}: empty; a scenario file sets fields or starts from a named one (extends = "ci-at")'
+            )
         data.setdefault("name", p.stem)
     else:
         raise ScenarioError(f"scenario: expected a TOML file or one of {', '.join(names())}, got {name_or_path!r}")

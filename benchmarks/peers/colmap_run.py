@@ -79,7 +79,7 @@ def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None) -> dict:
     """Run COLMAP on the dataset at ``root`` and score it; returns ``summary.json``'s content."""
     pc = _pycolmap()
     say = progress or (lambda m: None)
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root)
     out = d.root / OUT
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
@@ -206,8 +206,8 @@ def _ours(d: ds.Dataset) -> dict | None:
         sc, sim = score_poses(d, est, "sim3")
     except ValueError:  # one straight strip
         return out
-    _, pid, p = ds.read_csv(d.root / "at" / "points.csv")
-    _, tid, tt = ds.read_csv(d.root / "matching" / "tracks_truth.csv")
+    _, pid, p = ds.read_csv(d.root / "at" / "points.csv", finite=False)
+    _, tid, tt = ds.read_csv(d.root / "matching" / "tracks_truth.csv", finite=False)
     truth = dict(zip(tid, tt[:, :3]))
     use = [i for i in range(len(pid)) if p[i, -1] > 0 and pid[i] in truth]
     e = sim.points(p[use, :3]) - np.array([truth[pid[i]] for i in use]).reshape(-1, 3)

@@ -38,12 +38,19 @@ from .opk import write_opk
 FORMATS = ("colmap", "opk", "euroc", "tum")
 
 
+RECORD = "export.json"  # written last into every export folder: what made it and what it holds
+
+
 def _link(src: Path, dst: Path, copy: bool) -> None:
-    if dst.is_symlink() or dst.exists():
-        if dst.is_dir() and not dst.is_symlink():
-            shutil.rmtree(dst)
-        else:
-            dst.unlink()
+    """``dst`` as a link to (or, with ``copy``, a copy of) ``src``. Replaces only what an
+    earlier export made there: a link, or a file or folder inside an export folder that
+    :func:`claim_export_folder` has already checked is ours."""
+    if dst.is_symlink():
+        dst.unlink()
+    elif dst.is_dir():
+        shutil.rmtree(dst)
+    elif dst.exists():
+        dst.unlink()
     if copy:
         (shutil.copytree if src.is_dir() else shutil.copy2)(src, dst)
     else:
@@ -172,12 +179,41 @@ def export(root, fmt: str, out, copy: bool = False) -> list[str]:
     """Write dataset ``root`` as ``fmt`` (one of :data:`FORMATS`) into ``out``; the paths made."""
     if fmt not in FORMATS:
         raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root)
     out = Path(out)
-    if out.resolve() == d.root.resolve():
-        raise DatasetError(f"--out: {out} is the dataset itself; choose another folder")
-    out.mkdir(parents=True, exist_ok=True)
+    claim_export_folder(d, out)
+    rec = {"format": "uavbench-export", "dataset": str(d.root.resolve()), "export_format": fmt, "copy": copy}
+    # the record goes first (the folder is ours from now on, a killed export can be redone
+    # into it) and again last, with the files made and complete = true
+    ds.atomic_write_text(out / RECORD, ds.json_text(rec | {"complete": False}))
     made = {"colmap": lambda: export_colmap(d, out, copy), "opk": lambda: export_opk(d, out),
             "euroc": lambda: export_euroc(d, out, copy), "tum": lambda: export_tum(d, out)}[fmt]()  # fmt: skip
-    ds.atomic_write_text(out / "export.json", json.dumps({"dataset": str(d.root), "format": fmt, "files": made}))
+    ds.atomic_write_text(out / RECORD, ds.json_text(rec | {"files": made, "complete": True}))
     return made
+
+
+def claim_export_folder(d: ds.Dataset, out: Path) -> None:
+    """Refuse an ``--out`` that is the dataset, inside it, a file, another dataset, or a
+    non-empty folder that no export of ours wrote (its ``export.json`` says so): an export
+    replaces only its own files, never someone's images."""
+    o, r = out.resolve(), d.root.resolve()
+    if o == r or r in o.parents:
+        raise DatasetError(f"--out: {out} is inside the dataset {d.root}; choose a folder outside it")
+    if o in r.parents:
+        raise DatasetError(f"--out: {out} contains the dataset {d.root}; choose another folder")
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"--out: {out} is a file, not a folder")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if (out / ds.MANIFEST).exists() or (out / "scenario.json").exists():
+        raise DatasetError(f"--out: {out} holds a dataset; an export never writes into one")
+    try:
+        rec = json.loads((out / RECORD).read_text())
+        ours = isinstance(rec, dict) and rec.get("format") == "uavbench-export"
+    except (OSError, ValueError):
+        ours = False
+    if not ours:
+        raise DatasetError(
+            f"--out: {out} is not empty and was not written by 'uavbench export' (no {RECORD}); "
+            "choose a new or empty folder"
+        )

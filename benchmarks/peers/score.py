@@ -232,7 +232,7 @@ def score_file(root, kind: str, path, align: str = "none") -> dict:
     from .colmap_model import read_model
     from .opk import read_opk
 
-    d = ds.Dataset(root, verify=False)
+    d = ds.Dataset(root)
     if kind == "colmap":
         m = read_model(path)
         out, sim = score_poses(d, poses_from_colmap(m), align)

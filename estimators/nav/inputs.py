@@ -67,15 +67,14 @@ def images(d: ds.Dataset) -> Images:
     if not lm.is_file():
         raise DatasetError(f"{d.root}: no landmark detections; run 'uavbench match {d.root} --landmarks-only' first")
     camera = camera_from_dict(d.json("camera.json")["model"])
-    _, names, eo = d.csv("eo/measured.csv")
-    t = eo[:, 0]
-    _, sid, sv = d.csv("markers/survey.csv")
-    survey: dict[int, np.ndarray] = {}
-    for mid, r in zip(sid, sv):
-        survey.setdefault(int(mid), np.zeros((4, 3)))[int(r[0])] = r[1:4]
-    _, img, v = read_table(lm)
+    names, t, _, _ = d.eo("eo/measured.csv")
+    survey = ds.read_survey(d)
+    tab = read_table(lm)
+    rows = np.column_stack([tab.cols("marker", "corner").astype(int), tab.cols("u_px", "v_px")])
+    if np.any((rows[:, 1] < 0) | (rows[:, 1] > 3)):
+        raise DatasetError(f"{lm}: column 'corner' must be 0..3")
     per: dict[str, dict[int, np.ndarray]] = {}
-    for name, row in zip(img, v):
+    for name, row in zip(tab.names, rows):
         per.setdefault(str(name), {}).setdefault(int(row[0]), np.full((4, 2), np.nan))[int(row[1])] = row[2:4]
     xy_n, X_w = [], []
     for name in names:

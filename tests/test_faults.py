@@ -1,0 +1,471 @@
+"""The fault suite: damaged, edited and nonsensical inputs, each with its expected outcome.
+
+Every case works on its own copy of a small matched and adjusted dataset and calls the
+command line in-process. Outcomes:
+
+- ``refused``: exit 1, exactly one line on stderr, naming what is wrong (a substring);
+- ``recomputed``: exit 0 and the result of the unchanged inputs (a damaged cache entry is
+  dropped and rebuilt, never used and never fatal);
+- ``changed``: exit 0 and a result that differs from the one before the edit (a cache keyed
+  by content must not hand back the old numbers);
+- ``kept``: the refusal must also leave someone else's files as they were.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.cli import main
+from scenegen import dataset as ds
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def remanifest(root: Path, *rels: str) -> None:
+    """Record the current content of ``rels`` in the manifest (an edit made "properly")."""
+    m = json.loads((root / ds.MANIFEST).read_text())
+    for rel in rels:
+        p = root / rel
+        m["files"][rel] = {"sha256": ds.sha256_file(p), "bytes": p.stat().st_size}
+    (root / ds.MANIFEST).write_text(ds.json_text(m))
+
+
+def cli(capsys, *argv) -> tuple[int, list[str], str]:
+    capsys.readouterr()
+    code = main([str(a) for a in argv])
+    cap = capsys.readouterr()
+    return code, [ln for ln in cap.err.splitlines() if ln.strip()], cap.out
+
+
+def assert_refused(capsys, argv, *needles):
+    code, err, _ = cli(capsys, *argv)
+    assert code == 1, (code, err)
+    lines = [ln for ln in err if not ln.startswith(("render", "match", "landmarks", "at:", "nav"))]
+    assert len(lines) == 1, err
+    assert "Traceback" not in lines[0]
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+def edit_csv_cell(path: Path, line: int, column: str, text: str) -> None:
+    rows = path.read_text().splitlines()
+    head = rows[0].split(",")
+    cells = rows[line - 1].split(",")
+    cells[head.index(column)] = text
+    rows[line - 1] = ",".join(cells)
+    path.write_text("\n".join(rows) + "\n")
+
+
+def same_size_edit(path: Path) -> None:
+    """Change one digit in the middle of the file (same size: a size check cannot see it)."""
+    b = bytearray(path.read_bytes())
+    k = next(i for i in range(len(b) // 2, len(b)) if chr(b[i]).isdigit() and chr(b[i]) != "7")
+    b[k] = ord("7")
+    path.write_bytes(bytes(b))
+
+
+def at_result(root: Path) -> dict:
+    s = json.loads((root / "at" / "summary.json").read_text())
+    return s["modes"]["a"]["seed0"]["after"]
+
+
+# ----------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def adjusted(matched_tiny, tmp_path_factory):
+    """A matched copy of the tiny dataset with AT mode a run once (its draw cache filled)."""
+    from benchmarks.at import run_at
+
+    root = tmp_path_factory.mktemp("faults") / "ds"
+    shutil.copytree(matched_tiny[0], root)
+    run_at(root, ("a",), 1)
+    return root
+
+
+@pytest.fixture
+def work(adjusted, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(adjusted, root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def navved(tiny_nav_dataset, tmp_path_factory):
+    from benchmarks.nav import run_nav
+
+    root = tmp_path_factory.mktemp("navfaults") / "ds"
+    shutil.copytree(tiny_nav_dataset[0].root, root)
+    run_nav(root, 1)
+    return root
+
+
+@pytest.fixture
+def nav_work(navved, tmp_path):
+    root = tmp_path / "nav"
+    shutil.copytree(navved, root)
+    return root
+
+
+# ----------------------------------------------------------------------------- the matrix
+
+# (case id, mutation of the dataset copy, command after DIR, needles of the one-line refusal)
+# fmt: off
+DATASET_REFUSALS = [
+    ("eo-same-size-edit", lambda r: same_size_edit(r / "eo/measured.csv"), ["at"], ["eo/measured.csv", "sha256"]),
+    ("camera-same-size-edit", lambda r: same_size_edit(r / "camera.json"), ["at"], ["camera.json", "sha256"]),
+    ("scenario-same-size-edit", lambda r: same_size_edit(r / "scenario.json"), ["at"], ["scenario.json", "sha256"]),
+    ("eo-true-edit", lambda r: same_size_edit(r / "eo/true.csv"), ["at"], ["eo/true.csv", "sha256"]),
+    ("image-flip-bytes", lambda r: same_size_edit(r / "images/000001.png"), ["at"], ["images/000001.png"]),
+    ("image-deleted", lambda r: (r / "images/000002.png").unlink(), ["at"], ["images/000002.png", "missing"]),
+    ("image-truncated", lambda r: (r / "images/000000.png").write_bytes(b"\x89PNG"), ["at"], ["000000.png", "bytes"]),
+    ("depth-truncated", lambda r: (r / "depth/000000.exr").write_bytes(b"v/1"), ["at"], ["depth/000000.exr"]),
+    ("manifest-missing", lambda r: (r / "manifest.json").unlink(), ["at"], ["manifest.json"]),
+    ("manifest-truncated", lambda r: (r / "manifest.json").write_text('{"format": "uav'), ["at"], ["not valid JSON"]),
+    ("manifest-binary", lambda r: (r / "manifest.json").write_bytes(b"\xff\xfe\x00"), ["at"], ["manifest.json"]),
+    ("manifest-list", lambda r: (r / "manifest.json").write_text("[]"), ["at"], ["JSON object"]),
+    ("matching-summary-missing", lambda r: (r / "matching/summary.json").unlink(), ["at"], ["not matched"]),
+    ("matching-summary-truncated", lambda r: (r / "matching/summary.json").write_text('{"con'), ["at"], ["damaged"]),
+    ("tiepoints-same-size-edit", lambda r: same_size_edit(r / "matching/tiepoints.csv"), ["at"],
+     ["tiepoints.csv", "changed after matching"]),
+    ("tiepoints-truncated", lambda r: (r / "matching/tiepoints.csv").write_text("image,track\n"), ["at"],
+     ["tiepoints.csv"]),
+    ("tracks-truth-deleted", lambda r: (r / "matching/tracks_truth.csv").unlink(), ["at"], ["tracks_truth.csv"]),
+    ("tiepoints-truth-deleted", lambda r: (r / "matching/tiepoints_truth.csv").unlink(), ["at"],
+     ["tiepoints_truth.csv"]),
+    ("frames-disagree", lambda r: _manifest_field(r, "frames", 3), ["at"], ["'frames'"]),
+    ("manifest-path-escape", lambda r: _manifest_file(r, "../outside.csv"), ["at"], ["outside.csv"]),
+    ("manifest-entry-malformed", lambda r: _manifest_file(r, "eo/true.csv", {"sha256": 3}), ["at"], ["eo/true.csv"]),
+    ("eo-text-in-number", lambda r: (edit_csv_cell(r / "eo/measured.csv", 3, "X_m", "abc"),
+                                     remanifest(r, "eo/measured.csv")),
+     ["at"], ["eo/measured.csv:3", "'X_m'", "not a number"]),
+    ("eo-nan", lambda r: (edit_csv_cell(r / "eo/measured.csv", 2, "Z_m", "nan"), remanifest(r, "eo/measured.csv")),
+     ["at"], ["eo/measured.csv:2", "'Z_m'", "finite"]),
+    ("eo-inf", lambda r: (edit_csv_cell(r / "eo/measured.csv", 4, "kappa_deg", "inf"),
+                          remanifest(r, "eo/measured.csv")), ["at"], ["eo/measured.csv:4", "'kappa_deg'"]),
+    ("eo-row-missing", lambda r: (_drop_last_line(r / "eo/measured.csv"), remanifest(r, "eo/measured.csv")),
+     ["at"], ["eo/measured.csv", "rows", "expected"]),
+    ("eo-short-line", lambda r: (_cut_line(r / "eo/measured.csv", 3), remanifest(r, "eo/measured.csv")),
+     ["at"], ["eo/measured.csv:3", "fields"]),
+    ("eo-column-missing", lambda r: (_drop_column(r / "eo/measured.csv", "sigma_Z_m"),
+                                     remanifest(r, "eo/measured.csv")), ["at"], ["eo/measured.csv", "sigma_Z_m"]),
+    ("eo-sigma-zero", lambda r: (edit_csv_cell(r / "eo/measured.csv", 2, "sigma_X_m", "0.0"),
+                                 remanifest(r, "eo/measured.csv")), ["at"], ["eo/measured.csv", "sigma"]),
+    ("eo-binary", lambda r: ((r / "eo/measured.csv").write_bytes(b"\xff\xfe\xfa"), remanifest(r, "eo/measured.csv")),
+     ["at"], ["eo/measured.csv", "UTF-8"]),
+    ("eo-empty", lambda r: ((r / "eo/measured.csv").write_text(""), remanifest(r, "eo/measured.csv")),
+     ["at"], ["eo/measured.csv", "empty"]),
+    ("camera-json-broken", lambda r: ((r / "camera.json").write_text("{"), remanifest(r, "camera.json")),
+     ["at"], ["camera.json", "not valid JSON"]),
+    ("scenario-json-broken", lambda r: ((r / "scenario.json").write_text("{"), remanifest(r, "scenario.json")),
+     ["at"], ["scenario.json", "not valid JSON"]),
+    ("edit-after-match", lambda r: (same_size_edit(r / "eo/measured.csv"), remanifest(r, "eo/measured.csv")),
+     ["at"], ["summary.json", "dataset changed after it was matched"]),
+    ("at-seeds-huge", lambda r: None, ["at", "--seeds", "1000000000"], ["seeds", "10000"]),
+    ("at-seeds-zero", lambda r: None, ["at", "--seeds", "0"], ["seeds"]),
+    ("match-cap-negative", lambda r: None, ["match", "--cap", "-1"], ["cap_per_image"]),
+    ("match-workers-negative", lambda r: None, ["match", "--workers", "-1"], ["--workers", "positive"]),
+    ("match-features-zero", lambda r: None, ["match", "--max-features", "0"], ["max_features"]),
+    ("info-sha", lambda r: same_size_edit(r / "imu/data.csv"), ["info"], ["imu/data.csv", "sha256"]),
+    ("export-sha", lambda r: same_size_edit(r / "eo/measured.csv"), ["export", "--format", "opk", "--out", "x"],
+     ["eo/measured.csv", "sha256"]),
+    ("score-sha", lambda r: same_size_edit(r / "eo/true.csv"), ["score", "--opk", "x.opk"], ["eo/true.csv"]),
+]
+# fmt: on
+
+
+def _manifest_field(root, key, value):
+    m = json.loads((root / ds.MANIFEST).read_text())
+    m[key] = value
+    (root / ds.MANIFEST).write_text(json.dumps(m))
+
+
+def _manifest_file(root, rel, entry=None):
+    m = json.loads((root / ds.MANIFEST).read_text())
+    m["files"][rel] = entry or {"sha256": "0" * 64, "bytes": 1}
+    (root / ds.MANIFEST).write_text(json.dumps(m))
+
+
+def _drop_last_line(path):
+    path.write_text("\n".join(path.read_text().splitlines()[:-1]) + "\n")
+
+
+def _cut_line(path, line):
+    rows = path.read_text().splitlines()
+    rows[line - 1] = ",".join(rows[line - 1].split(",")[:-2])
+    path.write_text("\n".join(rows) + "\n")
+
+
+def _drop_column(path, column):
+    rows = [r.split(",") for r in path.read_text().splitlines()]
+    k = rows[0].index(column)
+    path.write_text("\n".join(",".join(r[:k] + r[k + 1 :]) for r in rows) + "\n")
+
+
+@pytest.mark.parametrize("case", DATASET_REFUSALS, ids=[c[0] for c in DATASET_REFUSALS])
+def test_damaged_dataset_is_refused_with_one_line(case, work, capsys, monkeypatch, tmp_path):
+    _, mutate, cmd, needles = case
+    mutate(work)
+    monkeypatch.chdir(tmp_path)
+    if cmd[0] == "score":
+        (tmp_path / "x.opk").write_text("# empty\n")
+    argv = [cmd[0], work, *cmd[1:]]
+    if cmd[0] == "at":
+        argv += ["--mode", "a"]
+    assert_refused(capsys, argv, *needles)
+
+
+# fmt: off
+NAV_REFUSALS = [
+    ("imu-nan-unrecorded", lambda r: _imu_cell(r, 5, "nan"), ["imu/data.csv", "bytes"]),
+    ("imu-nan", lambda r: (_imu_cell(r, 5, "nan"), remanifest(r, "imu/data.csv")), ["imu/data.csv:5", "finite"]),
+    ("imu-text", lambda r: (_imu_cell(r, 7, "x1"), remanifest(r, "imu/data.csv")), ["imu/data.csv:7", "not a number"]),
+    ("imu-time-backwards", lambda r: (_imu_time(r, 9), remanifest(r, "imu/data.csv")),
+     ["imu/data.csv:", "does not increase"]),
+    ("imu-header", lambda r: (_imu_header(r), remanifest(r, "imu/data.csv")), ["imu/data.csv", "EuRoC"]),
+    ("landmarks-edited", lambda r: same_size_edit(r / "matching/landmarks.csv"), ["landmarks.csv", "changed"]),
+    ("landmarks-summary-missing", lambda r: (r / "matching/landmarks_summary.json").unlink(), ["not matched"]),
+    ("survey-corner-missing",
+     lambda r: (_drop_last_line(r / "markers/survey.csv"), remanifest(r, "markers/survey.csv")),
+     ["survey.csv", "corners"]),
+    ("imu-errors-json", lambda r: ((r / "imu/errors.json").write_text("{"), remanifest(r, "imu/errors.json")),
+     ["imu/errors.json", "not valid JSON"]),
+    ("nav-seeds-huge", lambda r: None, ["seeds"]),
+]
+# fmt: on
+
+
+def _imu_cell(root, line, text):
+    p = root / "imu/data.csv"
+    rows = p.read_text().splitlines()
+    cells = rows[line - 1].split(",")
+    cells[3] = text
+    rows[line - 1] = ",".join(cells)
+    p.write_text("\n".join(rows) + "\n")
+
+
+def _imu_time(root, line):
+    p = root / "imu/data.csv"
+    rows = p.read_text().splitlines()
+    rows[line - 1], rows[line] = rows[line], rows[line - 1]
+    p.write_text("\n".join(rows) + "\n")
+
+
+def _imu_header(root):
+    p = root / "imu/data.csv"
+    rows = p.read_text().splitlines()
+    p.write_text("\n".join(["t,a,b"] + rows[1:]) + "\n")
+
+
+@pytest.mark.parametrize("case", NAV_REFUSALS, ids=[c[0] for c in NAV_REFUSALS])
+def test_damaged_nav_dataset_is_refused_with_one_line(case, nav_work, capsys):
+    name, mutate, needles = case
+    mutate(nav_work)
+    extra = ["--seeds", "99999999"] if name == "nav-seeds-huge" else []
+    assert_refused(capsys, ["nav", nav_work, *extra], *needles)
+
+
+# ----------------------------------------------------------------------------- caches
+
+
+def test_at_cache_follows_a_recorded_edit_of_the_measured_eo(work, capsys):
+    """The stale-result bug: with the draw cache present, a changed eo/measured.csv (a
+    proper edit: manifest updated, matching redone) must change the result."""
+    before = at_result(work)
+    edit_csv_cell(work / "eo/measured.csv", 3, "X_m", repr(float(
+        ds.read_csv(work / "eo/measured.csv").col("X_m")[1]) + 4.0))  # fmt: skip
+    remanifest(work, "eo/measured.csv")
+    s = json.loads((work / "matching/summary.json").read_text())
+    s["inputs"]["dataset"] = ds.Dataset(work).content_key  # as a re-match on the same pixels would record
+    (work / "matching/summary.json").write_text(ds.json_text(s))
+    code, err, _ = cli(capsys, "at", work, "--mode", "a")
+    assert code == 0, err
+    assert at_result(work) != before
+
+
+def test_damaged_draw_cache_is_recomputed(work, capsys):
+    before = at_result(work)
+    p = work / "at" / "seeds" / "a-000.json"
+    p.write_text(p.read_text()[:12])
+    code, err, _ = cli(capsys, "at", work, "--mode", "a")
+    assert code == 0, err
+    assert at_result(work) == before
+    assert json.loads(p.read_text())["run"]["after"] == before
+
+
+def test_nav_cache_follows_a_recorded_edit_of_the_imu(nav_work, capsys):
+    before = json.loads((nav_work / "nav/summary.json").read_text())["modes"]["with_dop"]["seed0"]
+    p = nav_work / "imu/data.csv"
+    rows = p.read_text().splitlines()
+    for k in range(100, 110):  # a 0.05 m/s^2 step on x for 0.1 s
+        c = rows[k].split(",")
+        c[4] = repr(float(c[4]) + 0.05)
+        rows[k] = ",".join(c)
+    p.write_text("\n".join(rows) + "\n")
+    remanifest(nav_work, "imu/data.csv")
+    for name in ("landmarks_summary.json",):
+        s = json.loads((nav_work / "matching" / name).read_text())
+        s["inputs"]["dataset"] = ds.Dataset(nav_work).content_key
+        (nav_work / "matching" / name).write_text(ds.json_text(s))
+    code, err, _ = cli(capsys, "nav", nav_work)
+    assert code == 0, err
+    after = json.loads((nav_work / "nav/summary.json").read_text())["modes"]["with_dop"]["seed0"]
+    assert after != before
+
+
+def test_feature_cache_is_keyed_by_the_image_content(work, capsys):
+    """Replacing an image (manifest updated) must re-extract its features; a truncated
+    cache entry is recomputed; the other entries are reused as they are."""
+    feats = work / "matching" / "features"
+    f0 = (feats / "000000.npz").read_bytes()
+    f2 = (feats / "000002.npz").read_bytes()
+    stamp3 = (feats / "000003.npz").stat().st_mtime_ns
+    img = ds.decode_png((work / "images/000000.png").read_bytes())
+    (work / "images/000000.png").write_bytes(ds.encode_png(np.ascontiguousarray(img[:, ::-1])))  # mirrored
+    remanifest(work, "images/000000.png")
+    (feats / "000002.npz").write_bytes(f2[: len(f2) // 2])
+    code, err, _ = cli(capsys, "match", work, "--workers", "1")
+    assert code == 0, err
+    assert (feats / "000000.npz").read_bytes() != f0
+    assert (feats / "000002.npz").read_bytes() == f2  # recomputed from the same image: the same bytes
+    assert (feats / "000003.npz").stat().st_mtime_ns == stamp3  # reused, not rewritten
+
+
+def test_columns_are_read_by_header_name(work):
+    """A tiepoints.csv with its columns reordered (header too) gives the same block."""
+    from estimators.at.inputs import tiepoint_block
+
+    d = ds.Dataset(work)
+    a = tiepoint_block(d)
+    p = work / "matching" / "tiepoints.csv"
+    rows = [r.split(",") for r in p.read_text().splitlines()]
+    order = [0, 5, 3, 1, 4, 2]
+    p.write_text("\n".join(",".join(r[k] for k in order) for r in rows) + "\n")
+    b = tiepoint_block(d)
+    assert np.array_equal(a.xy_m, b.xy_m) and np.array_equal(a.point, b.point) and np.array_equal(a.image, b.image)
+
+
+def test_verification_fast_path_trusts_only_unchanged_files(work):
+    d = ds.Dataset(work)
+    rec = json.loads((work / ds.VERIFIED).read_text())
+    assert set(rec) == set(d.manifest["files"])
+    p = work / "eo" / "true.csv"
+    same_size_edit(p)
+    with pytest.raises(ds.DatasetError, match="eo/true.csv does not match its sha256"):
+        ds.Dataset(work)
+    ds.Dataset(work, verify=False)  # sizes only: an explicit choice
+
+
+# ----------------------------------------------------------------------------- folders we do not own
+
+
+def test_export_never_touches_a_folder_it_does_not_own(work, tiny_dataset, tmp_path, capsys):
+    photos = tmp_path / "mine"
+    (photos / "images").mkdir(parents=True)
+    (photos / "images" / "holiday.jpg").write_bytes(b"precious")
+    assert_refused(capsys, ["export", work, "--format", "colmap", "--out", photos], "not empty", "export.json")
+    assert (photos / "images" / "holiday.jpg").read_bytes() == b"precious"
+    other = tmp_path / "other"
+    shutil.copytree(tiny_dataset.root, other)
+    n = len(list((other / "images").iterdir()))
+    assert_refused(capsys, ["export", work, "--format", "colmap", "--out", other], "holds a dataset")
+    assert len(list((other / "images").iterdir())) == n and not (other / "images").is_symlink()
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    assert_refused(capsys, ["export", work, "--format", "tum", "--out", f], "is a file")
+    assert_refused(capsys, ["export", work, "--format", "tum", "--out", work / "matching"], "inside the dataset")
+    out = tmp_path / "exp"
+    for _ in range(2):  # our own export folder: written again
+        code, err, _ = cli(capsys, "export", work, "--format", "colmap", "--out", out)
+        assert code == 0, err
+    assert (out / "images").is_symlink() and json.loads((out / "export.json").read_text())["complete"]
+
+
+def test_run_keeps_the_report_when_it_refuses(work, tmp_path, capsys):
+    rep = work / "report.json"
+    rep.write_text('{"format": "uavbench-report"}')
+    assert_refused(capsys, ["run", "ci-nav", "--out", work], "another scenario")
+    assert rep.is_file()
+    sc = tmp_path / "tiny.toml"
+    sc.write_text(_tiny_toml(work))
+    assert_refused(capsys, ["run", sc, "--out", work, "--scheduler", "not a scheduler"], "--scheduler")
+    assert rep.is_file()
+    assert_refused(capsys, ["run", sc, "--out", work, "--seeds", "0"], "seeds")
+    assert rep.is_file()
+
+
+def _tiny_toml(root: Path) -> str:
+    """A scenario file that resolves to the dataset's own scenario."""
+    s = json.loads((root / "scenario.json").read_text())
+    lines = []
+    for k, v in s.items():
+        if not isinstance(v, dict):
+            lines.append(f"{k} = {json.dumps(v)}")
+    for k, v in s.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines += [f"{a} = {json.dumps(b)}" for a, b in v.items()]
+    return "\n".join(lines) + "\n"
+
+
+def test_render_refuses_bad_folders_before_writing(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert_refused(capsys, ["render", "ci-at", "--out", f], "is a file")
+    new = tmp_path / "new"
+    assert_refused(capsys, ["render", "ci-at", "--out", new, "--frames", "5:2"], "--frames")
+    assert not new.exists()
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    assert_refused(capsys, ["render", "ci-at", "--out", foreign], "not empty")
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+    assert_refused(capsys, ["render", "ci-at", "--out", new, "--workers", "-1"], "--workers")
+
+
+# fmt: off
+SCENARIO_REFUSALS = [
+    ("inf", 'extends = "ci-at"\n[flight]\naltitude_m = inf\n', ["flight.altitude_m", "finite"]),
+    ("nan", 'extends = "ci-at"\n[flight]\nspeed_mps = nan\n', ["flight.speed_mps", "finite"]),
+    ("huge-int", 'extends = "ci-at"\n[flight]\naltitude_m = 1' + "0" * 400 + "\n", ["flight.altitude_m"]),
+    ("tiny-speed", 'extends = "ci-at"\n[flight]\nspeed_mps = 1e-9\n', ["flight.speed_mps", "limit"]),
+    ("too-many-frames", 'extends = "ci-at"\n[flight]\nframe_rate_hz = 99.0\nstrip_length_m = 20000.0\n',
+     ["flight.frame_rate_hz", "limit"]),
+    ("empty", "", ["empty"]),
+    ("binary", b"\x00\xff\xfe\x01", ["UTF-8"]),
+    ("bad-toml", "[flight\n", ["not valid TOML"]),
+    ("unknown-key", 'extends = "ci-at"\n[flight]\naltitud_m = 3.0\n', ["flight.altitud_m", "unknown"]),
+    ("wrong-type", 'extends = "ci-at"\n[flight]\naltitude_m = "high"\n', ["flight.altitude_m", "number"]),
+    ("out-of-range", 'extends = "ci-at"\n[flight]\nsidelap = 1.5\n', ["flight.sidelap"]),
+    ("bad-extends", 'extends = "no-such"\n', ["no-such"]),
+    ("bad-choice", 'extends = "ci-at"\n[flight]\nkind = "circle"\n', ["flight.kind"]),
+    ("run-seeds", 'extends = "ci-at"\n[run]\nseeds = 0\n', ["run.seeds"]),
+    ("gate-inf", 'extends = "ci-at"\n[gates]\n"x" = { min = 0.0, max = inf, unit = "m" }\n', ["gates.x.max"]),
+]
+# fmt: on
+
+
+@pytest.mark.parametrize("case", SCENARIO_REFUSALS, ids=[c[0] for c in SCENARIO_REFUSALS])
+def test_bad_scenario_files_are_refused(case, tmp_path, capsys):
+    _, text, needles = case
+    p = tmp_path / "s.toml"
+    (p.write_bytes if isinstance(text, bytes) else p.write_text)(text)
+    assert_refused(capsys, ["run", p, "--out", tmp_path / "out"], *needles)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("value", [float("nan"), "abc", None])
+def test_gate_fails_a_metric_that_is_not_a_finite_number(value, tmp_path, capsys):
+    m = {"at.x": {"unit": "m", "value": value, "seeds": None}}
+    rep = {"format": "uavbench-report", "metrics": m,
+           "gates": [{"metric": "at.x", "min": 0.0, "max": 1.0, "unit": "m", "stat": "value"}]}  # fmt: skip
+    (tmp_path / "report.json").write_text(json.dumps(rep))
+    code, _, out = cli(capsys, "gate", tmp_path)
+    assert code == 1
+    assert "FAIL" in out and "inside [" not in out
