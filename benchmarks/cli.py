@@ -187,6 +187,16 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_ablate(args) -> int:
+    from .ablation import ablate
+
+    effects = args.effects.split(",") if args.effects else None
+    res = ablate(args.scenario, args.out, args.preset, effects, args.seeds, args.workers,
+                 progress=lambda m: print(m, file=sys.stderr))  # fmt: skip
+    print(f"ablation: {len(res['rows'])} rows in {args.out}/ablation.md, ablation.json")
+    return 0
+
+
 def _cmd_gate(args) -> int:
     from .run import gate
 
@@ -330,6 +340,14 @@ def main(argv=None) -> int:
     rn.add_argument("--workers", type=_positive_int, help="local processes (default: one per core)")
     rn.add_argument("--scheduler", help="run the tasks on this Dask scheduler (tcp://HOST:PORT)")
     rn.set_defaults(func=_cmd_run)
+    ab = sub.add_parser("ablate", help="run a scenario clean, with each effect of a realism preset alone, and all")
+    ab.add_argument("scenario", help="a scenario name or TOML file")
+    ab.add_argument("--out", required=True, help="folder for the rows' runs and ablation.md / ablation.json")
+    ab.add_argument("--preset", default="survey", choices=["survey", "hard"])
+    ab.add_argument("--effects", help="comma-separated subset (default: every effect)")
+    ab.add_argument("--seeds", type=_positive_int, default=1, help="Monte-Carlo draws per row (default 1)")
+    ab.add_argument("--workers", type=_positive_int)
+    ab.set_defaults(func=_cmd_ablate)
     g = sub.add_parser("gate", help="check a run's report against its scenario's accuracy gates")
     g.add_argument("dir", help="a run folder of 'uavbench run'")
     g.add_argument("--scenario", help="take the gates from this scenario name or file instead of the report")

@@ -82,6 +82,11 @@ def match_metrics(match: dict | None, landmarks: dict | None) -> dict:
         out["match.true_error_median_px"] = {"value": match["true_error_px"]["median"], "unit": "px"}
         out["match.true_error_rms_px"] = {"value": match["true_error_px"]["rms"], "unit": "px"}
         out["match.true_outlier_fraction"] = {"value": match["true_outlier_fraction"], "unit": "1"}
+        out["match.true_error_p95_px"] = {"value": match["true_error_px"]["p95"], "unit": "px"}
+        if "true_pose_residual_px" in match:
+            r = match["true_pose_residual_px"]
+            out["match.true_pose_residual_median_px"] = {"value": r["median"], "unit": "px"}
+            out["match.true_pose_residual_mean_px"] = {"value": r["mean_inliers"], "unit": "px"}
         out["match.tiepoints_per_image_median"] = {"value": match["tiepoints_per_image"]["median"], "unit": "count"}
         out["match.tracks"] = {"value": float(match["tracks"]), "unit": "count"}
     lm = landmarks or (match if match and "landmark_detections" in match else None)

@@ -28,7 +28,7 @@ from .config import MatchConfig
 from .landmarks import detect_markers
 from .match import depth_consistent, putative, relative_pose, verify
 from .tracks import build_tracks, cap_per_image
-from .truth import backproject, depth_at, project_w
+from .truth import backproject, depth_at, project_w, true_pose_residuals
 
 OUT = "matching"
 FEATURE_FORMAT = 2  # version of the feature-cache layout; part of every cache key
@@ -313,6 +313,9 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     strips_of = [set(b.strip[t[:, 0]].tolist()) for t in tracks]
     per_image = np.bincount(img_idx, minlength=len(b.names))
     lm_e = np.linalg.norm(lm_truth[:, 2:], axis=1)
+    tpr = true_pose_residuals(cam, b.C_wc_true, b.pos_true, img_idx, tid, obs[:, 1:3], len(tracks))
+    tpr = tpr[np.isfinite(tpr)]
+    tpr_in = tpr[tpr <= cfg.outlier_px]
     summary = {
         "config": cfg.to_dict(),
         "images": len(b.names),
@@ -322,6 +325,7 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
         "tracks": len(tracks),
         "observations": int(len(obs)),
         "conflicting_tracks_dropped": int(conflicts),
+        "features_per_image": {"median": float(np.median([len(f) for f in feats]))},
         "tiepoints_per_image": {
             "median": float(np.median(per_image)),
             "min": int(per_image.min()),
@@ -339,6 +343,15 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
             "rms": float(np.sqrt(np.mean(e**2))),
             "rms_inliers": float(np.sqrt(np.mean(e[e <= cfg.outlier_px] ** 2))),
             "p95": float(np.percentile(e, 95)),
+        },
+        "true_pose_residual_px": {
+            "median": float(np.median(tpr)),
+            "mean": float(tpr.mean()),
+            "mean_inliers": float(tpr_in.mean()),
+            "p95": float(np.percentile(tpr, 95)),
+            "above_outlier_px": float(np.mean(tpr > cfg.outlier_px)),
+            "how": "each track triangulated from all its observations with the true poses, reprojected "
+            "(OpenCV undistortPoints / projectPoints); mean_inliers over residuals <= outlier_px",
         },
         "true_outlier_fraction": float(bad.mean()),
         "true_outlier_threshold_px": cfg.outlier_px,

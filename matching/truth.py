@@ -39,3 +39,44 @@ def backproject(cam: Camera, C_wc, pos_w, uv, z) -> np.ndarray:
 def project_w(cam: Camera, C_wc, pos_w, X_w) -> np.ndarray:
     """Pixels (n, 2) of world points (n, 3) through a true pose."""
     return project_c(cam, (np.asarray(X_w) - pos_w) @ np.asarray(C_wc))
+
+
+def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: int) -> np.ndarray:
+    """Reprojection residual (px) of every observation after triangulating its track from
+    **all** its observations with the true poses: how far the matcher's pixels are from
+    any consistent geometry (what a bundle adjustment at the true poses would leave).
+
+    Built with OpenCV alone, independent of this project's camera code: ``cv2.undistortPoints``
+    for the rays, a linear least-squares ray intersection, ``cv2.projectPoints`` back.
+    ``C_wc (m, 3, 3)``, ``pos_w (m, 3)`` per image; ``image``, ``track`` int per observation;
+    ``uv (n, 2)`` px. Tracks that do not intersect give NaN."""
+    import cv2
+
+    K, dist = cam.K, cam.dist
+    xy = cv2.undistortPoints(np.asarray(uv, np.float64).reshape(-1, 1, 2), K, dist).reshape(-1, 2)
+    d_c = np.column_stack([xy, np.ones(len(xy))])
+    d_w = np.einsum("nij,nj->ni", np.asarray(C_wc)[image], d_c)
+    d_w /= np.linalg.norm(d_w, axis=1, keepdims=True)
+    o = np.asarray(pos_w)[image]
+    P = np.eye(3)[None] - d_w[:, :, None] * d_w[:, None, :]
+    A = np.zeros((n_tracks, 3, 3))
+    b = np.zeros((n_tracks, 3))
+    np.add.at(A, track, P)
+    np.add.at(b, track, np.einsum("nij,nj->ni", P, o))
+    ok = np.linalg.cond(A) < 1e12
+    X = np.full((n_tracks, 3), np.nan)
+    X[ok] = np.linalg.solve(A[ok], b[ok][:, :, None])[:, :, 0]
+    res = np.full(len(uv), np.nan)
+    for k in np.unique(image):
+        sel = image == k
+        C_cw = np.asarray(C_wc[k]).T
+        rvec, _ = cv2.Rodrigues(C_cw)
+        tvec = -C_cw @ np.asarray(pos_w[k])
+        Xk = X[track[sel]]
+        good = np.all(np.isfinite(Xk), axis=1)
+        if not good.any():
+            continue
+        pr, _ = cv2.projectPoints(Xk[good].reshape(-1, 1, 3), rvec, tvec, K, dist)
+        idx = np.nonzero(sel)[0][good]
+        res[idx] = np.linalg.norm(pr.reshape(-1, 2) - np.asarray(uv)[idx], axis=1)
+    return res

@@ -333,7 +333,13 @@ class Dataset:
         return self.manifest["frames"]
 
     def image(self, k: int) -> np.ndarray:
-        return decode_png(self.path(f"images/{k:06d}.png").read_bytes())
+        """Frame k's image, RGB uint8 (PNG or JPEG)."""
+        rel = next((r for r in (f"images/{k:06d}.png", f"images/{k:06d}.jpg") if r in self.manifest["files"]), None)
+        if rel is None:
+            raise DatasetError(f"{self.root}: no image of frame {k} in the manifest")
+        from .storage import decode
+
+        return decode(self.path(rel).read_bytes())
 
     def depth(self, k: int) -> np.ndarray:
         return read_depth_exr(self.path(f"depth/{k:06d}.exr"))

@@ -17,16 +17,17 @@ from concurrent.futures import as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from . import __version__, flights, interchange, markers, parallel
+from . import __version__, flights, interchange, markers, parallel, storage
 from . import camera as camera_mod
 from . import dataset as ds
 from .axes import MOUNTS, opk_from_C_wc
 from .camera import Camera
 from .earth import Anchor
 from .errors import DatasetError, ScenarioError
+from .imaging import FrameRenderer
+from .optics import LENS_DISTORTION
 from .progress import Progress
 from .rotations import q_wxyz_from_matrix, rpy_from_C_nb
 from .scenario import Scenario, from_dict, to_dict
@@ -71,7 +72,10 @@ class Plan:
 def make_plan(s: Scenario) -> Plan:
     c = s.camera
     cam = camera_mod.preset(c.preset, c.downscale)
-    cam = replace(cam, k1=c.k1, k2=c.k2, p1=c.p1, p2=c.p2)
+    k = (c.k1, c.k2, c.p1, c.p2)
+    if s.realism.distortion and not any(k):  # the lens class's distortion (scenegen.optics)
+        k = LENS_DISTORTION[c.preset]
+    cam = replace(cam, k1=k[0], k2=k[1], p1=k[2], p2=k[3])
     f = s.flight
     wob = Wobble(tuple(np.radians(f.wobble_deg)), f.wobble_hz)
     if f.kind == "strips":
@@ -161,12 +165,17 @@ def frame_name(k: int) -> str:
     return f"{k:06d}"
 
 
+def image_name(s: Scenario, k: int) -> str:
+    """File name of frame k's image (``NNNNNN.png`` or ``.jpg`` by ``realism.image_format``)."""
+    return frame_name(k) + s.realism.extension
+
+
 def metadata_files(plan: Plan) -> dict[str, bytes]:
     """Every non-frame file of the dataset, as bytes keyed by relative path."""
     s, cam, fl = plan.scenario, plan.camera, plan.flight
     seed = s.seed
     files: dict[str, str] = {}
-    names = [f"{frame_name(k)}.png" for k in range(plan.frames)]
+    names = [image_name(plan.scenario, k) for k in range(plan.frames)]
     files["scenario.json"] = ds.json_text(to_dict(s))
     files["camera.json"] = ds.json_text(
         {
@@ -176,6 +185,8 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
             "C_bc": plan.C_bc.tolist(),
             "lever_arm_b_m": list(s.camera.lever_arm_m),
             "render": {"blur_sigma_px": s.render.blur_sigma_px, "noise_sigma_dn": s.render.noise_sigma_dn},
+            "realism": to_dict(s)["realism"],
+            "exposure_time": "EO and depth are at mid-exposure; motion blur integrates over it",
         }
     )
     # exterior orientation, true and measured (GPS/IMU)
@@ -340,61 +351,6 @@ def _imu_errors_json(err: ImuErrors, se, dt, align, rpy0, lla0, vel0) -> dict:
 # ----------------------------------------------------------------------------- frames
 
 
-class FrameRenderer:
-    """Renders the plan's frames, applying lens distortion, blur and sensor noise."""
-
-    def __init__(self, plan: Plan):
-        from .render import Renderer
-
-        self.plan = plan
-        cam = plan.camera
-        self.maps = None
-        pin = replace(cam, k1=0.0, k2=0.0, p1=0.0, p2=0.0)
-        if cam.has_distortion:
-            pin, self.maps = _oversized_pinhole(cam)
-        alt = plan.scenario.flight.altitude_m
-        scene = plan.scene()  # built once: material textures and marker meshes
-        zr = scene.z_range
-        far = 4.0 * (alt - zr[0]) + 100.0
-        near = max(0.5, 0.25 * (alt - zr[1]))
-        self.renderer = Renderer(scene, pin, znear_m=near, zfar_m=far, max_range_m=far)
-
-    def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k])
-        if self.maps is not None:
-            mx, my = self.maps
-            rgb = cv2.remap(rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            depth = cv2.remap(depth, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-        r = self.plan.scenario.render
-        if r.blur_sigma_px > 0 or r.noise_sigma_dn > 0:
-            img = rgb.astype(np.float32)
-            if r.blur_sigma_px > 0:
-                img = cv2.GaussianBlur(img, (0, 0), r.blur_sigma_px)
-            if r.noise_sigma_dn > 0:
-                rng = sensor_rng(self.plan.scenario.seed, "render", k)
-                img = img + rng.standard_normal(img.shape, dtype=np.float32) * np.float32(r.noise_sigma_dn)
-            rgb = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-        return rgb, depth
-
-
-def _oversized_pinhole(cam: Camera):
-    """A pinhole camera that covers the distorted view, and the remap tables into it."""
-    u, v = np.meshgrid(np.arange(cam.width_px, dtype=float), np.arange(cam.height_px, dtype=float))
-    uv = np.column_stack([u.ravel(), v.ravel()])
-    rays = camera_mod.rays_c(cam, uv)
-    f = cam.f_px
-    px = rays[:, 0] * f
-    py = rays[:, 1] * f
-    cx = float(np.ceil(-px.min())) + 2
-    cy = float(np.ceil(-py.min())) + 2
-    w = int(np.ceil(px.max() + cx)) + 3
-    h = int(np.ceil(py.max() + cy)) + 3
-    pin = Camera(cam.name + "/pinhole", w, h, cam.pixel_pitch_m, cam.focal_m, cx, cy)
-    mx = (px + cx).reshape(cam.height_px, cam.width_px).astype(np.float32)
-    my = (py + cy).reshape(cam.height_px, cam.width_px).astype(np.float32)
-    return pin, (mx, my)
-
-
 def frame_record_path(root: Path, k: int) -> Path:
     return root / "frames" / f"{frame_name(k)}.json"
 
@@ -412,10 +368,11 @@ def frame_done(root: Path, k: int) -> dict | None:
     return r if ok else None
 
 
-def write_frame(root: Path, k: int, rgb: np.ndarray, depth: np.ndarray | None) -> dict:
+def write_frame(root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None) -> dict:
     """The frame's image and (unless ``depth`` is None) depth, then its completion record."""
-    img_rel, dep_rel = f"images/{frame_name(k)}.png", f"depth/{frame_name(k)}.exr"
-    ds.atomic_write_bytes(root / img_rel, ds.encode_png(rgb))
+    img_rel, dep_rel = f"images/{image_name(s, k)}", f"depth/{frame_name(k)}.exr"
+    r = s.realism
+    ds.atomic_write_bytes(root / img_rel, storage.encode(rgb, r.image_format, r.jpeg_quality))
     files = {img_rel: ds.sha256_file(root / img_rel)}
     if depth is not None:
         ds.write_depth_exr(root / dep_rel, depth)
@@ -443,7 +400,7 @@ def _render_task(scenario_dict: dict, root: str, frames: list[int], parent_pid: 
         if parent_pid is not None and os.getppid() != parent_pid:  # the parent was killed: stop writing
             os._exit(1)
         rgb, depth = fr.render(k)
-        out.append(write_frame(Path(root), k, rgb, depth if keep else None))
+        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None))
     return out
 
 

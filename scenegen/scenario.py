@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import ScenarioError
+from .realism import PRESET_NAMES, RealismConfig, resolve
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,7 @@ class Scenario:
     markers: MarkerConfig = field(default_factory=MarkerConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
+    realism: RealismConfig = field(default_factory=RealismConfig)  # the physical camera (scenegen.realism)
 
 
 CHOICES = {
@@ -121,6 +123,9 @@ CHOICES = {
     "flight.kind": ("strips", "figure8"),
     "markers.placement": ("grid", "path", "none"),
     "render.image_format": ("png",),
+    "realism.preset": PRESET_NAMES,
+    "realism.exposure": ("manual", "auto"),
+    "realism.image_format": ("png", "jpeg"),
 }
 
 
@@ -251,6 +256,17 @@ def validate(s: Scenario) -> Scenario:
     _check_range("render.noise_sigma_dn", s.render.noise_sigma_dn, 0.0, 50.0)
     _check_range("render.workers", s.render.workers, 0, 256)
     _check_range("seed", s.seed, 0, 2**63 - 1)
+    r = s.realism
+    _check_range("realism.f_number", r.f_number, 0.5, 64.0)
+    _check_range("realism.fill_factor", r.fill_factor, 0.1, 1.0)
+    _check_range("realism.lens_mtf50_lp_mm", r.lens_mtf50_lp_mm, 5.0, 1000.0)
+    _check_range("realism.vignetting_lens_loss", r.vignetting_lens_loss, 0.0, 0.95)
+    _check_range("realism.exposure_s", r.exposure_s, 1e-6, 1.0)
+    _check_range("realism.gain_db", r.gain_db, 0.0, 48.0)
+    _check_range("realism.auto_target", r.auto_target, 0.01, 0.9)
+    _check_range("realism.auto_max_exposure_s", r.auto_max_exposure_s, 1e-5, 1.0)
+    _check_range("realism.irradiance_w_m2_nm", r.irradiance_w_m2_nm, 1e-4, 3.0)
+    _check_range("realism.jpeg_quality", r.jpeg_quality, 1, 100)
     _check_size(s)
     return s
 
@@ -353,7 +369,7 @@ def load(name_or_path: str, seed: int | None = None) -> Scenario:
     data = _dataset_part(_raw(str(name_or_path)))
     if seed is not None:
         data["seed"] = seed
-    return validate(_build(Scenario, data, ""))
+    return from_dict(data)
 
 
 def with_overrides(name_or_path: str, *overrides: dict) -> Scenario:
@@ -366,6 +382,12 @@ def with_overrides(name_or_path: str, *overrides: dict) -> Scenario:
 
 
 def from_dict(data: dict) -> Scenario:
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario: expected a table, got {type(data).__name__}")
+    real = data.get("realism")
+    if real is not None and not isinstance(real, dict):
+        raise ScenarioError(f"realism: expected a table, got {real!r}")
+    data = {**data, "realism": resolve(real)}  # the preset's values, the file's overrides on top
     return validate(_build(Scenario, data, ""))
 
 

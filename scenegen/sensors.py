@@ -16,7 +16,17 @@ from .trajectory import TrajectoryState
 
 DEG = np.pi / 180
 G0 = 9.80665  # standard gravity for the milli-g unit (m/s^2)
-SENSOR_KEYS = {"eo": 1, "gps": 2, "imu": 3, "markers": 4, "render": 5, "align": 6, "image-noise": 7}
+SENSOR_KEYS = {
+    "eo": 1,
+    "gps": 2,
+    "imu": 3,
+    "markers": 4,
+    "render": 5,
+    "align": 6,
+    "image-noise": 7,
+    "sensor": 8,
+    "sensor-fpn": 9,
+}
 
 
 def sensor_rng(seed: int, sensor: str, *extra: int) -> np.random.Generator:

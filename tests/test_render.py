@@ -6,7 +6,8 @@ from conftest import tiny_scenario
 
 from matching.landmarks import detect_markers
 from scenegen import scenario
-from scenegen.generate import FrameRenderer, make_plan
+from scenegen.generate import make_plan
+from scenegen.imaging import FrameRenderer
 
 
 def scene_triangles(plan, C_wc, pos_w):

@@ -110,8 +110,9 @@ def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     rows = ["#timestamp [ns],filename"]
     for n, t in zip(names, t_s):
         ns = int(round(t * 1e9))
-        _link(d.root / "images" / n, mav / "cam0" / "data" / f"{ns}.png", copy)
-        rows.append(f"{ns},{ns}.png")
+        ext = Path(n).suffix
+        _link(d.root / "images" / n, mav / "cam0" / "data" / f"{ns}{ext}", copy)
+        rows.append(f"{ns},{ns}{ext}")
     ds.atomic_write_text(mav / "cam0" / "data.csv", "\n".join(rows) + "\n")
     T_bs = np.eye(4)
     T_bs[:3, :3] = np.array(cj["C_bc"])

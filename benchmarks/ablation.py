@@ -1,0 +1,117 @@
+"""``uavbench ablate SCENARIO --out DIR``: what each physical effect costs the estimators.
+
+Runs the whole pipeline (``uavbench run``) once per row: the ``clean`` look, then each
+effect of the preset alone on top of the clean look (:func:`scenegen.realism.effect_alone`),
+then the whole preset. Every row is its own run folder ``DIR/rows/NAME/`` (resumable; a
+finished row is kept) made from a scenario file ``DIR/rows/NAME.toml`` that extends the
+given scenario with a ``[realism]`` table. Writes ``DIR/ablation.json`` and
+``DIR/ablation.md``: per row, features and tie points per image, the tie points' true error
+(median, p95) and residual under the true poses (median, mean), the true-outlier fraction,
+the landmark corner error, the AT mode-a RMSE after adjustment and the estimated image
+sigma (strips), or the with-DOP position RMSE (figure-eight), and the render time per frame.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from scenegen import dataset as ds
+from scenegen import realism, scenario
+
+from .run import run
+
+COLUMNS = [  # (metric key in report.json, label, format)
+    ("match.features_per_image_median", "features / image", "{:.0f}"),
+    ("match.tiepoints_per_image_median", "tie points / image", "{:.0f}"),
+    ("match.true_error_median_px", "true error median (px)", "{:.3f}"),
+    ("match.true_error_p95_px", "true error p95 (px)", "{:.3f}"),
+    ("match.true_pose_residual_median_px", "residual at true poses, median (px)", "{:.3f}"),
+    ("match.true_pose_residual_mean_px", "residual at true poses, mean (px)", "{:.3f}"),
+    ("match.true_outlier_fraction", "true outliers (%)", "{:.2%}"),
+    ("landmarks.corner_error_median_px", "landmark corner error median (px)", "{:.3f}"),
+    ("at.a.after.X.rmse", "AT X (m)", "{:.3f}"),
+    ("at.a.after.Y.rmse", "AT Y (m)", "{:.3f}"),
+    ("at.a.after.Z.rmse", "AT Z (m)", "{:.3f}"),
+    ("at.a.after.omega.rmse", "AT omega (deg)", "{:.3f}"),
+    ("at.a.after.GP_Z.rmse", "AT ground Z (m)", "{:.3f}"),
+    ("at.a.sigma_image_estimated_px", "AT image sigma (px)", "{:.3f}"),
+    ("nav.with_dop.position_rmse", "nav with DOP position RMSE (m)", "{:.3f}"),
+    ("render.seconds_per_frame", "render (s / frame)", "{:.2f}"),
+]
+
+
+def _toml_value(v) -> str:
+    return json.dumps(v)  # TOML's strings, numbers and booleans read the same
+
+
+def row_file(base: str, table: dict, seeds: int) -> str:
+    """A scenario file extending ``base`` with the ``[realism]`` table of one row."""
+    src = str(Path(base).resolve()) if Path(base).suffix == ".toml" else base
+    lines = [f"extends = {_toml_value(src)}", "[realism]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    lines += ["[run]", f"seeds = {int(seeds)}", 'at_modes = ["a"]']
+    return "\n".join(lines) + "\n"
+
+
+def rows_for(preset: str, effects: list[str] | None = None) -> list[tuple[str, dict]]:
+    names = effects or list(realism.EFFECTS)
+    for e in names:
+        if e not in realism.EFFECTS:
+            raise ValueError(f"--effects: {e!r} is not one of {', '.join(realism.EFFECTS)}")
+    if preset not in realism.PRESET_NAMES or preset == "clean":
+        raise ValueError(f"--preset: expected survey or hard, got {preset!r}")
+    return (
+        [("clean", {"preset": "clean"})]
+        + [(e, realism.effect_alone(preset, e)) for e in names]
+        + [(preset, {"preset": preset})]
+    )
+
+
+def ablate(name_or_path: str, out, preset: str = "survey", effects=None, seeds: int = 1, workers=None,
+           progress=None) -> dict:  # fmt: skip
+    """Run every row (module docstring) into ``out``; returns the table (also written)."""
+    say = progress or (lambda m: None)
+    scenario.load(name_or_path)  # refused here, before any row starts
+    root = Path(out)
+    rows = rows_for(preset, effects)
+    table = []
+    for name, real in rows:
+        f = root / "rows" / f"{name}.toml"
+        ds.atomic_write_text(f, row_file(name_or_path, real, seeds))
+        say(f"ablate: row {name}")
+        rep = run(str(f), root / "rows" / name, workers=workers, progress=say)
+        m = {k: v["value"] for k, v in rep["metrics"].items() if isinstance(v, dict) and "value" in v}
+        summary = root / "rows" / name / "matching" / "summary.json"
+        if summary.is_file():
+            s = json.loads(summary.read_text())
+            if "features_per_image" in s:
+                m["match.features_per_image_median"] = s["features_per_image"]["median"]
+        rt = rep["timing"]["render"]
+        frames = json.loads((root / "rows" / name / "manifest.json").read_text())["frames"]
+        m["render.seconds_per_frame"] = None if rt["reused"] else rt["wall_s"] / frames
+        table.append({"row": name, "realism": real, "metrics": m})
+    res = {"format": "uavbench-ablation", "scenario": name_or_path, "preset": preset, "seeds": seeds, "rows": table}
+    ds.atomic_write_text(root / "ablation.json", ds.json_text(res))
+    ds.atomic_write_text(root / "ablation.md", markdown(res))
+    return res
+
+
+def markdown(res: dict) -> str:
+    cols = [c for c in COLUMNS if any(r["metrics"].get(c[0]) is not None for r in res["rows"])]
+    out = [
+        f"# Ablation: {res['scenario']}, preset {res['preset']}",
+        "",
+        "Each row: the clean look with one effect of the preset switched on (its parameters as in the "
+        "preset), then the whole preset. Render time from that row's run (a kept render shows —).",
+        "",
+        "| row | " + " | ".join(c[1] for c in cols) + " |",
+        "| --- |" + " --- |" * len(cols),
+    ]
+    for r in res["rows"]:
+        cells = []
+        for key, _, fmt in cols:
+            v = r["metrics"].get(key)
+            cells.append("—" if v is None else fmt.format(v))
+        out.append(f"| {r['row']} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,179 @@
+"""The camera's signal chain for one frame: from the renderer's pinhole view to the image
+that is stored, wiring the effect modules in the order light takes through a camera.
+
+    pinhole render at mid-exposure (sRGB-coded scene colours, z-depth)
+    -> linear reflectance                                   colour.linear_from_srgb
+    -> smear over the exposure (true motion)                motion_blur.smear
+    -> lens distortion (a remap into the sensor's pixels)   optics.LENS_DISTORTION via the camera
+    -> PSF: diffraction, lens, pixel aperture               optics.apply_psf
+    -> irradiance, vignetting, photons, electrons, noise, ADC   image_sensor (EMVA 1288)
+       (through the RGGB filter array when bayer = true)    colour.mosaic_rggb / demosaic
+    -> white balance, tone curve to 8 bits                  colour
+    -> storage (PNG / JPEG)                                 storage (in generate.write_frame)
+
+With every physical effect off (the ``clean`` preset) the chain is the one before presets
+existed: the pinhole view, remapped through the distortion, then the ``[render]`` table's
+Gaussian blur and Gaussian noise in DN. A physical effect replaces its clean stand-in:
+``optics`` the Gaussian blur, ``sensor`` the Gaussian noise. Noise comes from the frame's
+own child generator (``sensor_rng(seed, "sensor", k)``) and the fixed patterns from the
+camera's (``sensor_rng(seed, "sensor-fpn")``): a frame depends only on the seed and its index.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from . import camera as camera_mod
+from . import colour, image_sensor, motion_blur, optics
+from .camera import Camera
+from .sensors import sensor_rng
+
+
+def oversized_pinhole(cam: Camera):
+    """A pinhole camera that covers the distorted view, and the remap tables into it."""
+    u, v = np.meshgrid(np.arange(cam.width_px, dtype=float), np.arange(cam.height_px, dtype=float))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    rays = camera_mod.rays_c(cam, uv)
+    f = cam.f_px
+    px = rays[:, 0] * f
+    py = rays[:, 1] * f
+    cx = float(np.ceil(-px.min())) + 2
+    cy = float(np.ceil(-py.min())) + 2
+    w = int(np.ceil(px.max() + cx)) + 3
+    h = int(np.ceil(py.max() + cy)) + 3
+    pin = Camera(cam.name + "/pinhole", w, h, cam.pixel_pitch_m, cam.focal_m, cx, cy)
+    mx = (px + cx).reshape(cam.height_px, cam.width_px).astype(np.float32)
+    my = (py + cy).reshape(cam.height_px, cam.width_px).astype(np.float32)
+    return pin, (mx, my)
+
+
+class FrameRenderer:
+    """Renders the plan's frames through the camera's signal chain (module docstring).
+
+    Built once per worker process: the scene model, the renderer, the remap tables, the
+    PSF kernels, the vignetting map and the sensor's fixed patterns."""
+
+    def __init__(self, plan):
+        from .render import Renderer
+
+        self.plan = plan
+        self.real = plan.scenario.realism
+        cam = plan.camera
+        self.maps = None
+        self.pinhole = replace(cam, k1=0.0, k2=0.0, p1=0.0, p2=0.0)
+        if cam.has_distortion:
+            self.pinhole, self.maps = oversized_pinhole(cam)
+        alt = plan.scenario.flight.altitude_m
+        scene = plan.scene()  # built once: material textures and marker meshes
+        zr = scene.z_range
+        far = 4.0 * (alt - zr[0]) + 100.0
+        near = max(0.5, 0.25 * (alt - zr[1]))
+        self.renderer = Renderer(scene, self.pinhole, znear_m=near, zfar_m=far, max_range_m=far)
+        r = self.real
+        if r.optics:
+            self.kernels = [
+                optics.psf_kernel(cam.pixel_pitch_m, r.f_number, lam, r.lens_mtf50_lp_mm, r.fill_factor)
+                for lam in optics.WAVELENGTH_M
+            ]
+        self.relative_illumination = optics.vignetting(cam, r.vignetting_lens_loss) if r.vignetting else None
+        if r.sensor:
+            self.spec = image_sensor.sensor_for(plan.scenario.camera.preset, cam.pixel_pitch_m)
+            shape = (cam.height_px, cam.width_px) if r.bayer else (cam.height_px, cam.width_px, 3)
+            self.fpn = image_sensor.fixed_patterns(shape, self.spec, sensor_rng(plan.scenario.seed, "sensor-fpn"))
+
+    def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The stored image of frame k (RGB uint8) and its z-depth (float32, m) in the sensor's pixels."""
+        rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k])
+        if not self.real.physical:
+            return self._clean(k, rgb, depth)
+        return self._physical(k, rgb, depth)
+
+    def _remap(self, img, depth):
+        if self.maps is None:
+            return img, depth
+        mx, my = self.maps
+        img = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        depth = cv2.remap(depth, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        return img, depth
+
+    def _clean(self, k, rgb, depth):
+        rgb, depth = self._remap(rgb, depth)
+        r = self.plan.scenario.render
+        if r.blur_sigma_px > 0 or r.noise_sigma_dn > 0:
+            img = rgb.astype(np.float32)
+            if r.blur_sigma_px > 0:
+                img = cv2.GaussianBlur(img, (0, 0), r.blur_sigma_px)
+            if r.noise_sigma_dn > 0:
+                rng = sensor_rng(self.plan.scenario.seed, "render", k)
+                img = img + rng.standard_normal(img.shape, dtype=np.float32) * np.float32(r.noise_sigma_dn)
+            rgb = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        return rgb, depth
+
+    def exposure(self, k: int, reflectance: np.ndarray) -> tuple[float, float]:
+        """Exposure time (s) and gain (dB) of frame k: the manual settings, or metered on
+        the frame's mean green signal (auto)."""
+        r = self.real
+        if r.exposure == "manual" or not r.sensor:
+            return r.exposure_s, r.gain_db
+        cam = self.plan.camera
+        E = image_sensor.sensor_irradiance_w_m2(float(reflectance[..., 1].mean()), r.irradiance_w_m2_nm, r.f_number)
+        rate = float(image_sensor.photons(E, cam.pixel_pitch_m, 1.0, optics.WAVELENGTH_M[1])) * self.spec.qe[1]
+        return image_sensor.auto_exposure(rate, self.spec, r.auto_target, r.auto_max_exposure_s)
+
+    def _physical(self, k, rgb, depth):
+        r, s = self.real, self.plan.scenario
+        lin = colour.linear_from_srgb(rgb)
+        t_exp, gain_db = self.exposure(k, lin)
+        if r.motion_blur:
+            lin, _ = motion_blur.smear(self.pinhole, lin, depth, self._poses(k, t_exp))
+        lin, depth = self._remap(lin, depth)
+        if r.optics:
+            lin = optics.apply_psf(lin, self.kernels)
+        elif s.render.blur_sigma_px > 0:  # the clean stand-in, on display values as in the clean look
+            disp = cv2.GaussianBlur(colour.srgb_from_linear_float(lin), (0, 0), s.render.blur_sigma_px)
+            lin = colour.linear_from_srgb_float(disp)
+        if not r.sensor:
+            if self.relative_illumination is not None:
+                lin = lin * self.relative_illumination[..., None]
+            if r.bayer:  # the filter array and demosaicing alone, on a noiseless 16-bit signal
+                raw = np.rint(np.clip(colour.mosaic_rggb(lin), 0, 1) * 65535).astype(np.uint16)
+                lin = colour.demosaic(raw).astype(np.float32) / 65535
+            out = colour.srgb_from_linear(lin)
+            if s.render.noise_sigma_dn > 0:
+                rng = sensor_rng(s.seed, "render", k)
+                noisy = out + rng.standard_normal(out.shape, dtype=np.float32) * np.float32(s.render.noise_sigma_dn)
+                out = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+            return out, depth
+        return self._sensor(k, lin, t_exp, gain_db), depth
+
+    def _sensor(self, k, lin, t_exp, gain_db):
+        r, cam, spec = self.real, self.plan.camera, self.spec
+        rel = 1.0 if self.relative_illumination is None else self.relative_illumination[..., None]
+        E = image_sensor.sensor_irradiance_w_m2(lin, r.irradiance_w_m2_nm, r.f_number, rel)
+        ph = image_sensor.photons(E, cam.pixel_pitch_m, t_exp, np.asarray(optics.WAVELENGTH_M, np.float32))
+        qe = np.asarray(spec.qe, np.float32)
+        rng = sensor_rng(self.plan.scenario.seed, "sensor", k)
+        if r.bayer:
+            site = colour.channel_of_site(*ph.shape[:2])
+            dn = image_sensor.capture(colour.mosaic_rggb(ph), qe[site], spec, t_exp, gain_db, self.fpn, rng)
+            dn = colour.demosaic(dn)
+        else:
+            dn = image_sensor.capture(ph, qe, spec, t_exp, gain_db, self.fpn, rng)
+        full = 2**spec.adc_bits - 1 - spec.black_dn
+        sig = (dn.astype(np.float32) - np.float32(spec.black_dn)) / np.float32(full)
+        return colour.srgb_from_linear(sig * colour.white_balance_gains(spec.qe))
+
+    def _poses(self, k: int, t_exp: float):
+        """``s -> (C_wc, pos_w)`` of the true camera at mid-exposure + ``s`` exposures."""
+        p = self.plan
+        lever = np.asarray(p.scenario.camera.lever_arm_m, dtype=float)
+        t0 = float(p.flight.exposure_t[k])
+
+        def at(s: float):
+            st = p.flight.trajectory.at(t0 + s * t_exp)
+            return st.C_wb[0] @ p.C_bc, st.pos_w[0] + st.C_wb[0] @ lever
+
+        return at

@@ -1,0 +1,171 @@
+"""Realism presets: the physical camera's parameters as data, with their sources.
+
+A scenario's ``[realism]`` table names a preset and may override any field::
+
+    [realism]
+    preset = "survey"        # clean | survey | hard
+    exposure_s = 0.002       # any field below, in its unit
+
+``clean`` is the regression baseline (every physical effect off: the renderer's pinhole
+image with the ``[render]`` table's Gaussian blur and noise, as before presets existed).
+``survey`` is a sunny survey flight with a manual exposure chosen for the speed;
+``hard`` is short of light: auto-exposure opens the exposure and raises the gain, so
+motion blur and noise grow, JPEG at 80 %, strong vignetting. The signal chain that reads
+these fields is :mod:`scenegen.imaging`; each effect has its own module (optics,
+motion_blur, image_sensor, colour, storage) and can be switched alone (the ablation).
+
+Sources of the numbers (docs/realism.md has the table with the reasoning):
+
+- sensor of ``gd155000c-17mm`` (3.45 um pixels, 2456 x 2058, the Sony IMX250/IMX264
+  class): EMVA 1288 sheets of cameras with these sensors give QE about 64 % (green, 525
+  nm), saturation capacity 10.4-10.7 ke-, temporal dark noise 2.1-2.5 e-, dynamic range
+  71-75 dB; we take 64 %, 10,500 e-, 2.3 e- (73.2 dB). Dark current, DSNU and PRNU are
+  small for these sensors at room temperature (about 3 e-/s, 1 e-, 0.5 %).
+- ``paper-b-vision`` (8 um pixels, 4000 x 3000): paper B names no sensor; we assume a
+  CMOS sensor whose full well scales with pixel area from the above (56 ke-), with a
+  higher read noise (5 e-) and QE 55 % (assumed, documented as such).
+- optics: diffraction at the f-number (Airy, wavelength per colour channel), the pixel
+  aperture (a box of the pitch times the fill factor; 1.0 for micro-lensed CMOS), and a
+  lens blur term from a lens MTF50 (machine-vision lenses of the 17 mm / 2/3" class resolve
+  about 90-120 lp/mm at the centre stopped down; we take 90 lp/mm for survey, 60 for hard).
+- vignetting: the cos^4 law from the field angle, plus a lens term (a fraction of light lost
+  at the image corner, 15 % survey, 40 % hard).
+- lens distortion: Brown k1 for -0.3 % (17 mm machine-vision lens: data sheets give
+  |distortion| below 0.5 %) and -1 % at the corner for paper B's 25 mm on a 32 x 24 mm sensor.
+- light: spectral irradiance on level ground (the renderer's colours are those of level
+  ground; slopes are shaded relative to it). ASTM G173 gives 1.53 W/m^2/nm at 550 nm on a
+  sun-facing 37-degree tilt at AM1.5; on level ground with the sun 35-40 degrees up (a
+  sunny mid-morning) the global irradiance is about 0.9 W/m^2/nm; an overcast or low-sun
+  day about 0.15. Channel bandwidth 100 nm, lens transmission 0.9. At f/5.6 and 1 ms this
+  puts an 18 % grey at 23 % of the IMX264's full well; a perfect white (the markers' 255)
+  clips, as it would on that camera.
+- storage: most survey cameras write JPEG; 95 % for survey, 80 % for hard.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+PRESET_NAMES = ("clean", "survey", "hard")
+
+
+@dataclass(frozen=True)
+class RealismConfig:
+    preset: str = "clean"  # clean | survey | hard; the values below are the preset's unless overridden
+    # optics (scenegen.optics)
+    optics: bool = False  # point spread function: diffraction, pixel aperture, lens MTF
+    f_number: float = 5.6  # aperture (f/N)
+    fill_factor: float = 1.0  # pixel aperture width as a fraction of the pitch
+    lens_mtf50_lp_mm: float = 90.0  # MTF50 of the lens alone (line pairs per mm on the sensor)
+    vignetting: bool = False  # cos^4 falloff and the lens term
+    vignetting_lens_loss: float = 0.15  # fraction of light the lens loses at the image corner
+    distortion: bool = False  # Brown distortion of the lens class (scenegen.optics.LENS_DISTORTION)
+    # motion (scenegen.motion_blur)
+    motion_blur: bool = False  # smear over the exposure from the true continuous motion
+    # exposure and light (scenegen.image_sensor)
+    sensor: bool = False  # EMVA 1288 chain: photons, shot noise, dark current, read noise, FPN, ADC
+    exposure: str = "manual"  # manual (exposure_s, gain_db) | auto (metered per frame)
+    exposure_s: float = 0.001  # manual exposure time (s)
+    gain_db: float = 0.0  # manual analogue gain above the base (dB)
+    auto_target: float = 0.18  # auto: mean signal as a fraction of full scale
+    auto_max_exposure_s: float = 0.004  # auto: longest exposure before the gain rises (s)
+    irradiance_w_m2_nm: float = 0.9  # spectral irradiance on level ground, in band (W/m^2/nm)
+    # colour (scenegen.colour)
+    bayer: bool = False  # RGGB colour filter array and OpenCV demosaicing (else three full channels)
+    # storage (scenegen.storage)
+    image_format: str = "png"  # png (lossless) | jpeg
+    jpeg_quality: int = 95  # JPEG quality (OpenCV's encoder, 0-100)
+
+    @property
+    def physical(self) -> bool:
+        """True if any effect of the physical camera is on (else the clean look)."""
+        return self.optics or self.vignetting or self.motion_blur or self.sensor or self.bayer
+
+    @property
+    def extension(self) -> str:
+        return ".jpg" if self.image_format == "jpeg" else ".png"
+
+
+# The presets (every field a preset sets; the rest keep the defaults above).
+PRESETS: dict[str, dict] = {
+    "clean": {},
+    "survey": {
+        "optics": True,
+        "f_number": 5.6,
+        "lens_mtf50_lp_mm": 90.0,
+        "vignetting": True,
+        "vignetting_lens_loss": 0.15,
+        "distortion": True,
+        "motion_blur": True,
+        "sensor": True,
+        "exposure": "manual",
+        "exposure_s": 0.001,
+        "gain_db": 0.0,
+        "irradiance_w_m2_nm": 0.9,
+        "bayer": True,
+        "image_format": "jpeg",
+        "jpeg_quality": 95,
+    },
+    "hard": {
+        "optics": True,
+        "f_number": 5.6,
+        "lens_mtf50_lp_mm": 60.0,
+        "vignetting": True,
+        "vignetting_lens_loss": 0.4,
+        "distortion": True,
+        "motion_blur": True,
+        "sensor": True,
+        "exposure": "auto",
+        "auto_target": 0.18,
+        "auto_max_exposure_s": 0.004,
+        "irradiance_w_m2_nm": 0.15,
+        "bayer": True,
+        "image_format": "jpeg",
+        "jpeg_quality": 80,
+    },
+}
+
+# Effects one by one, for the ablation (``uavbench ablate``): name -> the fields it switches on.
+EFFECTS: dict[str, tuple[str, ...]] = {
+    "optics": ("optics",),
+    "vignetting": ("vignetting",),
+    "distortion": ("distortion",),
+    "motion_blur": ("motion_blur",),
+    "sensor_noise": ("sensor",),
+    "bayer": ("bayer",),
+    "jpeg": ("image_format",),
+}
+
+
+def resolve(table: dict | None) -> dict:
+    """A ``[realism]`` table with its preset's values filled in (overrides win)."""
+    table = dict(table or {})
+    name = table.get("preset", "clean")
+    if name not in PRESETS:
+        from .errors import ScenarioError
+
+        raise ScenarioError(f"realism.preset: expected one of {', '.join(PRESET_NAMES)}, got {name!r}")
+    return {"preset": name, **PRESETS[name], **table}
+
+
+def effect_alone(preset: str, effect: str) -> dict:
+    """The ``[realism]`` table of the clean look with one effect of ``preset`` switched on
+    (with the preset's parameters for it: exposure and light come with the sensor)."""
+    defaults = asdict(RealismConfig())
+    full = {**defaults, **resolve({"preset": preset})}
+    clean = {**defaults, **resolve({"preset": "clean"})}
+    out = dict(clean)
+    for f in EFFECTS[effect]:
+        out[f] = full[f]
+    if effect in ("sensor_noise", "motion_blur"):  # the exposure decides both
+        for f in ("exposure", "exposure_s", "gain_db", "auto_target", "auto_max_exposure_s", "irradiance_w_m2_nm"):
+            out[f] = full[f]
+    if effect == "optics":
+        for f in ("f_number", "fill_factor", "lens_mtf50_lp_mm"):
+            out[f] = full[f]
+    if effect == "vignetting":
+        out["vignetting_lens_loss"] = full["vignetting_lens_loss"]
+    if effect == "jpeg":
+        out["jpeg_quality"] = full["jpeg_quality"]
+    out["preset"] = "clean"
+    return out

@@ -1,0 +1,62 @@
+"""Motion blur: a known motion smears by the predicted length and direction."""
+
+import numpy as np
+import pytest
+
+from scenegen import motion_blur
+from scenegen.camera import centred
+
+CAM = centred("t", 64, 48, 3.45e-6, 17e-3)
+C_down = np.diag([1.0, -1.0, -1.0])  # camera looking down: x east, y south, z down
+
+
+def _poses(v_mps, T_s, H_m, omega_radps=0.0):
+    def at(s):
+        t = s * T_s
+        a = omega_radps * t  # pitch about the camera x axis
+        R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+        return C_down @ R, np.array([v_mps * t, 0.0, H_m])
+
+    return at
+
+
+def test_translation_smear_length_and_direction():
+    H, v, T = 200.0, 10.0, 0.004
+    depth = np.full((CAM.height_px, CAM.width_px), H, np.float32)
+    poses = _poses(v, T, H)
+    d0 = motion_blur.displacement_px(CAM, depth, *poses(0.0), *poses(-0.5))
+    d1 = motion_blur.displacement_px(CAM, depth, *poses(0.0), *poses(0.5))
+    L = v * T * CAM.f_px / H  # 0.985 px
+    assert np.allclose(d1[..., 0] - d0[..., 0], -L, atol=1e-4)  # the ground moves west in the image
+    assert np.allclose(d1[..., 1] - d0[..., 1], 0.0, atol=1e-4)
+    # a bright dot becomes a line of that length: its second moment along x is L^2/12
+    img = np.zeros((CAM.height_px, CAM.width_px, 1), np.float32)
+    img[24, 32] = 1.0
+    out, length = motion_blur.smear(CAM, img, depth, poses)
+    assert length == pytest.approx(L, rel=1e-4)
+    prof = out[..., 0]
+    ys, xs = np.nonzero(prof > 1e-6)
+    w = prof[ys, xs] / prof.sum()
+    cx = np.sum(w * xs)
+    assert cx == pytest.approx(32.0, abs=1e-3)  # centred: the truth is at mid-exposure
+    # n sub-exposure samples evenly over the smear, each spread by bilinear interpolation
+    # over two pixels (variance f (1 - f) for a fractional shift f): the expected variance
+    sh = np.linspace(-L / 2, L / 2, motion_blur.samples_needed(L))
+    fr = sh - np.floor(sh)
+    expect = np.mean(sh**2 + fr * (1 - fr))
+    assert np.sum(w * (xs - cx) ** 2) == pytest.approx(expect, abs=0.005)
+    assert expect > L * L / 12  # a line of length L, not a dot
+    assert np.sum(w * (ys - 24.0) ** 2) < 1e-6
+
+
+def test_rotation_smear_is_f_times_the_angle():
+    """10 deg/s for 1 ms: f * omega * T = 0.86 px at the centre, along the image y axis."""
+    H, T, om = 200.0, 1e-3, np.radians(10.0)
+    depth = np.full((CAM.height_px, CAM.width_px), H, np.float32)
+    poses = _poses(0.0, T, H, om)
+    d0 = motion_blur.displacement_px(CAM, depth, *poses(0.0), *poses(-0.5))
+    d1 = motion_blur.displacement_px(CAM, depth, *poses(0.0), *poses(0.5))
+    c = d1[24, 32] - d0[24, 32]
+    assert abs(c[1]) == pytest.approx(CAM.f_px * 2 * np.tan(om * T / 2), rel=1e-3)
+    assert abs(c[0]) < 1e-4
+    assert motion_blur.samples_needed(abs(c[1])) >= 5

@@ -1,0 +1,36 @@
+"""Realism presets: resolution, overrides, the ablation's single effects, scenarios."""
+
+import pytest
+
+from scenegen import realism, scenario
+from scenegen.errors import ScenarioError
+
+
+def test_presets_resolve_and_overrides_win():
+    r = realism.resolve({"preset": "survey", "exposure_s": 0.002})
+    assert r["sensor"] and r["bayer"] and r["image_format"] == "jpeg" and r["exposure_s"] == 0.002
+    assert realism.resolve(None) == {"preset": "clean"}
+    with pytest.raises(ScenarioError, match="realism.preset"):
+        realism.resolve({"preset": "nice"})
+
+
+def test_scenario_round_trip_and_validation():
+    s = scenario.with_overrides("ci-at", {"realism": {"preset": "hard", "jpeg_quality": 70}})
+    assert s.realism.exposure == "auto" and s.realism.jpeg_quality == 70
+    assert scenario.from_dict(scenario.to_dict(s)) == s
+    assert not scenario.load("ci-at").realism.physical
+    with pytest.raises(ScenarioError, match="realism.jpeg_quality"):
+        scenario.with_overrides("ci-at", {"realism": {"jpeg_quality": 0}})
+    with pytest.raises(ScenarioError, match="realism.exposur"):
+        scenario.with_overrides("ci-at", {"realism": {"exposur": "auto"}})
+
+
+@pytest.mark.parametrize("effect", sorted(realism.EFFECTS))
+def test_effect_alone_switches_only_that_effect(effect):
+    clean = realism.resolve({"preset": "clean"})
+    one = realism.effect_alone("survey", effect)
+    switched = {k for k in ("optics", "vignetting", "distortion", "motion_blur", "sensor", "bayer") if one[k]}
+    assert switched == {f for f in realism.EFFECTS[effect] if f != "image_format"}
+    assert (one["image_format"] == "jpeg") == (effect == "jpeg")
+    scenario.with_overrides("ci-at", {"realism": one})  # a valid table
+    assert one != clean
