@@ -45,11 +45,13 @@ def _toml_value(v) -> str:
     return json.dumps(v)  # TOML's strings, numbers and booleans read the same
 
 
-def row_file(base: str, table: dict, seeds: int) -> str:
-    """A scenario file extending ``base`` with the ``[realism]`` table of one row."""
+def row_file(base: str, tables: dict, seeds: int) -> str:
+    """A scenario file extending ``base`` with one row's ``[realism]`` and ``[light]`` tables."""
     src = str(Path(base).resolve()) if Path(base).suffix == ".toml" else base
-    lines = [f"extends = {_toml_value(src)}", "[realism]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    lines = [f"extends = {_toml_value(src)}"]
+    for name, table in tables.items():
+        lines.append(f"[{name}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
     lines += ["[run]", f"seeds = {int(seeds)}", 'at_modes = ["a"]']
     return "\n".join(lines) + "\n"
 
@@ -62,9 +64,9 @@ def rows_for(preset: str, effects: list[str] | None = None) -> list[tuple[str, d
     if preset not in realism.PRESET_NAMES or preset == "clean":
         raise ValueError(f"--preset: expected survey or hard, got {preset!r}")
     return (
-        [("clean", {"preset": "clean"})]
+        [("clean", {"realism": {"preset": "clean"}})]
         + [(e, realism.effect_alone(preset, e)) for e in names]
-        + [(preset, {"preset": preset})]
+        + [(preset, {"realism": {"preset": preset}})]
     )
 
 

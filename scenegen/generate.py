@@ -27,11 +27,12 @@ from .camera import Camera
 from .earth import Anchor
 from .errors import DatasetError, ScenarioError
 from .imaging import FrameRenderer
+from .light import Sun, solar_position
 from .optics import LENS_DISTORTION
 from .progress import Progress
 from .rotations import q_wxyz_from_matrix, rpy_from_C_nb
-from .scenario import Scenario, from_dict, to_dict
-from .scene import SceneModel
+from .scenario import Scenario, from_dict, local_datetime, to_dict
+from .scene import Lighting, SceneModel
 from .sensors import (
     DEG,
     ImuErrors,
@@ -65,8 +66,26 @@ class Plan:
     def frames(self) -> int:
         return len(self.flight.exposure_t)
 
+    @property
+    def lighting(self) -> Lighting | None:
+        """The sun and sky of the scenario's [light] table (None: the clean look)."""
+        li = self.scenario.light
+        if not li.enabled:
+            return None
+        if li.sun == "direct":
+            sun = Sun(np.radians(li.azimuth_deg), np.radians(li.elevation_deg))
+        else:
+            a = self.scenario.anchor
+            sun = solar_position(local_datetime(li), a.lat_deg, a.lon_deg)
+            if sun.elevation_rad < np.radians(1.0):
+                raise ScenarioError(
+                    f"light: the sun is {np.degrees(sun.elevation_rad):.1f} deg high at {li.date} {li.local_time} "
+                    "(UTC{li.utc_offset_h:+g}); choose a daytime local_time or sun = 'direct'"
+                )
+        return Lighting(sun, li.diffuse_fraction, li.shadows)
+
     def scene(self) -> SceneModel:
-        return SceneModel(self.terrain, self.survey)
+        return SceneModel(self.terrain, self.survey, self.lighting)
 
 
 def make_plan(s: Scenario) -> Plan:
@@ -186,6 +205,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
             "lever_arm_b_m": list(s.camera.lever_arm_m),
             "render": {"blur_sigma_px": s.render.blur_sigma_px, "noise_sigma_dn": s.render.noise_sigma_dn},
             "realism": to_dict(s)["realism"],
+            "light": _light_json(plan),
             "exposure_time": "EO and depth are at mid-exposure; motion blur integrates over it",
         }
     )
@@ -319,6 +339,20 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
         }
     )
     return {k: v.encode("utf-8") for k, v in files.items()}
+
+
+def _light_json(plan: Plan) -> dict | None:
+    lit = plan.lighting
+    if lit is None:
+        return None
+    return {
+        "sun_azimuth_deg": float(np.degrees(lit.sun.azimuth_rad)),
+        "sun_elevation_deg": float(np.degrees(lit.sun.elevation_rad)),
+        "diffuse_fraction": lit.diffuse_fraction,
+        "shadows": lit.shadows,
+        "sun_w": lit.sun.direction_w.tolist(),
+        "note": "one sun for the flight (at the flight's middle); map frame w is ENU",
+    }
 
 
 def _imu_errors_json(err: ImuErrors, se, dt, align, rpy0, lla0, vel0) -> dict:

@@ -63,14 +63,26 @@ def _clear(px, py, radius, exclusions):
     return ok
 
 
-def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
+@dataclass(frozen=True)
+class Building:
+    """One building: a box on the terrain with a flat or gable roof (a convex solid)."""
+
+    xy: np.ndarray  # (4, 2) footprint corners in w (m), counter-clockwise
+    z0: float  # base, below the lowest terrain point of the footprint (m)
+    z1: float  # eaves (m)
+    ridge: float  # ridge height above the eaves (m); 0 for a flat roof
+    axis: np.ndarray  # (2, 2) the ridge's end points in w (m), along the long side
+
+
+def building_solids(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[Building]:
+    """The buildings whose lot lies in tile (i, j)."""
     s = _salt(spec, 211)
     A, B, px, py = _lattice(spec, i, j, LOT_M, s)
     if len(px) == 0:
         return []
     urban = (landcover_points(spec, px, py) == URBAN) & (hash_unit(A, B, s + 2) < 0.8)
     urban &= _clear(px, py, 0.6 * LOT_M, exclusions)
-    walls_v, walls_uv, walls_c, roofs_v, roofs_uv, roofs_c = [], [], [], [], [], []
+    out = []
     for a, b, x, y in zip(A[urban], B[urban], px[urban], py[urban]):
         r = [hash_unit(a, b, s + k) for k in range(3, 9)]
         L, W = 8 + 7 * r[0], 7 + 6 * r[1]
@@ -81,7 +93,22 @@ def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart
         loc = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2]])
         xy = np.column_stack([x + c * loc[:, 0] - sn * loc[:, 1], y + sn * loc[:, 0] + c * loc[:, 1]])
         g = surface_height(spec, xy[:, 0], xy[:, 1])
-        z0, z1 = g.min() - 0.5, g.max() + height
+        mid = np.array([[x + c * (-L / 2), y + sn * (-L / 2)], [x + c * (L / 2), y + sn * (L / 2)]])
+        out.append(Building(xy, float(g.min() - 0.5), float(g.max() + height), 0.35 * W if gable else 0.0, mid))
+    return out
+
+
+def _default_shading(vertices, normals) -> np.ndarray:
+    return shade(normals)
+
+
+def buildings(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None) -> list[MeshPart]:
+    """Wall and roof meshes of tile (i, j)'s buildings. ``shading(vertices (k, 3), normals
+    (k, 3)) -> (k, 3)`` gives the per-vertex colour multipliers (default: the fixed sun)."""
+    shading = shading or _default_shading
+    walls_v, walls_uv, walls_n, roofs_v, roofs_uv, roofs_n = [], [], [], [], [], []
+    for bd in building_solids(spec, i, j, exclusions):
+        xy, z0, z1 = bd.xy, bd.z0, bd.z1
         for k in range(4):
             p, q = xy[k], xy[(k + 1) % 4]
             quad = np.array([[*p, z0], [*q, z0], [*q, z1], [*p, z1]])
@@ -89,12 +116,11 @@ def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart
             walls_v.append(quad[[0, 1, 2, 0, 2, 3]])
             walls_uv.append(np.array([[0, z0], [edge, z0], [edge, z1], [0, z0], [edge, z1], [0, z1]]) / 4.0)
             n = np.array([q[1] - p[1], -(q[0] - p[0]), 0.0]) / edge
-            walls_c.append(shade(np.repeat(n[None], 6, axis=0)))
-        if gable:
-            ridge = 0.35 * W
-            mid = np.array([[x + c * (-L / 2), y + sn * (-L / 2)], [x + c * (L / 2), y + sn * (L / 2)]])
+            walls_n.append(np.repeat(n[None], 6, axis=0))
+        if bd.ridge > 0:
+            mid = bd.axis
             P = lambda v, z: np.array([v[0], v[1], z])  # noqa: E731
-            r0, r1 = P(mid[0], z1 + ridge), P(mid[1], z1 + ridge)
+            r0, r1 = P(mid[0], z1 + bd.ridge), P(mid[1], z1 + bd.ridge)
             c0, c1, c2, c3 = (P(xy[k], z1) for k in range(4))
             tris = [(c0, c1, r1), (c0, r1, r0), (c2, c3, r0), (c2, r0, r1), (c1, c2, r1), (c3, c0, r0)]
         else:
@@ -106,13 +132,13 @@ def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart
             n = n / np.linalg.norm(n)
             roofs_v.append(t)
             roofs_uv.append(t[:, :2] / 6.0)
-            roofs_c.append(shade(np.repeat(n[None], 3, axis=0)))
+            roofs_n.append(np.repeat(n[None], 3, axis=0))
     if not walls_v:
         return []
     out = []
-    for name, v, uv, col, tex in (
-        ("walls", walls_v, walls_uv, walls_c, "wall"),
-        ("roofs", roofs_v, roofs_uv, roofs_c, "roof"),
+    for name, v, uv, nrm, tex in (
+        ("walls", walls_v, walls_uv, walls_n, "wall"),
+        ("roofs", roofs_v, roofs_uv, roofs_n, "roof"),
     ):
         V = np.concatenate(v)
         out.append(
@@ -122,7 +148,7 @@ def buildings(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart
                 np.arange(len(V)).reshape(-1, 3),
                 np.concatenate(uv),
                 tex,
-                np.concatenate(col),
+                shading(V, np.concatenate(nrm)),
                 repeat=True,
             )
         )
@@ -139,26 +165,51 @@ def _ellipsoid_template():
 _TEMPLATE = None
 
 
-def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
+@dataclass(frozen=True)
+class Crowns:
+    """Tree crowns: ellipsoids with a vertical axis, (n,) arrays."""
+
+    A: np.ndarray  # lattice indices (for per-tree hashes)
+    B: np.ndarray
+    x: np.ndarray  # centre in w (m)
+    y: np.ndarray
+    z: np.ndarray
+    radius: np.ndarray  # horizontal semi-axis (m)
+    rz: np.ndarray  # vertical semi-axis (m)
+
+    def __len__(self):
+        return len(self.x)
+
+
+def tree_crowns(spec: TerrainSpec, i: int, j: int, exclusions=()) -> Crowns:
+    """The tree crowns whose base lies in tile (i, j)."""
+    s = _salt(spec, 307)
+    A, B, px, py = _lattice(spec, i, j, TREE_M, s)
+    if len(px):
+        cls = landcover_points(spec, px, py)
+        r = hash_unit(A, B, s + 2)
+        keep = ((cls == FOREST) & (r < 0.8)) | (((cls == MEADOW) | (cls == URBAN)) & (r < 0.03))
+        keep &= _clear(px, py, 4.0, exclusions)
+        A, B, px, py = A[keep], B[keep], px[keep], py[keep]
+    radius = 1.6 + 1.8 * hash_unit(A, B, s + 3)
+    tall = 5 + 11 * hash_unit(A, B, s + 4)
+    ground = surface_height(spec, px, py) if len(px) else np.zeros(0)
+    rz = radius * (1.0 + 0.6 * hash_unit(A, B, s + 5))
+    return Crowns(A, B, px, py, ground + tall, radius, rz)
+
+
+def trees(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None) -> list[MeshPart]:
+    """The crown meshes of tile (i, j); ``shading`` as for :func:`buildings` (default: the
+    fixed sun, with crowns darkened towards their underside)."""
     global _TEMPLATE
     if _TEMPLATE is None:
         _TEMPLATE = _ellipsoid_template()
     tv, tf = _TEMPLATE
     s = _salt(spec, 307)
-    A, B, px, py = _lattice(spec, i, j, TREE_M, s)
-    if len(px) == 0:
+    cr = tree_crowns(spec, i, j, exclusions)
+    if len(cr) == 0:
         return []
-    cls = landcover_points(spec, px, py)
-    r = hash_unit(A, B, s + 2)
-    keep = ((cls == FOREST) & (r < 0.8)) | (((cls == MEADOW) | (cls == URBAN)) & (r < 0.03))
-    keep &= _clear(px, py, 4.0, exclusions)
-    if not np.any(keep):
-        return []
-    A, B, px, py = A[keep], B[keep], px[keep], py[keep]
-    radius = 1.6 + 1.8 * hash_unit(A, B, s + 3)
-    tall = 5 + 11 * hash_unit(A, B, s + 4)
-    ground = surface_height(spec, px, py)
-    rz = radius * (1.0 + 0.6 * hash_unit(A, B, s + 5))
+    A, B, px, py, radius, rz = cr.A, cr.B, cr.x, cr.y, cr.radius, cr.rz
     spin = hash_unit(A, B, s + 6) * 2 * np.pi
     n = len(px)
     cs, sn = np.cos(spin), np.sin(spin)
@@ -168,7 +219,7 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
         [
             px[:, None] + radius[:, None] * lx,
             py[:, None] + radius[:, None] * ly,
-            (ground + tall)[:, None] + rz[:, None] * tv[None, :, 2],
+            cr.z[:, None] + rz[:, None] * tv[None, :, 2],
         ],
         axis=-1,
     )
@@ -186,8 +237,10 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[MeshPart]:
     axis = np.repeat(np.argmax(np.abs(fn), axis=1), 3)
     uv = np.where((axis == 2)[:, None], Vf[:, [0, 1]], np.where((axis == 1)[:, None], Vf[:, [0, 2]], Vf[:, [1, 2]]))
     uv = uv / 6.0
-    # crowns darken towards their underside (self-shadowing)
-    occl = (0.55 + 0.45 * (nrm[:, 2] + 1) / 2)[:, None]
-    return [
-        MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage", shade(nrm) * occl, repeat=True)
-    ]
+    if shading is None:
+        # crowns darken towards their underside (self-shadowing)
+        occl = (0.55 + 0.45 * (nrm[:, 2] + 1) / 2)[:, None]
+        colors = shade(nrm) * occl
+    else:
+        colors = shading(Vf, nrm)
+    return [MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage", colors, repeat=True)]

@@ -125,8 +125,26 @@ PRESETS: dict[str, dict] = {
     },
 }
 
+# The world's light of each preset (the scenario's [light] table; overrides win there too):
+# survey, a sunny mid-morning in June at the anchor (NOAA sun); hard, a low sun of 15 degrees
+# in haze (more sky light) with long shadows.
+LIGHT_PRESETS: dict[str, dict] = {
+    "clean": {},
+    "survey": {"enabled": True, "sun": "date", "date": "2026-06-15", "local_time": "10:00", "diffuse_fraction": 0.15},
+    "hard": {"enabled": True, "sun": "direct", "azimuth_deg": 110.0, "elevation_deg": 15.0, "diffuse_fraction": 0.3},
+}
+
+
+def resolve_light(realism_table: dict | None, light_table: dict | None) -> dict:
+    """The ``[light]`` table with the realism preset's light filled in (overrides win)."""
+    name = (realism_table or {}).get("preset", "clean")
+    return {**LIGHT_PRESETS.get(name, {}), **(light_table or {})}
+
+
 # Effects one by one, for the ablation (``uavbench ablate``): name -> the fields it switches on.
 EFFECTS: dict[str, tuple[str, ...]] = {
+    "light": ("light",),  # world: sun and sky shading from the geometry, no cast shadows
+    "shadows": ("light", "shadows"),  # world: the same with cast shadows
     "optics": ("optics",),
     "vignetting": ("vignetting",),
     "distortion": ("distortion",),
@@ -149,14 +167,21 @@ def resolve(table: dict | None) -> dict:
 
 
 def effect_alone(preset: str, effect: str) -> dict:
-    """The ``[realism]`` table of the clean look with one effect of ``preset`` switched on
-    (with the preset's parameters for it: exposure and light come with the sensor)."""
+    """The scenario tables ``{"realism": ..., "light": ...}`` of the clean look with one
+    effect of ``preset`` switched on, with the preset's parameters for it (the exposure
+    comes with the sensor and the motion blur, the sun with light and shadows)."""
     defaults = asdict(RealismConfig())
     full = {**defaults, **resolve({"preset": preset})}
-    clean = {**defaults, **resolve({"preset": "clean"})}
-    out = dict(clean)
-    for f in EFFECTS[effect]:
-        out[f] = full[f]
+    out = {**defaults, **resolve({"preset": "clean"})}
+    light = {"enabled": False}
+    camera = {k: v for k, v in EFFECTS.items() if "light" not in v}
+    if effect in camera:
+        for f in camera[effect]:
+            out[f] = full[f]
+    elif effect in ("light", "shadows"):
+        light = {**LIGHT_PRESETS[preset], "shadows": effect == "shadows"}
+    else:
+        raise KeyError(effect)
     if effect in ("sensor_noise", "motion_blur"):  # the exposure decides both
         for f in ("exposure", "exposure_s", "gain_db", "auto_target", "auto_max_exposure_s", "irradiance_w_m2_nm"):
             out[f] = full[f]
@@ -168,4 +193,4 @@ def effect_alone(preset: str, effect: str) -> dict:
     if effect == "jpeg":
         out["jpeg_quality"] = full["jpeg_quality"]
     out["preset"] = "clean"
-    return out
+    return {"realism": out, "light": light}

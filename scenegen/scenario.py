@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import ScenarioError
-from .realism import PRESET_NAMES, RealismConfig, resolve
+from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_light
 
 
 @dataclass(frozen=True)
@@ -103,6 +103,19 @@ class RenderConfig:
 
 
 @dataclass(frozen=True)
+class LightConfig:
+    enabled: bool = False  # shade from the sun and sky with cast shadows (else the clean look's fixed hillshade)
+    sun: str = "date"  # date: from date, local time and the anchor (NOAA) | direct: azimuth_deg, elevation_deg
+    date: str = "2026-06-15"  # local date of the flight (YYYY-MM-DD)
+    local_time: str = "10:00"  # local time of the flight's middle (HH:MM)
+    utc_offset_h: float = 9.0  # local time zone (h east of UTC; the paper scenarios' anchor is in Korea)
+    azimuth_deg: float = 135.0  # direct: the sun's azimuth (deg clockwise from north)
+    elevation_deg: float = 45.0  # direct: the sun's elevation (deg)
+    diffuse_fraction: float = 0.15  # the sky's share of the irradiance on level ground (cloud cover: towards 1)
+    shadows: bool = True  # cast shadows from crowns, buildings and relief
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     seed: int = 1  # one seed for everything; sensors get child generators
@@ -115,6 +128,7 @@ class Scenario:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
     realism: RealismConfig = field(default_factory=RealismConfig)  # the physical camera (scenegen.realism)
+    light: LightConfig = field(default_factory=LightConfig)  # sun, sky and shadows (scenegen.light)
 
 
 CHOICES = {
@@ -126,6 +140,7 @@ CHOICES = {
     "realism.preset": PRESET_NAMES,
     "realism.exposure": ("manual", "auto"),
     "realism.image_format": ("png", "jpeg"),
+    "light.sun": ("date", "direct"),
 }
 
 
@@ -267,8 +282,27 @@ def validate(s: Scenario) -> Scenario:
     _check_range("realism.auto_max_exposure_s", r.auto_max_exposure_s, 1e-5, 1.0)
     _check_range("realism.irradiance_w_m2_nm", r.irradiance_w_m2_nm, 1e-4, 3.0)
     _check_range("realism.jpeg_quality", r.jpeg_quality, 1, 100)
+    li = s.light
+    _check_range("light.azimuth_deg", li.azimuth_deg, 0.0, 360.0)
+    _check_range("light.elevation_deg", li.elevation_deg, 1.0, 90.0)
+    _check_range("light.diffuse_fraction", li.diffuse_fraction, 0.0, 1.0)
+    _check_range("light.utc_offset_h", li.utc_offset_h, -14.0, 14.0)
+    try:
+        local_datetime(li)
+    except ValueError:
+        raise ScenarioError(
+            f"light.date / light.local_time: expected YYYY-MM-DD and HH:MM, got {li.date!r} {li.local_time!r}"
+        ) from None
     _check_size(s)
     return s
+
+
+def local_datetime(li: LightConfig):
+    """The flight's middle as an aware datetime (its time zone from ``utc_offset_h``)."""
+    from datetime import datetime, timedelta, timezone
+
+    t = datetime.strptime(f"{li.date} {li.local_time}", "%Y-%m-%d %H:%M")
+    return t.replace(tzinfo=timezone(timedelta(hours=li.utc_offset_h)))
 
 
 MAX_FLIGHT_S = 6 * 3600.0  # longest flight (s): a UAV battery's hours, many times over
@@ -387,7 +421,11 @@ def from_dict(data: dict) -> Scenario:
     real = data.get("realism")
     if real is not None and not isinstance(real, dict):
         raise ScenarioError(f"realism: expected a table, got {real!r}")
-    data = {**data, "realism": resolve(real)}  # the preset's values, the file's overrides on top
+    light = data.get("light")
+    if light is not None and not isinstance(light, dict):
+        raise ScenarioError(f"light: expected a table, got {light!r}")
+    # the preset's values, the file's overrides on top
+    data = {**data, "realism": resolve(real), "light": resolve_light(real, light)}
     return validate(_build(Scenario, data, ""))
 
 

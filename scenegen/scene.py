@@ -8,17 +8,21 @@ knows about OpenGL.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from . import objects, terrain
 from .camera import Camera, rays_c
+from .light import Sun, display_multiplier, irradiance_ratio
 from .markers import Survey, marker_parts
 from .noise import fbm_grid
 from .objects import MeshPart
+from .shadows import Horizon, _Bins, buildings_block, crowns_block
 
 OBJECT_MARGIN_M = 12.0  # objects may overhang their tile by this much (m)
 MAX_OBJECT_HEIGHT_M = 30.0  # tallest object above the terrain (m)
+MAX_SHADOW_M = 400.0  # longest shadow searched for (m): 30 m casters at 4.3 degrees of sun
 
 
 def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
@@ -56,11 +60,27 @@ def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
     return np.clip(rgb * v[..., None], 0, 255).astype(np.uint8)
 
 
-class SceneModel:
-    """Terrain, objects and markers of one scenario; tiles are built on demand."""
+@dataclasses.dataclass(frozen=True)
+class Lighting:
+    """The sun and sky a scene is lit by (:mod:`scenegen.light`), and whether objects and
+    relief cast shadows (:mod:`scenegen.shadows`)."""
 
-    def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None):
+    sun: Sun
+    diffuse_fraction: float = 0.15  # sky's share of the irradiance on level ground
+    shadows: bool = True
+
+
+class SceneModel:
+    """Terrain, objects and markers of one scenario; tiles are built on demand.
+
+    Without ``lighting`` the tiles carry the fixed hillshade and object shading of the
+    clean look; with it, every texel and vertex is shaded from its normal under the sun
+    and the sky, with cast shadows from crowns, buildings and relief."""
+
+    def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None, lighting: Lighting | None = None):
         self.spec = spec
+        self.lighting = lighting
+        self._casters: dict = {}
         self.survey = markers
         self.exclusions = []
         self.marker_parts: list[MeshPart] = []
@@ -83,12 +103,80 @@ class SceneModel:
         (< ``spec.tile_texels``) gives a coarser texture of the same ground (overviews)."""
         v, f, uv = terrain.tile_mesh(self.spec, i, j)
         parts = [MeshPart(f"terrain_{i}_{j}", v, f, uv, f"tile_{i}_{j}")]
-        parts += objects.buildings(self.spec, i, j, self.exclusions)
-        parts += objects.trees(self.spec, i, j, self.exclusions)
+        shading = self.shading(i, j) if self.lighting is not None else None
+        parts += objects.buildings(self.spec, i, j, self.exclusions, shading=shading and self._vertex_shading(shading))
+        parts += objects.trees(self.spec, i, j, self.exclusions, shading=shading and self._vertex_shading(shading))
         spec = self.spec
         if texels is not None and texels < spec.tile_texels:
             spec = dataclasses.replace(spec, tile_texels=int(texels), texel_m=spec.tile_m / int(texels))
-        return parts, terrain.tile_texture(spec, i, j)
+        return parts, terrain.tile_texture(spec, i, j, shading=shading)
+
+    # ------------------------------------------------------------------ light and shadows
+
+    def _tile_casters(self, i: int, j: int):
+        if (i, j) not in self._casters:
+            self._casters[(i, j)] = (
+                objects.tree_crowns(self.spec, i, j, self.exclusions),
+                objects.building_solids(self.spec, i, j, self.exclusions),
+            )
+        return self._casters[(i, j)]
+
+    def shading(self, i: int, j: int):
+        """``shading(points (n, 3), normals (n, 3)) -> (n,)``: the irradiance ratio (level,
+        unshadowed ground = 1) of points of tile (i, j) and its objects."""
+        lit = self.lighting
+        sun = lit.sun
+        S = self.spec.tile_m
+        x0, x1, y0, y1 = i * S - OBJECT_MARGIN_M, (i + 1) * S + OBJECT_MARGIN_M, j * S - OBJECT_MARGIN_M, (j + 1) * S
+        y1 += OBJECT_MARGIN_M
+        if not lit.shadows:
+            return lambda pts, nrm: irradiance_ratio(nrm, sun, lit.diffuse_fraction)
+        s = sun.direction_w
+        cot = math.hypot(s[0], s[1]) / max(s[2], 1e-3)
+        reach = min(MAX_SHADOW_M, (MAX_OBJECT_HEIGHT_M + 2.0) * cot)
+        hx, hy = s[0] / max(math.hypot(s[0], s[1]), 1e-12), s[1] / max(math.hypot(s[0], s[1]), 1e-12)
+        bx0, bx1 = x0 + min(0.0, hx * reach), x1 + max(0.0, hx * reach)
+        by0, by1 = y0 + min(0.0, hy * reach), y1 + max(0.0, hy * reach)
+        crowns, blds = [], []
+        for a in range(int(math.floor((bx0 - OBJECT_MARGIN_M) / S)), int(math.floor((bx1 + OBJECT_MARGIN_M) / S)) + 1):
+            for b in range(
+                int(math.floor((by0 - OBJECT_MARGIN_M) / S)), int(math.floor((by1 + OBJECT_MARGIN_M) / S)) + 1
+            ):
+                c, bl = self._tile_casters(a, b)
+                crowns.append(c)
+                blds += bl
+        cx = np.concatenate([c.x for c in crowns])
+        cy = np.concatenate([c.y for c in crowns])
+        cz = np.concatenate([c.z for c in crowns])
+        cr = np.concatenate([c.radius for c in crowns])
+        crz = np.concatenate([c.rz for c in crowns])
+        relief_reach = min(MAX_SHADOW_M, (2 * self.spec.relief_m + 2.0) * cot)
+        cell = self.spec.tile_m / self.spec.dem_cells
+        horizon = Horizon(
+            lambda xs, ys: terrain.height_grid(self.spec, xs, ys), x0, x1, y0, y1, sun, cell, relief_reach
+        )
+
+        def fn(pts, nrm):
+            blocked = horizon.blocks(pts)
+            rest = np.nonzero(~blocked)[0]
+            if len(rest):
+                p = pts[rest]
+                bins = _Bins(p)
+                b = crowns_block(p, sun, cx, cy, cz, cr, crz, bins) | buildings_block(p, sun, blds, bins)
+                blocked[rest[b]] = True
+            return irradiance_ratio(nrm, sun, lit.diffuse_fraction, blocked.astype(np.float32))
+
+        return fn
+
+    @staticmethod
+    def _vertex_shading(fn):
+        """Per-vertex colour multipliers ``(k, 3)`` of a ratio function."""
+
+        def colors(vertices, normals):
+            m = display_multiplier(fn(np.asarray(vertices, float), np.asarray(normals, float)))
+            return np.repeat(m[:, None], 3, axis=1)
+
+        return colors
 
     def tiles_in_view(self, cam: Camera, C_wc, pos_w, max_range_m: float) -> list[tuple[int, int]]:
         """Tiles whose (margin-grown) extent meets the view frustum, sorted.

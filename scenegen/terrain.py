@@ -192,11 +192,13 @@ def _smoothstep(e0, e1, x):
     return t * t * (3 - 2 * t)
 
 
-def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
+def tile_texture(spec: TerrainSpec, i: int, j: int, shading=None) -> np.ndarray:
     """RGB texture of tile (i, j), uint8 ``(N, N, 3)``, row 0 at the north edge.
 
     Texel (r, c) is evaluated at its centre ``x = x0 + (c + 0.5) t``,
-    ``y = y0 + S - (r + 0.5) t``.
+    ``y = y0 + S - (r + 0.5) t``. ``shading(points (N*N, 3), normals (N*N, 3)) -> (N*N,)``
+    gives the irradiance ratio of each texel (:mod:`scenegen.light`, shadows included); by
+    default a fixed hillshade (the clean look).
     """
     N, t, S = spec.tile_texels, spec.texel_m, spec.tile_m
     xs = i * S + (np.arange(N) + 0.5) * t
@@ -277,12 +279,18 @@ def tile_texture(spec: TerrainSpec, i: int, j: int) -> np.ndarray:
     edge_line = (rd > 2.8) & (rd < 2.95)
     dash = (rd < 0.07) & ((ra % 9.0) < 3.0)
     put(edge_line | dash, np.array([225.0, 225, 220]) * (1 + 0.03 * grain)[..., None])
-    # hillshade from the relief, sun from the south-west, 45 degrees up
     H = height_grid(spec, xs, ys)
     dzdy, dzdx = np.gradient(H, -t, t)
     nrm = np.stack([-dzdx, -dzdy, np.ones_like(H)], axis=-1)
     nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
-    sun = np.array([-0.5, -0.5, np.sqrt(0.5)])
-    shade = 0.55 + 0.45 * np.clip(nrm @ sun / sun[2], 0.0, 1.3)
+    if shading is None:
+        # hillshade from the relief, sun from the south-west, 45 degrees up
+        sun = np.array([-0.5, -0.5, np.sqrt(0.5)])
+        shade = 0.55 + 0.45 * np.clip(nrm @ sun / sun[2], 0.0, 1.3)
+    else:
+        from .light import display_multiplier
+
+        pts = np.column_stack([X.ravel(), Y.ravel(), H.ravel()])
+        shade = display_multiplier(shading(pts, nrm.reshape(-1, 3))).reshape(H.shape)
     out *= shade[..., None]
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)

@@ -27,10 +27,14 @@ def test_scenario_round_trip_and_validation():
 
 @pytest.mark.parametrize("effect", sorted(realism.EFFECTS))
 def test_effect_alone_switches_only_that_effect(effect):
-    clean = realism.resolve({"preset": "clean"})
-    one = realism.effect_alone("survey", effect)
+    tables = realism.effect_alone("survey", effect)
+    one = tables["realism"]
     switched = {k for k in ("optics", "vignetting", "distortion", "motion_blur", "sensor", "bayer") if one[k]}
+    if tables["light"]["enabled"]:
+        switched.add("light")
+        if tables["light"]["shadows"]:
+            switched.add("shadows")
     assert switched == {f for f in realism.EFFECTS[effect] if f != "image_format"}
     assert (one["image_format"] == "jpeg") == (effect == "jpeg")
-    scenario.with_overrides("ci-at", {"realism": one})  # a valid table
-    assert one != clean
+    s = scenario.with_overrides("ci-at", tables)  # valid tables
+    assert s != scenario.load("ci-at")

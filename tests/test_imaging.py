@@ -1,0 +1,41 @@
+"""The camera's signal chain on rendered frames: determinism, vignetting, the clean look."""
+
+import numpy as np
+import pytest
+from conftest import tiny_scenario
+
+from scenegen import colour, optics, realism
+from scenegen.generate import make_plan
+from scenegen.imaging import FrameRenderer
+
+
+@pytest.fixture(scope="module")
+def survey_plan():
+    return make_plan(tiny_scenario(realism={"preset": "survey"}))
+
+
+def test_a_frame_depends_only_on_the_seed_and_its_index(survey_plan):
+    a = FrameRenderer(survey_plan)
+    b = FrameRenderer(survey_plan)
+    first = a.render(3)[0]
+    b.render(1)  # another frame first: no state carried over
+    assert np.array_equal(b.render(3)[0], first)
+    assert not np.array_equal(a.render(4)[0], first)
+
+
+def test_vignetting_darkens_the_corners_as_modelled():
+    tables = realism.effect_alone("survey", "vignetting")
+    sharp = {"blur_sigma_px": 0.0, "noise_sigma_dn": 0.0}
+    clean = FrameRenderer(make_plan(tiny_scenario(realism={"preset": "clean"}, render=sharp)))
+    vig_plan = make_plan(tiny_scenario(realism=tables["realism"], render=sharp))
+    vig = FrameRenderer(vig_plan)
+    a = colour.linear_from_srgb(clean.render(2)[0]).mean(axis=2)
+    b = colour.linear_from_srgb(vig.render(2)[0]).mean(axis=2)
+    want = optics.vignetting(vig_plan.camera, tables["realism"]["vignetting_lens_loss"])
+    for sl in (np.s_[:20, :20], np.s_[-20:, -20:], np.s_[240:270, 290:320]):
+        assert (b[sl].sum() / a[sl].sum()) == pytest.approx(want[sl].mean(), rel=0.03)
+
+
+def test_clean_look_has_no_physical_effect():
+    plan = make_plan(tiny_scenario())
+    assert not plan.scenario.realism.physical and plan.lighting is None
