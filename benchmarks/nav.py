@@ -150,6 +150,8 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
             # per-epoch NEES (9 states) inside the two-sided 95 % chi-square band [2.70, 19.02]
             "nees_inside_95pct": float(np.mean((nees > 2.700) & (nees < 19.023))) if mode != "ins" else None,
             "nis_mean": float(np.mean(nis)) if len(nis) else None,
+            "updates_rejected_nis": int(sum(bool(r.get("nis_rejected")) for r in log.epochs)),
+            "landmarks_rejected": int(sum(r.get("landmarks_rejected", 0) for r in log.epochs)),
             "normalised_error_rms": (
                 np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()
                 if mode != "ins"

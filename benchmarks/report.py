@@ -68,6 +68,10 @@ def nav_metrics(nav: dict) -> dict:
             _metric(out, f"nav.{name}.{axis}.mean", [p[axis]["mean"] for p in per], unit)
             _metric(out, f"nav.{name}.{axis}.variance", [p[axis]["variance"] for p in per], f"{unit}^2")
         _metric(out, f"nav.{name}.position_rmse", m["position_rmse_m_over_seeds"], "m")
+        s0 = m["seed0"]
+        for c in ("updates_rejected_nis", "landmarks_rejected"):
+            if s0.get(c) is not None:
+                out[f"nav.{name}.{c}"] = {"value": float(s0[c]), "unit": "count"}
         if "nees_mean_over_seeds" in m:
             _metric(out, f"nav.{name}.nees_mean", m["nees_mean_over_seeds"], "1")
     b = nav["with_dop_better_in_position"]

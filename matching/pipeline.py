@@ -8,8 +8,10 @@ Work per image and per pair runs in a process pool; images are loaded per task.
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -109,8 +111,38 @@ def _extract_task(args):
     return k, marks
 
 
+def _pair_path(root: Path, i: int, j: int) -> Path:
+    return root / OUT / "pairs" / f"{i:06d}_{j:06d}.npz"
+
+
+def _cached_pair(path: Path, key: str):
+    """A kept pair result ``(putative count, verified matches (k, 2))`` made for ``key``, else None."""
+    try:
+        with np.load(path) as z:
+            if str(z["key"]) != key:
+                return None
+            good = z["good"].astype(int).reshape(-1, 2)
+            return int(z["putative"]), good
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        return None
+
+
 def _match_task(args):
-    root, i, j, cam, cfg = args
+    """Match and verify one pair; the result is kept (keyed by both images' feature keys and
+    the settings), so a killed stage resumes with the pairs it had not finished."""
+    root, i, j, cam, cfg, key = args
+    path = _pair_path(root, i, j)
+    kept = _cached_pair(path, key)
+    if kept is not None:
+        return i, j, kept[0], kept[1]
+    i, j, n_put, good = _match_pair(root, i, j, cam, cfg)
+    buf = io.BytesIO()
+    np.savez(buf, putative=np.array(n_put), good=np.asarray(good, dtype=np.int64).reshape(-1, 2), key=np.array(key))
+    ds.atomic_write_bytes(path, buf.getvalue())
+    return i, j, n_put, good
+
+
+def _match_pair(root, i, j, cam, cfg):
     fa = feat.from_bytes(_feature_path(root, i).read_bytes())
     fb = feat.from_bytes(_feature_path(root, j).read_bytes())
     m = putative(fa, fb, cfg)
@@ -190,7 +222,11 @@ def match_dataset(
         prog = Progress("match: pairs", len(pairs), progress_stream)
         matches, pair_rows = {}, []
         overlap = {(i, j): o for i, j, o in pairs}
-        for i, j, n_put, good in pool.map(_match_task, [(root, i, j, cam, cfg) for i, j, _ in pairs], chunksize=4):
+        pkeys = {
+            (i, j): ds.json_text({"a": keys[i], "b": keys[j], "match": cfg.to_dict()}).strip() for i, j, _ in pairs
+        }
+        tasks = [(root, i, j, cam, cfg, pkeys[(i, j)]) for i, j, _ in pairs]
+        for i, j, n_put, good in pool.map(_match_task, tasks, chunksize=4):
             pair_rows.append([i, j, overlap[(i, j)], n_put, len(good)])
             if len(good):
                 matches[(i, j)] = good

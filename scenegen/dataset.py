@@ -14,9 +14,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
+from . import storage
 from .errors import DatasetError
 
 FORMAT = "uavbench-dataset"
@@ -60,17 +60,13 @@ def csv_text(
 
 
 def encode_png(rgb: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
-    if not ok:  # pragma: no cover
-        raise DatasetError("PNG encoding failed")
-    return buf.tobytes()
+    """PNG bytes of RGB uint8 (:mod:`scenegen.storage`)."""
+    return storage.encode(rgb, "png")
 
 
 def decode_png(data: bytes) -> np.ndarray:
-    im = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if im is None:
-        raise DatasetError("not a PNG image")
-    return im[..., ::-1].copy()
+    """RGB uint8 of PNG (or JPEG) bytes (:mod:`scenegen.storage`)."""
+    return storage.decode(data)
 
 
 def write_depth_exr(path: Path, depth: np.ndarray) -> None:
@@ -337,9 +333,7 @@ class Dataset:
         rel = next((r for r in (f"images/{k:06d}.png", f"images/{k:06d}.jpg") if r in self.manifest["files"]), None)
         if rel is None:
             raise DatasetError(f"{self.root}: no image of frame {k} in the manifest")
-        from .storage import decode
-
-        return decode(self.path(rel).read_bytes())
+        return storage.decode(self.path(rel).read_bytes())
 
     def depth(self, k: int) -> np.ndarray:
         return read_depth_exr(self.path(f"depth/{k:06d}.exr"))

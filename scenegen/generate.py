@@ -9,6 +9,7 @@ every frame is there. Re-running the same command skips complete frames.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import json
 import os
@@ -424,9 +425,14 @@ def _render_task(scenario_dict: dict, root: str, frames: list[int], parent_pid: 
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     key = ds.json_text(scenario_dict)
     if _WORKER.get("key") != key:
+        if "fr" in _WORKER:
+            _WORKER["fr"].close()
         _WORKER.clear()
         _WORKER["key"] = key
         _WORKER["fr"] = FrameRenderer(make_plan(from_dict(scenario_dict)))
+        # release the GL context before the interpreter tears down (else PyOpenGL prints
+        # its handler table on stdout while deleting it at exit)
+        atexit.register(_WORKER["fr"].close)
     fr = _WORKER["fr"]
     keep = fr.plan.scenario.render.depth
     out = []

@@ -84,6 +84,12 @@ class FrameRenderer:
             shape = (cam.height_px, cam.width_px) if r.bayer else (cam.height_px, cam.width_px, 3)
             self.fpn = image_sensor.fixed_patterns(shape, self.spec, sensor_rng(plan.scenario.seed, "sensor-fpn"))
 
+    def close(self) -> None:
+        """Release the renderer's OpenGL context (idempotent)."""
+        r, self.renderer = getattr(self, "renderer", None), None
+        if r is not None:
+            r.close()
+
     def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The stored image of frame k (RGB uint8) and its z-depth (float32, m) in the sensor's pixels."""
         rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k])

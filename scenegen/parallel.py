@@ -24,8 +24,20 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from .errors import UavBenchError
 
 
-def _init_worker() -> None:
+def _init_worker(parent_pid: int | None = None) -> None:
+    """Set up a worker process; a local pool's worker also ends itself within a second
+    when its parent dies (a killed ``uavbench`` must not leave workers running)."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    if parent_pid is not None:
+        import threading
+        import time
+
+        def watch():
+            while os.getppid() == parent_pid:
+                time.sleep(1.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="uavbench-parent-watch", daemon=True).start()
 
 
 def cores() -> int:
@@ -43,7 +55,9 @@ def pool(workers: int | None = None, scheduler=None) -> Iterator[Executor]:
     if scheduler is None:
         import multiprocessing as mp
 
-        ex = ProcessPoolExecutor(workers or cores(), mp_context=mp.get_context("spawn"), initializer=_init_worker)
+        ex = ProcessPoolExecutor(
+            workers or cores(), mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(os.getpid(),)
+        )
         try:
             yield ex
         finally:

@@ -469,3 +469,83 @@ def test_gate_fails_a_metric_that_is_not_a_finite_number(value, tmp_path, capsys
     code, _, out = cli(capsys, "gate", tmp_path)
     assert code == 1
     assert "FAIL" in out and "inside [" not in out
+
+
+# ----------------------------------------------------------------------------- process hygiene
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(x) for x in text.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.split(")")[-1].split()[0] != "Z"
+
+
+def test_killing_the_parent_ends_its_workers(work):
+    """SIGKILL of a `uavbench match` parent: its pool workers end themselves within seconds."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    shutil.rmtree(work / "matching")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "benchmarks.cli", "match", str(work), "--workers", "2"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "PYOPENGL_PLATFORM": "osmesa"},
+    )  # fmt: skip
+    deadline = time.time() + 60
+    kids: list[int] = []
+    while time.time() < deadline and len(kids) < 2:
+        time.sleep(0.2)
+        kids = [k for k in _children(proc.pid) if _alive(k)]
+    assert len(kids) >= 2, "the pool did not start"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.2)
+    assert not any(_alive(k) for k in kids)
+
+
+def test_match_resumes_with_its_finished_pairs(work, capsys):
+    """After a kill in the write phase (outputs and summary gone, pair results kept) a rerun
+    reuses every pair and writes the same tie points."""
+    out = work / "matching"
+    before = (out / "tiepoints.csv").read_bytes()
+    code, err, _ = cli(capsys, "match", work, "--workers", "1")  # fills the pair cache
+    assert code == 0, err
+    pairs = sorted((out / "pairs").glob("*.npz"))
+    stamps = {p: p.stat().st_mtime_ns for p in pairs}
+    assert pairs
+    for f in ("summary.json", "tiepoints.csv", "tracks_truth.csv"):
+        (out / f).unlink()
+    code, err, _ = cli(capsys, "match", work, "--workers", "1")
+    assert code == 0, err
+    assert {p: p.stat().st_mtime_ns for p in pairs} == stamps
+    assert (out / "tiepoints.csv").read_bytes() == before
+
+
+def test_render_prints_nothing_stray(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    sc = tmp_path / "one.toml"
+    sc.write_text('extends = "ci-at"\n[flight]\nstrip_count = 1\nstrip_length_m = 30.0\n')
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.cli", "render", str(sc), "--out", str(tmp_path / "d"), "--workers", "1"],
+        capture_output=True, text=True, env={**os.environ, "PYOPENGL_PLATFORM": "osmesa"}, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[0].startswith("dataset:"), r.stdout

@@ -10,7 +10,7 @@ import pytest
 from estimators.nav import errormodel as em
 from estimators.nav.filter import H23, Images, NavConfig, Setup, run
 from estimators.nav.strapdown import NavState, step
-from estimators.nav.vision import diagonal_intersection, dop, observation_matrix, resect
+from estimators.nav.vision import VisionError, diagonal_intersection, dop, observation_matrix, resect, robust_resect
 from scenegen import scenario
 from scenegen.earth import RATE, normal_gravity, radii
 from scenegen.generate import make_plan, metadata_files
@@ -145,6 +145,38 @@ def test_resection_recovers_the_pose_with_and_without_a_start(rng):
         sol = resect(xy, X, *start)
         np.testing.assert_allclose(sol.pos_w, p, atol=1e-6)
         np.testing.assert_allclose(sol.C_wc, C_wc, atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [5, 8])
+def test_robust_resection_drops_a_wrong_landmark(rng, n):
+    """A wrong marker id (another surveyed position) or a corner-shifted centre (20 px at
+    f = 3000 px) among ``n`` landmarks: flagged, and the pose is the clean one."""
+    C_wc, p, X, xy = _scene(rng, n)
+    thr = 3.0 / 3000
+    noisy = xy + rng.normal(0, 0.1 / 3000, xy.shape)
+    for bad in ("id", "shift"):
+        Xb, xyb = X.copy(), noisy.copy()
+        if bad == "id":
+            Xb[1] = X[1] + [60.0, -40.0, 0.0]
+        else:
+            xyb[1] += [20.0 / 3000, 0.0]
+        sol, inl = robust_resect(xyb, Xb, rot_z(0.01) @ C_wc, p + [3.0, -2.0, 1.0], thr)
+        assert inl.tolist() == [k != 1 for k in range(n)]
+        assert np.linalg.norm(sol.pos_w - p) < 1.0
+        try:  # plain least squares takes the wrong landmark in: far off, or no pose at all
+            plain = resect(xyb, Xb, rot_z(0.01) @ C_wc, p + [3.0, -2.0, 1.0])
+            assert np.linalg.norm(plain.pos_w - p) > 2 * np.linalg.norm(sol.pos_w - p)
+        except VisionError:
+            pass
+
+
+def test_robust_resection_refuses_three_landmarks_that_disagree(rng):
+    C_wc, p, X, xy = _scene(rng, 4)
+    X = X.copy()
+    X[0] += [80.0, 50.0, 0.0]
+    X[1] += [-70.0, 40.0, 0.0]
+    with pytest.raises(VisionError, match="agree"):
+        robust_resect(xy, X, C_wc, p, 3.0 / 3000)
 
 
 def test_observation_matrix_matches_central_differences(rng):

@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
 from scenegen.earth import ecef_from_lla
 from scenegen.rotations import rpy_from_C_nb
@@ -24,7 +25,7 @@ from scenegen.rotations import rpy_from_C_nb
 from . import errormodel as em
 from . import kalman
 from .strapdown import NavState, _radii, step
-from .vision import VisionError, dop, observation_matrix, resect
+from .vision import VisionError, dop, observation_matrix, robust_resect
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,13 @@ class NavConfig:
     visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
     min_landmarks: int = 3  # fewer: time update only
     cov_every: int = 10  # propagate the covariance every this many IMU samples
+    outlier_px: float = 3.0  # a landmark farther than this from the robust pose is a wrong detection (px)
+    # reject a vision update whose NIS exceeds this chi-square(6) quantile (1: off). Measured on
+    # ci-nav over 10 draws (benchmarks/perf/nav_outliers.py): with 10 % of the marker detections
+    # corrupted the with-DOP RMSE is 0.68 m gated, 1.16 m ungated (0.59 m clean, ungated); on
+    # clean detections the gate costs 10 % (0.65 m): paper B's DOP R leaves the NIS of good
+    # updates a heavy tail, and the gate drops 4 % of them.
+    nis_gate: float = 0.999
     r_model: str = "dop"  # "dop": paper B's diag((sigma PDOP)^2/3, (sigma ADOP)^2/3); "covariance": sigma^2 (H^T H)^-1
     const_sigma_pos_m: float = 0.0  # "const" mode R (m); 0: the median of the DOP-based R over the flight
     const_sigma_att_deg: float = 0.0  # "const" mode R (deg); 0: likewise
@@ -53,6 +61,10 @@ class NavConfig:
             raise ValueError(f"nav.min_landmarks: expected >= 3 (6 unknowns), got {self.min_landmarks}")
         if self.r_model not in ("dop", "covariance"):
             raise ValueError(f"nav.r_model: expected 'dop' or 'covariance', got {self.r_model!r}")
+        if not 0 < self.nis_gate <= 1:
+            raise ValueError(f"nav.nis_gate: expected a probability in (0, 1], got {self.nis_gate!r}")
+        if not self.outlier_px > 0:
+            raise ValueError(f"nav.outlier_px: expected a positive number, got {self.outlier_px!r}")
         if self.cov_every < 1:
             raise ValueError(f"nav.cov_every: expected >= 1, got {self.cov_every}")
 
@@ -206,10 +218,12 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     if len(X) < cfg.min_landmarks:
         return st, P, ba, bg
     try:
-        sol = resect(xy, X, C_wc, p_w)
+        sol, inl = robust_resect(xy, X, C_wc, p_w, cfg.outlier_px * sig_n / cfg.sigma_landmark_px)
     except VisionError as e:
         rec["vision_error"] = str(e)
         return st, P, ba, bg
+    rec["landmarks_rejected"] = int((~inl).sum())
+    X, xy = X[inl], xy[inl]
     # vision solution as a navigation state of the body
     C_wb_v = sol.C_wc @ setup.C_bc.T
     pb_w = sol.pos_w - C_wb_v @ setup.lever_b_m
@@ -238,6 +252,12 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     else:
         R = R_const
     H = measurement_matrix(rpy_i)
+    nu0 = z
+    S0 = H @ P @ H.T + R
+    nis = float(nu0 @ np.linalg.solve(S0, nu0))
+    if cfg.nis_gate < 1 and nis > chi2.ppf(cfg.nis_gate, 6):
+        rec.update({"nis_rejected": True, "nis": nis, "DOP": DOP, "PDOP": PDOP, "ADOP": ADOP})
+        return st, P, ba, bg
     x, P, nu, S = kalman.update(np.zeros(15), P, z, H, R)
     # feedback, then reset the error state
     st = em.perturb(st, -x[:9])

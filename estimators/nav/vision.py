@@ -100,6 +100,55 @@ def resect(xy_n, X_w, C_wc0=None, pos0=None, iterations: int = 10) -> Resection:
     return Resection(C, p, it, float(np.sqrt(np.mean(res**2))), np.linalg.inv(N))
 
 
+def robust_resect(xy_n, X_w, C_wc0, pos0, threshold_rad: float) -> tuple[Resection, np.ndarray]:
+    """:func:`resect` that survives wrong detections (a wrong marker id, a corner far off):
+    with 5 or more landmarks, a RANSAC over minimal sets (OpenCV's ``solvePnPRansac``, SQPnP
+    refinement; its generator has a fixed seed, so the result is repeatable) picks the
+    largest consistent set; then the least-squares pose is refined from the INS start and the
+    worst landmark dropped while any residual exceeds ``threshold_rad``. Returns the pose and
+    the inlier mask ``(k,)``; raises :class:`VisionError` when fewer than 3 landmarks agree."""
+    xy = np.asarray(xy_n, dtype=float)
+    X = np.asarray(X_w, dtype=float)
+    keep = np.ones(len(X), dtype=bool)
+    if len(X) >= 5:
+        ok, _, _, inl = cv2.solvePnPRansac(
+            X.reshape(-1, 1, 3), xy.reshape(-1, 1, 2), np.eye(3), None, iterationsCount=200,
+            reprojectionError=float(threshold_rad), confidence=0.999, flags=cv2.SOLVEPNP_SQPNP,
+        )  # fmt: skip
+        if ok and inl is not None and len(inl) >= 3:
+            keep[:] = False
+            keep[inl.ravel()] = True
+
+    def fit(mask):
+        try:
+            sol = resect(xy[mask], X[mask], C_wc0, pos0)
+        except VisionError:
+            return None, np.inf, None
+        proj, _ = _project(sol.C_wc, sol.pos_w, X)
+        err = np.linalg.norm(xy - proj, axis=1)
+        return sol, float(err[mask].max()), err
+
+    if len(X) == 3:  # exactly determined: nothing to check the landmarks against
+        return resect(xy, X, C_wc0, pos0), keep
+    while True:
+        if keep.sum() < 3:
+            raise VisionError(f"resection: only {int(keep.sum())} of {len(X)} landmarks agree")
+        sol, worst, err = fit(keep)
+        if worst <= threshold_rad:
+            return sol, keep
+        if keep.sum() == 3:
+            raise VisionError("resection: three landmarks that do not agree")
+        # drop the landmark whose removal leaves the most consistent set
+        best = None
+        for k in np.nonzero(keep)[0]:
+            m = keep.copy()
+            m[k] = False
+            cand = fit(m)
+            if best is None or cand[1] < best[1]:
+                best = (k, cand[1])
+        keep[best[0]] = False
+
+
 def observation_matrix(C_nb, C_bc, delta_n, f_m: float) -> np.ndarray:
     """H of eqs. (7)-(11): ``(2k, 6)``, focal-plane coordinates (u, v) (m) of each landmark
     in frame v against ``(dp_n (m), psi (rad))`` of the vehicle, at landmarks
