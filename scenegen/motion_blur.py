@@ -20,6 +20,7 @@ from .camera import Camera
 
 STEP_PX = 0.2  # largest spacing of sub-exposure samples along a smear (px)
 MAX_SAMPLES = 41
+LINEAR_PX = 2.0  # smears up to this long are sampled along the straight line between their ends
 
 
 def displacement_px(cam: Camera, depth: np.ndarray, C_wc_mid, pos_mid, C_wc_s, pos_s) -> np.ndarray:
@@ -63,8 +64,11 @@ def smear(cam: Camera, image: np.ndarray, depth: np.ndarray, poses) -> tuple[np.
     ``s`` in [-1/2, 1/2] of the exposure (0: mid-exposure). Returns the blurred image and the
     longest smear (px) over the frame."""
     C0, p0 = poses(0.0)
-    ends = [displacement_px(cam, depth, C0, p0, *poses(s)) for s in (-0.5, 0.5)]
-    length = float(np.nanmax(np.linalg.norm(ends[1] - ends[0], axis=-1)))
+    lo, hi = (displacement_px(cam, depth, C0, p0, *poses(s)) for s in (-0.5, 0.5))
+    length = float(np.nanmax(np.linalg.norm(hi - lo, axis=-1)))
     n = samples_needed(length)
-    ds = [displacement_px(cam, depth, C0, p0, *poses(s)) for s in np.linspace(-0.5, 0.5, n)]
+    if length <= LINEAR_PX:  # over a short smear the image motion is linear in time (to < 0.01 px)
+        ds = [lo + np.float32(s + 0.5) * (hi - lo) for s in np.linspace(-0.5, 0.5, n)]
+    else:
+        ds = [displacement_px(cam, depth, C0, p0, *poses(s)) for s in np.linspace(-0.5, 0.5, n)]
     return integrate(image, ds), length

@@ -1,0 +1,49 @@
+"""Render time per full-size frame of each realism preset, in one process and one run.
+
+    python -m benchmarks.perf.render_realism [SCENARIO] [--frames 6]
+
+Renders the same frames with ``clean``, ``survey`` and ``hard`` (fresh renderer per preset,
+the first frame excluded as warm-up: tile generation), and prints the median seconds per
+frame and the ratio to clean, with the machine's load average.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+from scenegen import scenario
+from scenegen.generate import make_plan
+from scenegen.imaging import FrameRenderer
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario", nargs="?", default="paper-a-200m-1x800")
+    ap.add_argument("--frames", type=int, default=6)
+    a = ap.parse_args(argv)
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    print(f"load average before: {os.getloadavg()}")
+    base = None
+    for preset in ("clean", "survey", "hard"):
+        plan = make_plan(scenario.with_overrides(a.scenario, {"realism": {"preset": preset}}))
+        fr = FrameRenderer(plan)
+        k0 = plan.frames // 2
+        fr.render(k0)  # warm-up: the tiles of this part of the flight
+        times = []
+        for k in range(k0 + 1, k0 + 1 + a.frames):
+            t = time.perf_counter()
+            fr.render(k)
+            times.append(time.perf_counter() - t)
+        fr.close()
+        med = statistics.median(times)
+        base = base or med
+        print(f"{preset:7s} median {med:.2f} s/frame over {a.frames} frames ({med / base:.2f}x clean)", flush=True)
+    print(f"load average after: {os.getloadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
