@@ -81,7 +81,7 @@ class Plan:
             if sun.elevation_rad < np.radians(1.0):
                 raise ScenarioError(
                     f"light: the sun is {np.degrees(sun.elevation_rad):.1f} deg high at {li.date} {li.local_time} "
-                    "(UTC{li.utc_offset_h:+g}); choose a daytime local_time or sun = 'direct'"
+                    f"(UTC{li.utc_offset_h:+g}); choose a daytime local_time or sun = 'direct'"
                 )
         return Lighting(sun, li.diffuse_fraction, li.shadows)
 

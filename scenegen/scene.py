@@ -127,8 +127,8 @@ class SceneModel:
         lit = self.lighting
         sun = lit.sun
         S = self.spec.tile_m
-        x0, x1, y0, y1 = i * S - OBJECT_MARGIN_M, (i + 1) * S + OBJECT_MARGIN_M, j * S - OBJECT_MARGIN_M, (j + 1) * S
-        y1 += OBJECT_MARGIN_M
+        m = OBJECT_MARGIN_M  # the tile's objects may overhang it
+        x0, x1, y0, y1 = i * S - m, (i + 1) * S + m, j * S - m, (j + 1) * S + m
         if not lit.shadows:
             return lambda pts, nrm: irradiance_ratio(nrm, sun, lit.diffuse_fraction)
         s = sun.direction_w
