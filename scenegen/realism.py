@@ -166,31 +166,35 @@ def resolve(table: dict | None) -> dict:
     return {"preset": name, **PRESETS[name], **table}
 
 
+_EXPOSURE = ("exposure", "exposure_s", "gain_db", "auto_target", "auto_max_exposure_s", "irradiance_w_m2_nm")
+
+# The preset's parameters that come with each camera effect when it is switched on alone
+# (the exposure decides both the noise and the smear).
+EFFECT_PARAMS: dict[str, tuple[str, ...]] = {
+    "optics": ("f_number", "fill_factor", "lens_mtf50_lp_mm"),
+    "vignetting": ("vignetting_lens_loss",),
+    "distortion": (),
+    "motion_blur": _EXPOSURE,
+    "sensor_noise": _EXPOSURE,
+    "bayer": (),
+    "jpeg": ("jpeg_quality",),
+}
+
+
 def effect_alone(preset: str, effect: str) -> dict:
     """The scenario tables ``{"realism": ..., "light": ...}`` of the clean look with one
-    effect of ``preset`` switched on, with the preset's parameters for it (the exposure
-    comes with the sensor and the motion blur, the sun with light and shadows)."""
+    effect of ``preset`` switched on, with the preset's parameters for it
+    (:data:`EFFECT_PARAMS`; the sun comes with light and shadows)."""
     defaults = asdict(RealismConfig())
     full = {**defaults, **resolve({"preset": preset})}
     out = {**defaults, **resolve({"preset": "clean"})}
     light = {"enabled": False}
-    camera = {k: v for k, v in EFFECTS.items() if "light" not in v}
-    if effect in camera:
-        for f in camera[effect]:
+    if effect in EFFECT_PARAMS:
+        for f in EFFECTS[effect] + EFFECT_PARAMS[effect]:
             out[f] = full[f]
     elif effect in ("light", "shadows"):
         light = {**LIGHT_PRESETS[preset], "shadows": effect == "shadows"}
     else:
         raise KeyError(effect)
-    if effect in ("sensor_noise", "motion_blur"):  # the exposure decides both
-        for f in ("exposure", "exposure_s", "gain_db", "auto_target", "auto_max_exposure_s", "irradiance_w_m2_nm"):
-            out[f] = full[f]
-    if effect == "optics":
-        for f in ("f_number", "fill_factor", "lens_mtf50_lp_mm"):
-            out[f] = full[f]
-    if effect == "vignetting":
-        out["vignetting_lens_loss"] = full["vignetting_lens_loss"]
-    if effect == "jpeg":
-        out["jpeg_quality"] = full["jpeg_quality"]
     out["preset"] = "clean"
     return {"realism": out, "light": light}

@@ -18,7 +18,7 @@ from .light import Sun, display_multiplier, irradiance_ratio
 from .markers import Survey, marker_parts
 from .noise import fbm_grid
 from .objects import MeshPart
-from .shadows import Horizon, _Bins, buildings_block, crowns_block
+from .shadows import Bins, Horizon, buildings_block, crowns_block
 
 OBJECT_MARGIN_M = 12.0  # objects may overhang their tile by this much (m)
 MAX_OBJECT_HEIGHT_M = 30.0  # tallest object above the terrain (m)
@@ -161,7 +161,7 @@ class SceneModel:
             rest = np.nonzero(~blocked)[0]
             if len(rest):
                 p = pts[rest]
-                bins = _Bins(p)
+                bins = Bins(p)
                 b = crowns_block(p, sun, cx, cy, cz, cr, crz, bins) | buildings_block(p, sun, blds, bins)
                 blocked[rest[b]] = True
             return irradiance_ratio(nrm, sun, lit.diffuse_fraction, blocked.astype(np.float32))

@@ -28,7 +28,7 @@ from .light import Sun
 EPS_M = 0.05  # a ray must travel this far before a hit counts (no self-shadowing of lit faces)
 
 
-class _Bins:
+class Bins:
     """Points binned on a horizontal grid, for the points near a box (ray candidates)."""
 
     def __init__(self, p: np.ndarray, cell_m: float = 2.0):
@@ -67,7 +67,7 @@ def _ray_box(p_z_lo: float, p_z_hi: float, cot, cx: float, cy: float, z_lo: floa
     return xs.min() - reach, xs.max() + reach, ys.min() - reach, ys.max() + reach
 
 
-def crowns_block(points_w: np.ndarray, sun: Sun, x, y, z, radius, rz, bins: _Bins | None = None) -> np.ndarray:
+def crowns_block(points_w: np.ndarray, sun: Sun, x, y, z, radius, rz, bins: Bins | None = None) -> np.ndarray:
     """True where the ray from ``points_w (n, 3)`` towards the sun meets one of the crowns
     (ellipsoids centred at ``x, y, z`` with semi-axes ``radius, radius, rz``, (m,) arrays)."""
     p = np.asarray(points_w, dtype=float)
@@ -75,7 +75,7 @@ def crowns_block(points_w: np.ndarray, sun: Sun, x, y, z, radius, rz, bins: _Bin
     hit = np.zeros(len(p), dtype=bool)
     if len(x) == 0 or len(p) == 0:
         return hit
-    bins = bins or _Bins(p)
+    bins = bins or Bins(p)
     zlo, zhi = float(p[:, 2].min()), float(p[:, 2].max())
     cot = s[:2] / max(s[2], 1e-6)  # horizontal travel per metre of rise
     for cx, cy, cz, r, h in zip(x, y, z, radius, rz):
@@ -126,14 +126,14 @@ def building_planes(xy: np.ndarray, z0: float, z1: float, ridge: float, axis: np
     return np.array(ns), np.array(hs)
 
 
-def buildings_block(points_w: np.ndarray, sun: Sun, buildings, bins: _Bins | None = None) -> np.ndarray:
+def buildings_block(points_w: np.ndarray, sun: Sun, buildings, bins: Bins | None = None) -> np.ndarray:
     """True where the ray towards the sun from ``points_w (n, 3)`` passes through a building."""
     p = np.asarray(points_w, dtype=float)
     s = sun.direction_w
     hit = np.zeros(len(p), dtype=bool)
     if not buildings or len(p) == 0:
         return hit
-    bins = bins or _Bins(p)
+    bins = bins or Bins(p)
     zlo, zhi = float(p[:, 2].min()), float(p[:, 2].max())
     cot = s[:2] / max(s[2], 1e-6)
     for bd in buildings:

@@ -57,12 +57,10 @@ def test_gable_roof_shadows_its_lee_side_only():
     sun = Sun(math.radians(90.0), math.radians(20.0))  # from the east, low
     xy = np.array([[-4.0, -3.0], [4.0, -3.0], [4.0, 3.0], [-4.0, 3.0]])
     bd = Building(xy, 0.0, 4.0, 2.0, np.array([[0.0, -3.0], [0.0, 3.0]]))  # ridge along y at x = 0
-    east = np.array([[2.0, 0.0, 5.0 - 0.01]])  # on the east slope, below the roof plane? no: on it
     z_e = 4.0 + 2.0 * (1 - 2.0 / 4.0)
     assert not buildings_block(np.array([[2.0, 0.0, z_e + 0.01]]), sun, [bd]).any()
     west = np.array([[-3.5, 0.0, 4.0 + 2.0 * (1 - 3.5 / 4.0) + 0.01]])  # low on the west slope
     assert buildings_block(west, sun, [bd]).all()
-    assert east.shape == (1, 3)
 
 
 def test_relief_wall_shadow_by_the_horizon_field():
