@@ -329,7 +329,7 @@ def main(argv=None) -> int:
     nv.add_argument("--seeds", type=int, default=1, help="Monte-Carlo draws of the IMU and alignment errors")
     nv.add_argument(
         "--r-model", choices=["dop", "covariance"], dest="r_model",
-        help="with-DOP R: paper B's (sigma PDOP)^2/3 per axis (default) or the fix's full covariance",
+        help="with-DOP R: the fix's full covariance (default) or paper B's (sigma PDOP)^2/3 per axis (its Table 3)",
     )  # fmt: skip
     nv.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     nv.set_defaults(func=_cmd_nav)

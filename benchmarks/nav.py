@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -151,6 +151,7 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
             "nees_inside_95pct": float(np.mean((nees > 2.700) & (nees < 19.023))) if mode != "ins" else None,
             "nis_mean": float(np.mean(nis)) if len(nis) else None,
             "updates_rejected_nis": int(sum(bool(r.get("nis_rejected")) for r in log.epochs)),
+            "updates_forced_nis": int(sum(bool(r.get("nis_forced")) for r in log.epochs)),
             "landmarks_rejected": int(sum(r.get("landmarks_rejected", 0) for r in log.epochs)),
             "normalised_error_rms": (
                 np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()
@@ -176,17 +177,19 @@ def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
     ds.atomic_write_text(d.root / OUT / f"{name}_epochs.csv", _epochs_csv(log, e))
 
 
-CACHE_FORMAT = 2  # version of the per-draw cache; part of its key
+CACHE_FORMAT = 3  # version of the per-draw cache; part of its key
 
 
 def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
     """What a cached draw depends on: every dataset file's content (the verified manifest),
-    the landmark detections, the config overrides and the cache format."""
+    the landmark detections, the filter settings (the code's defaults with the overrides: a
+    changed default is a changed input; the IMU's figures come from the dataset) and the cache
+    format."""
     return ds.json_text(
         {
             "dataset": d.content_key,
             "landmarks": checked_outputs(d, landmarks_only=True),
-            "config": cfg_over or {},
+            "config": asdict(replace(NavConfig(), **(cfg_over or {}))),
             "format": CACHE_FORMAT,
         }
     )

@@ -348,7 +348,6 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     lens = np.array([len(t) for t in tracks])
     strips_of = [set(b.strip[t[:, 0]].tolist()) for t in tracks]
     per_image = np.bincount(img_idx, minlength=len(b.names))
-    lm_e = np.linalg.norm(lm_truth[:, 2:], axis=1)
     tpr = true_pose_residuals(cam, b.C_wc_true, b.pos_true, img_idx, tid, obs[:, 1:3], len(tracks))
     tpr = tpr[np.isfinite(tpr)]
     tpr_in = tpr[tpr <= cfg.outlier_px]
@@ -392,12 +391,29 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
         "true_outlier_fraction": float(bad.mean()),
         "true_outlier_threshold_px": cfg.outlier_px,
         "landmark_detections": len(lm_truth) // 4,
-        "landmark_corner_error_px": {
-            "median": float(np.median(lm_e)) if len(lm_e) else None,
-            "max": float(lm_e.max()) if len(lm_e) else None,
-        },
+        **landmark_error_stats(lm_truth),
     }
     return summary
+
+
+def landmark_error_stats(truth: np.ndarray) -> dict:
+    """Corner and centre errors of the detections: ``truth`` rows ``(marker, corner, err_u_px,
+    err_v_px)`` four per detection (corners 0-3). The centre is the mean of the four corners (what
+    the navigation's vision fix uses); its per-axis RMS is what ``nav.sigma_landmark_px`` states."""
+    e = truth[:, 2:]
+    r = np.linalg.norm(e, axis=1)
+    c = e.reshape(-1, 4, 2).mean(axis=1)
+    rc = np.linalg.norm(c, axis=1)
+    if not len(r):
+        return {"landmark_corner_error_px": {"median": None, "max": None}, "landmark_centre_error_px": None}
+    return {
+        "landmark_corner_error_px": {"median": float(np.median(r)), "max": float(r.max())},
+        "landmark_centre_error_px": {
+            "median": float(np.median(rc)),
+            "rms_per_axis": float(np.sqrt(np.mean(c**2))),
+            "rms_per_axis_within_3px": float(np.sqrt(np.mean(c[rc <= 3.0] ** 2))) if (rc <= 3.0).any() else None,
+        },
+    }
 
 
 def _write_landmarks(out: Path, b: Block, marks: dict) -> np.ndarray:
@@ -456,7 +472,6 @@ def detect_landmarks(
             marks[k] = mk
             prog.update()
     truth = _write_landmarks(out, b, marks)
-    e = np.linalg.norm(truth[:, 2:], axis=1)
     per_image = np.array([len(marks.get(k, {})) for k in range(n)])
     summary = {
         "images": n,
@@ -466,10 +481,7 @@ def detect_landmarks(
             "min": int(per_image.min()),
             "max": int(per_image.max()),
         },
-        "landmark_corner_error_px": {
-            "median": float(np.median(e)) if len(e) else None,
-            "max": float(np.max(e)) if len(e) else None,
-        },
+        **landmark_error_stats(truth),
         "wall_s": time.perf_counter() - t0,
         "inputs": {"dataset": d.content_key},
         "files": {f: ds.sha256_file(out / f) for f in LANDMARK_OUTPUTS},

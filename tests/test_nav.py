@@ -285,7 +285,7 @@ def test_filter_is_consistent_on_a_seeded_simulation():
     setup = Setup(plan.anchor, plan.C_bc, np.zeros(3), init, np.radians(errs["spec"]["align_sigma_deg"]))
     sp = errs["spec"]
     cfg = NavConfig(
-        sigma_landmark_px=0.25, accel_bias_sigma_mps2=sp["accel_bias_mg"] * 9.80665e-3,
+        sigma_landmark_px=0.25, r_model="dop", accel_bias_sigma_mps2=sp["accel_bias_mg"] * 9.80665e-3,
         gyro_bias_sigma_radps=math.radians(sp["gyro_bias_dph"]) / 3600, accel_vrw=sp["accel_vrw_mps_rthr"] / 60,
         gyro_arw=math.radians(sp["gyro_arw_deg_rthr"]) / 60,
     )  # fmt: skip
@@ -312,8 +312,10 @@ def test_filter_is_consistent_on_a_seeded_simulation():
     assert 0.2 < rms[2] < 1.5 and 0.2 < rms[5] < 1.5, rms
     nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
     assert 1.0 < nis.mean() < 12.0 and np.percentile(nis, 99) < 60
-    # with the fix's full covariance as R every state is consistent, the down axis too
+    # with the fix's full covariance as R (the default) every state is consistent, the down axis too
     from dataclasses import replace
+
+    assert NavConfig().r_model == "covariance"
 
     log2 = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", replace(cfg, r_model="covariance"))
     e2 = np.array(

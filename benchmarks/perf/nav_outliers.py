@@ -72,13 +72,13 @@ def main(argv=None) -> int:
     work = Path(a.work or tempfile.mkdtemp(prefix="nav-outliers-"))
     rows = []
     for label, corrupted, over in (
-        ("clean detections, robust", False, None),
-        (f"{a.fraction:.0%} corrupted, robust", True, None),
-        (f"{a.fraction:.0%} corrupted, no rejection", True, {"outlier_px": 1e9}),
-        (f"{a.fraction:.0%} corrupted, robust and NIS gate 99.9 %", True, {"nis_gate": 0.999}),
-        ("clean detections, no rejection", False, {"outlier_px": 1e9}),
+        ("clean detections, defaults (robust resection and NIS gate)", False, None),
+        (f"{a.fraction:.0%} corrupted, defaults", True, None),
+        (f"{a.fraction:.0%} corrupted, no rejection", True, {"outlier_px": 1e9, "nis_gate": 1.0}),
+        (f"{a.fraction:.0%} corrupted, robust resection alone", True, {"nis_gate": 1.0}),
+        ("clean detections, no rejection", False, {"outlier_px": 1e9, "nis_gate": 1.0}),
     ):
-        root = work / label.replace(" ", "_").replace(",", "").replace("%", "pct")
+        root = work / label.split(" (")[0].replace(" ", "_").replace(",", "").replace("%", "pct")
         if not root.exists():
             shutil.copytree(a.dir, root, ignore=shutil.ignore_patterns("nav", "report.*", "plots"))
             info = corrupt(root, a.fraction, np.random.default_rng(2024)) if corrupted else None
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
         )
         print(json.dumps(rows[-1]), flush=True)
     base = rows[0]["with_dop_position_rmse_m_mean"]
-    print(f"corrupted/clean with-DOP RMSE (robust): {rows[1]['with_dop_position_rmse_m_mean'] / base:.3f}")
+    print(f"corrupted/clean with-DOP RMSE (defaults): {rows[1]['with_dop_position_rmse_m_mean'] / base:.3f}")
     print(f"corrupted/clean with-DOP RMSE (no rejection): {rows[2]['with_dop_position_rmse_m_mean'] / base:.3f}")
     return 0
 

@@ -32,7 +32,10 @@ from .vision import VisionError, dop, observation_matrix, robust_resect
 class NavConfig:
     """Filter settings (TOML section ``[nav]``; unknown keys are rejected)."""
 
-    sigma_landmark_px: float = 0.25  # landmark-centre detection sigma (px); measured corner error median ~0.25 px
+    # landmark-centre detection sigma (px, per axis): the RMS of the centre (mean of the four ArUco
+    # corners) errors within 3 px, measured on ci-nav's renders: 0.12 px (matching summary
+    # landmark_centre_error_px; corner errors are ~0.25 px but correlated within a marker)
+    sigma_landmark_px: float = 0.12
     visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
     min_landmarks: int = 3  # fewer: time update only
     cov_every: int = 10  # propagate the covariance every this many IMU samples
@@ -43,7 +46,13 @@ class NavConfig:
     # clean detections the gate costs 10 % (0.65 m): paper B's DOP R leaves the NIS of good
     # updates a heavy tail, and the gate drops 4 % of them.
     nis_gate: float = 0.999
-    r_model: str = "dop"  # "dop": paper B's diag((sigma PDOP)^2/3, (sigma ADOP)^2/3); "covariance": sigma^2 (H^T H)^-1
+    # after this many consecutive gated fixes the next one is taken whatever its NIS: the filter,
+    # not the fix, is then the likely outlier (without it a filter whose covariance became too
+    # small rejects every later fix and drifts away: seen at sigma 0.05 px, 3 of 4 draws > 40 m)
+    nis_max_rejections: int = 3
+    # "covariance": the fix's own covariance sigma^2 (H^T H)^-1 (consistent: NEES near its 9);
+    # "dop": paper B's diag((sigma PDOP)^2/3, (sigma ADOP)^2/3), its Table 3 form (NEES 4-6)
+    r_model: str = "covariance"
     const_sigma_pos_m: float = 0.0  # "const" mode R (m); 0: the median of the DOP-based R over the flight
     const_sigma_att_deg: float = 0.0  # "const" mode R (deg); 0: likewise
     init_sigma_pos_m: float = 0.5  # initial position uncertainty (m, per axis)
@@ -65,6 +74,8 @@ class NavConfig:
             raise ValueError(f"nav.nis_gate: expected a probability in (0, 1], got {self.nis_gate!r}")
         if not self.outlier_px > 0:
             raise ValueError(f"nav.outlier_px: expected a positive number, got {self.outlier_px!r}")
+        if self.nis_max_rejections < 1:
+            raise ValueError(f"nav.nis_max_rejections: expected >= 1, got {self.nis_max_rejections}")
         if self.cov_every < 1:
             raise ValueError(f"nav.cov_every: expected >= 1, got {self.cov_every}")
 
@@ -166,12 +177,20 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
     since = 0
     f_sum = np.zeros(3)
     j = 0
+    gated_in_row = 0  # consecutive fixes rejected by the NIS gate
 
     def images_at(k_done: int, st, P, ba, bg, j):
+        nonlocal gated_in_row
         while j < m and img_at[j] == k_done:
             rec = {"t_s": float(img_t[j]), "landmarks": 0, "updated": False}
             if mode != "ins":
-                st, P, ba, bg = _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec)
+                gate = gated_in_row < cfg.nis_max_rejections
+                st, P, ba, bg = _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec, gate)
+                if rec.get("nis_rejected"):
+                    gated_in_row += 1
+                elif rec["updated"]:
+                    gated_in_row = 0
+                    rec["nis_forced"] = not gate
             log.lat[j], log.lon[j], log.h[j] = st.lat, st.lon, st.h
             log.vel_n[j] = st.vel_n
             log.rpy[j] = rpy_from_C_nb(st.C_nb)
@@ -207,7 +226,7 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
     return log
 
 
-def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec):
+def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec, gate=True):
     C_wc, p_w, C_wn = _camera_pose_w(st, setup)
     X = images.X_w[j]
     xy = images.xy_n[j]
@@ -255,7 +274,7 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     nu0 = z
     S0 = H @ P @ H.T + R
     nis = float(nu0 @ np.linalg.solve(S0, nu0))
-    if cfg.nis_gate < 1 and nis > chi2.ppf(cfg.nis_gate, 6):
+    if gate and cfg.nis_gate < 1 and nis > chi2.ppf(cfg.nis_gate, 6):
         rec.update({"nis_rejected": True, "nis": nis, "DOP": DOP, "PDOP": PDOP, "ADOP": ADOP})
         return st, P, ba, bg
     x, P, nu, S = kalman.update(np.zeros(15), P, z, H, R)
