@@ -403,8 +403,11 @@ def frame_done(root: Path, k: int) -> dict | None:
     return r if ok else None
 
 
-def write_frame(root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None) -> dict:
-    """The frame's image and (unless ``depth`` is None) depth, then its completion record."""
+def write_frame(
+    root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None, camera: dict | None = None
+) -> dict:
+    """The frame's image and (unless ``depth`` is None) depth, then its completion record
+    (with ``camera``: the frame's exposure time and gain, when the sensor is simulated)."""
     img_rel, dep_rel = f"images/{image_name(s, k)}", f"depth/{frame_name(k)}.exr"
     r = s.realism
     ds.atomic_write_bytes(root / img_rel, storage.encode(rgb, r.image_format, r.jpeg_quality))
@@ -412,7 +415,7 @@ def write_frame(root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndar
     if depth is not None:
         ds.write_depth_exr(root / dep_rel, depth)
         files[dep_rel] = ds.sha256_file(root / dep_rel)
-    rec = {"frame": k, "files": files}
+    rec = {"frame": k, "files": files, **({"camera": camera} if camera else {})}
     ds.atomic_write_text(frame_record_path(root, k), ds.json_text(rec))
     return rec
 
@@ -440,7 +443,7 @@ def _render_task(scenario_dict: dict, root: str, frames: list[int], parent_pid: 
         if parent_pid is not None and os.getppid() != parent_pid:  # the parent was killed: stop writing
             os._exit(1)
         rgb, depth = fr.render(k)
-        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None))
+        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None, fr.record(k)))
     return out
 
 

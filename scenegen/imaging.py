@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from . import camera as camera_mod
-from . import colour, image_sensor, motion_blur, optics
+from . import colour, exposure, image_sensor, motion_blur, optics
 from .camera import Camera
 from .sensors import sensor_rng
 
@@ -68,6 +68,8 @@ class FrameRenderer:
             self.pinhole, self.maps = oversized_pinhole(cam)
         alt = plan.scenario.flight.altitude_m
         scene = plan.scene()  # built once: material textures and marker meshes
+        self.scene = scene
+        self._schedule = None  # auto-exposure of every frame, on first use
         zr = scene.z_range
         far = 4.0 * (alt - zr[0]) + 100.0
         near = max(0.5, 0.25 * (alt - zr[1]))
@@ -83,6 +85,14 @@ class FrameRenderer:
             self.spec = image_sensor.sensor_for(plan.scenario.camera.preset, cam.pixel_pitch_m)
             shape = (cam.height_px, cam.width_px) if r.bayer else (cam.height_px, cam.width_px, 3)
             self.fpn = image_sensor.fixed_patterns(shape, self.spec, sensor_rng(plan.scenario.seed, "sensor-fpn"))
+
+    def record(self, k: int) -> dict:
+        """What the camera's settings were for frame k (for its frame record): exposure time and
+        gain when the sensor is simulated, else nothing."""
+        if not self.real.sensor:
+            return {}
+        t, g = self.exposure(k)
+        return {"exposure_s": t, "gain_db": g}
 
     def close(self) -> None:
         """Release the renderer's OpenGL context (idempotent)."""
@@ -118,21 +128,28 @@ class FrameRenderer:
             rgb = np.clip(np.rint(img), 0, 255).astype(np.uint8)
         return rgb, depth
 
-    def exposure(self, k: int, reflectance: np.ndarray) -> tuple[float, float]:
-        """Exposure time (s) and gain (dB) of frame k: the manual settings, or metered on
-        the frame's mean green signal (auto)."""
+    def exposure(self, k: int) -> tuple[float, float]:
+        """Exposure time (s) and gain (dB) of frame k: the manual settings, or the auto-exposure
+        schedule of the whole flight (:mod:`scenegen.exposure`, computed once per worker)."""
         r = self.real
         if r.exposure == "manual" or not r.sensor:
             return r.exposure_s, r.gain_db
-        cam = self.plan.camera
-        E = image_sensor.sensor_irradiance_w_m2(float(reflectance[..., 1].mean()), r.irradiance_w_m2_nm, r.f_number)
-        rate = float(image_sensor.photons(E, cam.pixel_pitch_m, 1.0, optics.WAVELENGTH_M[1])) * self.spec.qe[1]
-        return image_sensor.auto_exposure(rate, self.spec, r.auto_target, r.auto_max_exposure_s)
+        if self._schedule is None:
+            p, cam = self.plan, self.plan.camera
+            refl = exposure.metered_reflectance(self.scene, cam, p.C_wc, p.pos_w)
+            refl = np.where(np.isfinite(refl), refl, np.nanmedian(refl) if np.isfinite(refl).any() else 0.18)
+            E = image_sensor.sensor_irradiance_w_m2(refl, r.irradiance_w_m2_nm, r.f_number)
+            rate = image_sensor.photons(E, cam.pixel_pitch_m, 1.0, optics.WAVELENGTH_M[1]) * self.spec.qe[1]
+            self._schedule = exposure.schedule(
+                rate, p.flight.exposure_t, self.spec.full_well_e, r.auto_target, r.auto_max_exposure_s,
+                r.auto_time_constant_s,
+            )  # fmt: skip
+        return float(self._schedule[0][k]), float(self._schedule[1][k])
 
     def _physical(self, k, rgb, depth):
         r, s = self.real, self.plan.scenario
         lin = colour.linear_from_srgb(rgb)
-        t_exp, gain_db = self.exposure(k, lin)
+        t_exp, gain_db = self.exposure(k)
         if r.motion_blur:
             lin, _ = motion_blur.smear(self.pinhole, lin, depth, self._poses(k, t_exp))
         lin, depth = self._remap(lin, depth)

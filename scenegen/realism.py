@@ -39,6 +39,10 @@ Sources of the numbers (docs/realism.md has the table with the reasoning):
   day about 0.15. Channel bandwidth 100 nm, lens transmission 0.9. At f/5.6 and 1 ms this
   puts an 18 % grey at 23 % of the IMX264's full well; a perfect white (the markers' 255)
   clips, as it would on that camera.
+- auto-exposure (:mod:`scenegen.exposure`): Basler's auto functions correct a fraction of
+  the brightness error per frame ("gray value adjustment damping", 0.6836 by default, range
+  0-0.78; docs.baslerweb.com); a survey camera triggered at 2 Hz updates once per frame, so
+  the time constant is 0.5 s / -ln(1 - 0.6836) = 0.43 s.
 - storage: most survey cameras write JPEG; 95 % for survey, 80 % for hard.
 """
 
@@ -69,6 +73,7 @@ class RealismConfig:
     gain_db: float = 0.0  # manual analogue gain above the base (dB)
     auto_target: float = 0.18  # auto: mean signal as a fraction of full scale
     auto_max_exposure_s: float = 0.004  # auto: longest exposure before the gain rises (s)
+    auto_time_constant_s: float = 0.43  # auto: the controller's lag (s; scenegen.exposure; 0: every frame at once)
     irradiance_w_m2_nm: float = 0.9  # spectral irradiance on level ground, in band (W/m^2/nm)
     # colour (scenegen.colour)
     bayer: bool = False  # RGGB colour filter array and OpenCV demosaicing (else three full channels)
@@ -166,7 +171,10 @@ def resolve(table: dict | None) -> dict:
     return {"preset": name, **PRESETS[name], **table}
 
 
-_EXPOSURE = ("exposure", "exposure_s", "gain_db", "auto_target", "auto_max_exposure_s", "irradiance_w_m2_nm")
+_EXPOSURE = (
+    "exposure", "exposure_s", "gain_db", "auto_target", "auto_max_exposure_s", "auto_time_constant_s",
+    "irradiance_w_m2_nm",
+)  # fmt: skip
 
 # The preset's parameters that come with each camera effect when it is switched on alone
 # (the exposure decides both the noise and the smear).

@@ -280,6 +280,7 @@ def validate(s: Scenario) -> Scenario:
     _check_range("realism.gain_db", r.gain_db, 0.0, 48.0)
     _check_range("realism.auto_target", r.auto_target, 0.01, 0.9)
     _check_range("realism.auto_max_exposure_s", r.auto_max_exposure_s, 1e-5, 1.0)
+    _check_range("realism.auto_time_constant_s", r.auto_time_constant_s, 0.0, 3600.0)
     _check_range("realism.irradiance_w_m2_nm", r.irradiance_w_m2_nm, 1e-4, 3.0)
     _check_range("realism.jpeg_quality", r.jpeg_quality, 1, 100)
     li = s.light
