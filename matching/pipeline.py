@@ -192,6 +192,7 @@ def match_dataset(
     b = load_block(d)
     root = d.root
     out = root / OUT
+    ds.remove_stale_temporaries(out)  # left by a killed run
     (out / "summary.json").unlink(missing_ok=True)  # written last: its presence marks a complete stage
     n = len(b.names)
     workers = workers or parallel.cores()
@@ -460,6 +461,7 @@ def detect_landmarks(
         raise MatchingError(f"{d.root}: the dataset has no markers (markers/survey.json)")
     out = d.root / OUT
     out.mkdir(exist_ok=True)
+    ds.remove_stale_temporaries(out)  # left by a killed run
     (out / "landmarks_summary.json").unlink(missing_ok=True)
     t0 = time.perf_counter()
     n = len(b.names)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,32 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
+
+
+_TEMPORARY = re.compile(r"^\..+\.(\d+)\.tmp(\.exr)?$")
+
+
+def remove_stale_temporaries(folder: Path) -> int:
+    """Remove the temporary files the atomic writers leave under ``folder`` when their process
+    is killed between write and rename (``.NAME.PID.tmp``, ``.NAME.PID.tmp.exr``) if that PID is
+    no longer alive: a writer still running keeps its file. Returns how many were removed."""
+    n = 0
+    if not Path(folder).is_dir():
+        return 0
+    for p in Path(folder).rglob(".*.tmp*"):
+        m = _TEMPORARY.match(p.name)
+        if not m or int(m.group(1)) == os.getpid():
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+            continue  # alive: not ours to remove
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue  # alive, another user's
+        p.unlink(missing_ok=True)
+        n += 1
+    return n
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -509,8 +509,7 @@ def render_dataset(
     claim_folder(root, s, meta["scenario.json"])
     if (root / ds.MANIFEST).is_file():
         (root / ds.MANIFEST).unlink()  # re-validated and re-written at the end
-    for stale in root.rglob(".*.tmp*"):  # left by a killed run
-        stale.unlink()
+    ds.remove_stale_temporaries(root)  # left by a killed run
     for rel, data in meta.items():
         p = root / rel
         if not (p.is_file() and p.read_bytes() == data):

@@ -169,3 +169,23 @@ def test_dataset_of_an_older_version_without_a_defaulted_field_is_reused(tiny_da
     (out / "scenario.json").write_text(json.dumps(old))
     with pytest.raises(DatasetError, match="another scenario or seed"):
         render_dataset(s, out)
+
+
+def test_temporaries_of_killed_writers_are_removed_and_live_ones_kept(tmp_path):
+    import subprocess
+
+    from scenegen.dataset import remove_stale_temporaries
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()  # a PID that no longer runs
+    (tmp_path / "a" / "b").mkdir(parents=True)
+    stale = [
+        tmp_path / "a" / f".tiepoints.csv.{dead.pid}.tmp",
+        tmp_path / "a" / "b" / f".000001.exr.{dead.pid}.tmp.exr",
+    ]
+    live = [tmp_path / "a" / f".summary.json.{os.getppid()}.tmp", tmp_path / "a" / f".x.json.{os.getpid()}.tmp"]
+    other = [tmp_path / "a" / ".notes.tmp", tmp_path / "a" / "data.tmp"]  # not written by our writers
+    for p in stale + live + other:
+        p.write_text("x")
+    assert remove_stale_temporaries(tmp_path) == 2
+    assert not any(p.exists() for p in stale) and all(p.exists() for p in live + other)
