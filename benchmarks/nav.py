@@ -153,6 +153,7 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
             "updates_rejected_nis": int(sum(bool(r.get("nis_rejected")) for r in log.epochs)),
             "updates_forced_nis": int(sum(bool(r.get("nis_forced")) for r in log.epochs)),
             "landmarks_rejected": int(sum(r.get("landmarks_rejected", 0) for r in log.epochs)),
+            "landmarks_gated": int(sum(r.get("landmarks_gated", 0) for r in log.epochs)),
             "normalised_error_rms": (
                 np.sqrt(np.mean(full**2 / np.array([np.diag(P) for P in log.P_nav]), axis=0)).tolist()
                 if mode != "ins"

@@ -18,9 +18,10 @@ report    ``run tiny-run.toml --out W`` (all stages    ``report.json`` and ``plo
 ========  ===========================================  ====================================
 
 JSON files are compared as values with their timing fields removed (``wall_s``,
-``timings_s``, ``timing``, ``cost_per_imu_sample_us``, ``speed_over_real_time``, ``peak_rss_mb``)
-and the dataset's own path; ``report.md`` files (which print timings) are not compared;
-``.verified.json`` (file times) is not compared. Any file left over after the resume that an
+``timings_s``, ``timing``, ``cost_per_imu_sample_us``, ``speed_over_real_time``, ``peak_rss_mb``),
+the dataset's own path and ``draws_run`` (how many Monte-Carlo draws this invocation computed
+rather than took from the kept ones: a resumed run computes fewer); ``report.md`` files (which
+print timings) and ``.verified.json`` (file times) are not compared. Any file left over after the resume that an
 uninterrupted run does not write (a temporary file, say) is a difference.
 
 The kill time of each point is drawn (``numpy.random.Generator`` from ``--seed``) uniformly
@@ -28,7 +29,8 @@ over the stage's working window, measured in the uninterrupted reference run: fr
 write into the folder to 95 % of its wall time (the Python start-up before it is skipped, a
 kill there tests nothing). The process group is killed, so pool workers die with it. A kill
 point where the process had already ended (the machine ran faster than in the reference) is
-reported as such and another time drawn in a window narrowed to that run's end, up to twice the kill points asked for.
+reported as such and another time drawn in a window narrowed to that run's end, up to twice
+the kill points asked for.
 Each point starts from a copy of the stage's input folder whose files are hard links to the
 reference input: the reference is hashed again at the end, so a stage that writes a file in
 place (rather than by an atomic rename) is caught too.
@@ -52,9 +54,14 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
+# what depends on how long and where a run took, and how much of it this invocation computed
+# rather than reused (draws_run, the stage records' "reused"): not part of the result
 TIMING_KEYS = frozenset(
-    {"wall_s", "timings_s", "timing", "cost_per_imu_sample_us", "speed_over_real_time", "peak_rss_mb", "dataset"}
-)
+    {
+        "wall_s", "timings_s", "timing", "cost_per_imu_sample_us", "speed_over_real_time", "peak_rss_mb",
+        "dataset", "draws_run",
+    }
+)  # fmt: skip
 SKIP_NAMES = frozenset({".verified.json", "report.md"})
 STAGES = ("render", "match", "at", "nav", "report")
 

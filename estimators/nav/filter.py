@@ -50,6 +50,10 @@ class NavConfig:
     # not the fix, is then the likely outlier (without it a filter whose covariance became too
     # small rejects every later fix and drifts away: seen at sigma 0.05 px, 3 of 4 draws > 40 m)
     nis_max_rejections: int = 3
+    # a landmark whose detection lies outside this chi-square(2) quantile of where the INS predicts
+    # it (the predicted pose's covariance through the projection, plus the detection sigma) is
+    # dropped before the resection (1: off): the only check a fix of 3-4 landmarks can have
+    landmark_gate: float = 0.9999
     # "covariance": the fix's own covariance sigma^2 (H^T H)^-1 (consistent: NEES near its 9);
     # "dop": paper B's diag((sigma PDOP)^2/3, (sigma ADOP)^2/3), its Table 3 form (NEES 4-6)
     r_model: str = "covariance"
@@ -70,6 +74,8 @@ class NavConfig:
             raise ValueError(f"nav.min_landmarks: expected >= 3 (6 unknowns), got {self.min_landmarks}")
         if self.r_model not in ("dop", "covariance"):
             raise ValueError(f"nav.r_model: expected 'dop' or 'covariance', got {self.r_model!r}")
+        if not 0 < self.landmark_gate <= 1:
+            raise ValueError(f"nav.landmark_gate: expected a probability in (0, 1], got {self.landmark_gate!r}")
         if not 0 < self.nis_gate <= 1:
             raise ValueError(f"nav.nis_gate: expected a probability in (0, 1], got {self.nis_gate!r}")
         if not self.outlier_px > 0:
@@ -144,6 +150,32 @@ def _camera_pose_w(st: NavState, setup: Setup):
     C_wb = C_wn @ st.C_nb
     p_w = setup.anchor.w_from_ecef(ecef_from_lla(lla)) + C_wb @ setup.lever_b_m
     return C_wb @ setup.C_bc, p_w, C_wn
+
+
+def prediction_gate(st: NavState, P, setup: Setup, X_w, xy_n, sig_n: float, limit: float) -> np.ndarray:
+    """Landmarks ``X_w (k, 3)`` whose detections ``xy_n (k, 2)`` (normalised, OpenCV axes) lie
+    within ``limit`` (a chi-square(2) value) of their projection from the INS state: the
+    innovation covariance is ``J P J^T + sig_n^2 I`` with ``P`` over (dr, psi) and ``J`` the
+    projection's derivative by central differences of :func:`errormodel.perturb` (m: 1 cm,
+    rad: 1e-5). Returns the mask ``(k,)``."""
+    idx = np.r_[np.arange(15)[em.DR], np.arange(15)[em.PSI]]
+
+    def proj(dx):
+        C_wc, p_w, _ = _camera_pose_w(em.perturb(st, dx), setup)
+        Xc = (X_w - p_w) @ C_wc
+        return Xc[:, :2] / Xc[:, 2:3]
+
+    pred = proj(np.zeros(9))
+    J = np.zeros((len(X_w), 2, 6))
+    for c, i in enumerate(idx):
+        h = 1e-2 if c < 3 else 1e-5
+        dx = np.zeros(9)
+        dx[i] = h
+        J[:, :, c] = (proj(dx) - proj(-dx)) / (2 * h)
+    S = J @ P[np.ix_(idx, idx)] @ np.swapaxes(J, 1, 2) + sig_n**2 * np.eye(2)
+    e = np.asarray(xy_n) - pred
+    d2 = np.einsum("ki,kij,kj->k", e, np.linalg.inv(S), e)
+    return d2 <= limit
 
 
 def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig = NavConfig(), R_const=None):
@@ -234,6 +266,10 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
         near = np.linalg.norm(X - p_w, axis=1) <= cfg.visible_range_m
         X, xy = X[near], xy[near]
     rec["landmarks"] = int(len(X))
+    if cfg.landmark_gate < 1 and len(X):
+        ok = prediction_gate(st, P, setup, X, xy, sig_n, chi2.ppf(cfg.landmark_gate, 2))
+        rec["landmarks_gated"] = int((~ok).sum())
+        X, xy = X[ok], xy[ok]
     if len(X) < cfg.min_landmarks:
         return st, P, ba, bg
     try:
