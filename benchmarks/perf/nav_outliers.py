@@ -72,11 +72,11 @@ def main(argv=None) -> int:
     work = Path(a.work or tempfile.mkdtemp(prefix="nav-outliers-"))
     rows = []
     for label, corrupted, over in (
-        ("clean detections, defaults (robust resection and NIS gate)", False, None),
+        ("clean detections, defaults (landmark and NIS gates, robust resection)", False, None),
         (f"{a.fraction:.0%} corrupted, defaults", True, None),
-        (f"{a.fraction:.0%} corrupted, no rejection", True, {"outlier_px": 1e9, "nis_gate": 1.0}),
-        (f"{a.fraction:.0%} corrupted, robust resection alone", True, {"nis_gate": 1.0}),
-        ("clean detections, no rejection", False, {"outlier_px": 1e9, "nis_gate": 1.0}),
+        (f"{a.fraction:.0%} corrupted, no rejection", True, {"outlier_px": 1e9, "nis_gate": 1.0, "landmark_gate": 1.0}),
+        (f"{a.fraction:.0%} corrupted, robust resection alone", True, {"nis_gate": 1.0, "landmark_gate": 1.0}),
+        ("clean detections, no rejection", False, {"outlier_px": 1e9, "nis_gate": 1.0, "landmark_gate": 1.0}),
     ):
         root = work / label.split(" (")[0].replace(" ", "_").replace(",", "").replace("%", "pct")
         if not root.exists():
