@@ -256,38 +256,6 @@ def _initial_points(block: Block, eo: np.ndarray, usable: np.ndarray, cfg: ATCon
     return X, ok, counts
 
 
-def _snoop_points(block: Block, eo, usable, candidates, thr_m: float, floor_m: float, passes: int = 10):
-    """Outliers masked by another outlier of the same point, found without another round: with
-    the EO held, each candidate point (``candidates``: bool per point, flagged more than once in
-    the round) is intersected again from its ``usable`` observations (its worst already
-    rejected), its rays re-tested (``|v| / sqrt(r)``, ``r = 1 - 3 / 2n`` the mean redundancy of
-    an n-ray point with the EO known) and the worst one rejected while it exceeds ``thr_m`` and
-    ``floor_m`` and 3 or more rays remain; a point that lost one is tested again. Returns the
-    extra rejections (bool per observation)."""
-    extra = np.zeros(len(block.image), bool)
-    cand = candidates.copy()
-    for _ in range(passes):
-        sel = usable & ~extra & cand[block.point]
-        if not sel.any():
-            break
-        obs = np.flatnonzero(sel)
-        img, pt = block.image[obs], block.point[obs]
-        X, _ = direct_georeferencing(eo, block.c_m, img, pt, block.xy_m[obs], block.n_points)
-        v = block.xy_m[obs] - project(eo, X[pt], block.c_m, img)
-        n = np.bincount(pt, minlength=block.n_points)[pt]
-        vn = np.linalg.norm(v, axis=1) / np.sqrt(np.clip(1.0 - 3.0 / (2.0 * n), 0.05, 1.0))
-        out = (vn > thr_m) & (vn > floor_m) & (n >= 3)
-        worst = np.full(block.n_points, -1.0)
-        np.maximum.at(worst, pt[out], vn[out])
-        pick = out & (vn >= worst[pt])
-        if not pick.any():
-            break
-        extra[obs[pick]] = True
-        cand = np.zeros_like(cand)
-        cand[pt[pick]] = True
-    return extra
-
-
 def _check_enough(block: Block, in_adj: np.ndarray, active: np.ndarray, cfg: ATConfig, when: str) -> None:
     if in_adj.sum() < 3 or active.sum() < 6:
         raise ATError(
@@ -324,7 +292,6 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         "points_diverged": 0,
         "flagged_in_last_round_kept": 0,
         "tracks_dropped_as_merged": 0,
-        "rejected_point_by_point": 0,
     }
     timings["prepare"] = time.perf_counter() - t_start
 
@@ -392,14 +359,6 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
             out = (out & (vn >= worst[pb.point])) | merged[pb.point]
             new_rej[pb.obs[out]] = True
             dropped["tracks_dropped_as_merged"] += int(merged.sum())
-            if cfg.snoop_points:  # the others flagged in those points, re-tested point by point
-                cand = np.zeros(block.n_points, bool)
-                cand[pb.points[(flagged >= 2) & ~merged]] = True
-                usable = in_adj[block.point] & ~rejected & ~new_rej
-                thr = cfg.reject_k * sig_next
-                more = _snoop_points(block, eo, usable, cand, thr, cfg.reject_min_px * block.pixel_m)
-                new_rej |= more
-                dropped["rejected_point_by_point"] += int(more.sum())
         # deferred points, intersected again with the adjusted EO
         Xn, okn, _ = _initial_points(block, eo, ~rejected & ~new_rej & ~in_adj[block.point], cfg)
         readmit = okn & ~in_adj

@@ -117,9 +117,6 @@ class ATConfig:
     reject_min_px: float = 1.0  # ... and this many pixels (heavy-tailed matching errors would cascade otherwise)
     merged_fraction: float = 0.3  # a track with this fraction (and >= 3) of its observations flagged is dropped
     max_rounds: int = 10  # rejection / variance-component rounds
-    # after a round, the other observations flagged in a point are re-tested point by point with
-    # the EO held (its worst observation out), so a track's second outlier goes in the same round
-    snoop_points: bool = False
     min_ray_angle_deg: float = 0.2  # drop points whose rays meet at a smaller angle (deg)
     depth_band: float = 2.0  # defer points whose initial depth is outside this factor of their images' median depth
     solver: str = "auto"  # "auto", "band", "sparse" or "dense" for the reduced normal matrix
