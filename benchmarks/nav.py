@@ -151,6 +151,7 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
             "nees_inside_95pct": float(np.mean((nees > 2.700) & (nees < 19.023))) if mode != "ins" else None,
             "nis_mean": float(np.mean(nis)) if len(nis) else None,
             "updates_rejected_nis": int(sum(bool(r.get("nis_rejected")) for r in log.epochs)),
+            "fixes_gated_by_landmarks": int(sum(bool(r.get("fix_gated")) for r in log.epochs)),
             "updates_forced_nis": int(sum(bool(r.get("nis_forced")) for r in log.epochs)),
             "landmarks_rejected": int(sum(r.get("landmarks_rejected", 0) for r in log.epochs)),
             "landmarks_gated": int(sum(r.get("landmarks_gated", 0) for r in log.epochs)),
@@ -178,7 +179,7 @@ def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
     ds.atomic_write_text(d.root / OUT / f"{name}_epochs.csv", _epochs_csv(log, e))
 
 
-CACHE_FORMAT = 3  # version of the per-draw cache; part of its key
+CACHE_FORMAT = 6  # version of the per-draw cache; part of its key
 
 
 def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
@@ -241,7 +242,10 @@ def run_nav(
 
 
 def _const_R(log, cfg: NavConfig):
-    Rd = np.array([r["R_diag"] for r in log.epochs if r["updated"]])  # the diagonal of the with-DOP R
+    # paper B's per-axis DOP R of the with-DOP run's fixes (whatever R that run used): a constant
+    # diagonal R must be of that form; the diagonal of the full covariance would drop its strong
+    # position-attitude correlation and make the filter over-confident (NEES ~1,000 on paper B)
+    Rd = np.array([r["R_dop_diag"] for r in log.epochs if r["updated"]])
     med = np.median(Rd, axis=0) if len(Rd) else np.ones(6)
     if cfg.const_sigma_pos_m > 0:
         med[:3] = cfg.const_sigma_pos_m**2

@@ -46,9 +46,13 @@ class NavConfig:
     # clean detections the gate costs 10 % (0.65 m): paper B's DOP R leaves the NIS of good
     # updates a heavy tail, and the gate drops 4 % of them.
     nis_gate: float = 0.999
-    # after this many consecutive gated fixes the next one is taken whatever its NIS: the filter,
-    # not the fix, is then the likely outlier (without it a filter whose covariance became too
-    # small rejects every later fix and drifts away: seen at sigma 0.05 px, 3 of 4 draws > 40 m)
+    # after this many consecutive fixes taken by a gate (NIS, or the landmark gate leaving fewer
+    # than min_landmarks) the next one passes both gates, its R inflated so that its NIS sits at
+    # the gate: the filter, not the fix, is then the likely outlier (without it a filter whose
+    # covariance became too small rejects every later fix and drifts away: seen at sigma
+    # 0.05 px, 3 of 10 draws > 40 m; and with paper B's constant R, the landmark gate starving
+    # the filter: 317 m); taken at full weight instead, such fixes cost paper B's constant-R
+    # run 0.11 -> 2.2 m)
     nis_max_rejections: int = 3
     # a landmark whose detection lies outside this chi-square(2) quantile of where the INS predicts
     # it (the predicted pose's covariance through the projection, plus the detection sigma) is
@@ -209,7 +213,7 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
     since = 0
     f_sum = np.zeros(3)
     j = 0
-    gated_in_row = 0  # consecutive fixes rejected by the NIS gate
+    gated_in_row = 0  # consecutive fixes taken by a gate (the landmark gate or the NIS gate)
 
     def images_at(k_done: int, st, P, ba, bg, j):
         nonlocal gated_in_row
@@ -218,7 +222,7 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
             if mode != "ins":
                 gate = gated_in_row < cfg.nis_max_rejections
                 st, P, ba, bg = _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec, gate)
-                if rec.get("nis_rejected"):
+                if rec.get("nis_rejected") or rec.get("fix_gated"):
                     gated_in_row += 1
                 elif rec["updated"]:
                     gated_in_row = 0
@@ -266,9 +270,12 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
         near = np.linalg.norm(X - p_w, axis=1) <= cfg.visible_range_m
         X, xy = X[near], xy[near]
     rec["landmarks"] = int(len(X))
-    if cfg.landmark_gate < 1 and len(X):
+    if gate and cfg.landmark_gate < 1 and len(X) >= cfg.min_landmarks:
         ok = prediction_gate(st, P, setup, X, xy, sig_n, chi2.ppf(cfg.landmark_gate, 2))
         rec["landmarks_gated"] = int((~ok).sum())
+        if ok.sum() < cfg.min_landmarks:  # the gate took the fix: it counts as a gated fix
+            rec["fix_gated"] = True
+            return st, P, ba, bg
         X, xy = X[ok], xy[ok]
     if len(X) < cfg.min_landmarks:
         return st, P, ba, bg
@@ -297,8 +304,10 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     delta_n = (X - p_w) @ C_wn  # landmark minus camera, NED at the vehicle
     Hl = observation_matrix(st.C_nb, setup.C_bc, delta_n, 1.0)
     DOP, PDOP, ADOP = dop(Hl)
+    R_dop = np.diag([(sig_n * PDOP) ** 2 / 3] * 3 + [(sig_n * ADOP) ** 2 / 3] * 3)  # paper B's split
+    rec["R_dop_diag"] = np.diag(R_dop).tolist()
     if mode == "dop" and cfg.r_model == "dop":
-        R = np.diag([(sig_n * PDOP) ** 2 / 3] * 3 + [(sig_n * ADOP) ** 2 / 3] * 3)
+        R = R_dop
     elif mode == "dop":  # the full covariance of the fix, attitude mapped to Euler angles by H23
         T = np.zeros((6, 6))
         T[:3, :3] = np.eye(3)
@@ -310,9 +319,14 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     nu0 = z
     S0 = H @ P @ H.T + R
     nis = float(nu0 @ np.linalg.solve(S0, nu0))
-    if gate and cfg.nis_gate < 1 and nis > chi2.ppf(cfg.nis_gate, 6):
+    limit = chi2.ppf(cfg.nis_gate, 6) if cfg.nis_gate < 1 else np.inf
+    if gate and nis > limit:
         rec.update({"nis_rejected": True, "nis": nis, "DOP": DOP, "PDOP": PDOP, "ADOP": ADOP})
         return st, P, ba, bg
+    if nis > limit:  # a forced fix: R inflated so that its innovation sits at the gate (S -> a S)
+        a = nis / limit
+        R = a * R + (a - 1.0) * (H @ P @ H.T)
+        rec["R_inflation"] = a
     x, P, nu, S = kalman.update(np.zeros(15), P, z, H, R)
     # feedback, then reset the error state
     st = em.perturb(st, -x[:9])
