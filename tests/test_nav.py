@@ -348,3 +348,46 @@ def test_uavbench_nav_on_a_rendered_flight(tiny_nav_dataset):
 
     t, p, _ = read_tum(d.root / "nav" / "with_dop_tum.txt")
     assert len(t) == s["epochs"]["images"] and np.all(np.isfinite(p))
+
+
+def test_the_landmark_gate_matches_a_monte_carlo_of_the_predicted_pose(rng):
+    """The gate's innovation covariance (central differences through the projection) against an
+    independent construction: true poses drawn from the covariance, their exact projections plus
+    detection noise; at the 99 % gate about 99 % of them pass, and a wrong landmark does not."""
+    from scipy.stats import chi2
+
+    from estimators.nav.filter import _camera_pose_w, prediction_gate
+
+    plan = make_plan(scenario.load("ci-nav"))
+    files = metadata_files(plan)
+    it = __import__("json").loads(files["imu/errors.json"])["initial_truth"]
+    C_nb = C_nb_from_rpy([0.02, -0.01, 0.7])
+    st = NavState(math.radians(it["lat_deg"]), math.radians(it["lon_deg"]), it["h_m"], np.zeros(3), C_nb)
+    setup = Setup(plan.anchor, plan.C_bc, np.array([0.1, 0.0, 0.2]), st, np.radians([1.0, 1.0, 2.0]))
+    C_wc, p_w, _ = _camera_pose_w(st, setup)
+    # landmarks on the ground inside the view
+    xy_c = rng.uniform(-0.3, 0.3, (8, 2))
+    d_w = np.c_[xy_c, np.ones(8)] @ C_wc.T
+    X = p_w + d_w * ((0.0 - p_w[2]) / d_w[:, 2:3])
+    A = rng.normal(size=(15, 30))
+    C = A @ A.T / 30  # a random correlation structure (full rank)
+    sd = np.array([0.5] * 3 + [0.1] * 3 + [0.003] * 3 + [0.01] * 6)  # m, m/s, rad, biases
+    P = C / np.sqrt(np.outer(np.diag(C), np.diag(C))) * np.outer(sd, sd)
+    sig_n = 0.2 / 3000
+    limit = chi2.ppf(0.99, 2)
+    L = np.linalg.cholesky(P[:9, :9])
+    passed = []
+    for _ in range(400):
+        true = em.perturb(st, L @ rng.normal(size=9))
+        Ct, pt, _ = _camera_pose_w(true, setup)
+        Xc = (X - pt) @ Ct
+        xy = Xc[:, :2] / Xc[:, 2:3] + rng.normal(0, sig_n, (len(X), 2))
+        passed.append(prediction_gate(st, P, setup, X, xy, sig_n, limit))
+    frac = np.mean(passed)
+    assert 0.975 <= frac <= 0.998, frac
+    # a landmark detected at another marker's place is gated, the others pass
+    Xc = (X - p_w) @ C_wc
+    xy = Xc[:, :2] / Xc[:, 2:3]
+    xy[3] = xy[5]
+    ok = prediction_gate(st, P, setup, X, xy, sig_n, chi2.ppf(0.9999, 2))
+    assert not ok[3] and ok[[0, 1, 2, 4, 6, 7]].all()
