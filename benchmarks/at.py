@@ -290,7 +290,7 @@ def _write_seed0(out, mode: str, block: Block, res) -> None:
 SEED0_FILES = {"a": ("eo_adjusted.csv", "points.csv", "residuals.csv"), "b": ("eo_adjusted_b.csv",)}
 
 
-CACHE_FORMAT = 2  # version of the per-draw cache; part of its key
+CACHE_FORMAT = 3  # version of the per-draw cache; part of its key
 
 
 def _inputs_key(d: ds.Dataset, mode: str, cfg: ATConfig) -> str:

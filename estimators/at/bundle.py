@@ -299,6 +299,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     eo = block.eo_prior.copy()
     X = np.where(np.isfinite(X0), X0, 0.0)
     rejected = np.zeros(len(block.image), bool)
+    readmitted = np.zeros(block.n_points, bool)  # deferred points brought back (once each)
     history: list = []
     solver_state: dict = {}
     iterations = 0
@@ -361,7 +362,10 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
             dropped["tracks_dropped_as_merged"] += int(merged.sum())
         # deferred points, intersected again with the adjusted EO
         Xn, okn, _ = _initial_points(block, eo, ~rejected & ~new_rej & ~in_adj[block.point], cfg)
-        readmit = okn & ~in_adj
+        # a point comes back once: one that left again (it fell below two observations or ran
+        # away) would otherwise come back every round and hold the stop criterion off (seen on
+        # paper-a-200m-2x500: rounds 7-10 each readmitted the same point, nothing else changed)
+        readmit = okn & ~in_adj & ~readmitted
         if progress is not None:
             progress(
                 f"round {rnd}: {it_last} iterations, image sigma {sig_est / block.pixel_m:.3f} px "
@@ -379,6 +383,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         rejected |= new_rej
         X[readmit] = Xn[readmit]
         in_adj |= readmit
+        readmitted |= readmit
         dropped["points_readmitted"] += int(readmit.sum())
         # points that fell below two observations leave the adjustment
         still = np.bincount(block.point[in_adj[block.point] & ~rejected], minlength=block.n_points)
