@@ -179,3 +179,26 @@ def test_uavbench_at_on_the_rendered_tiny_dataset(matched_tiny):
     for f in ("summary.json", "report.md", "eo_adjusted.csv", "points.csv", "residuals.csv", "eo_adjusted_b.csv"):
         assert (root / "at" / f).is_file()
     assert "mode a" in (root / "at" / "report.md").read_text()
+
+
+def test_a_point_that_leaves_every_time_it_is_readmitted_does_not_hold_the_stop_off(rng, monkeypatch):
+    """A point that diverges whenever it is in the adjustment (seen on paper-a-200m-2x500: one
+    point left and came back in rounds 7-10): readmitted once, then kept out, and the rounds are
+    those of the block without it; readmitted every round, the adjustment would run to
+    ``max_rounds``."""
+    from estimators.at import bundle
+
+    block, _ = _block(rng, _true_eo(strips=2, n=10))
+    base = adjust(block)
+    cursed = int(np.argmax(np.bincount(block.point)))  # the longest track
+    real = bundle._iterate
+
+    def iterate(pb, *a, **k):
+        eo, X, it, converged, bad = real(pb, *a, **k)
+        return eo, X, it, converged, bad | (pb.points == cursed)
+
+    monkeypatch.setattr(bundle, "_iterate", iterate)
+    res = adjust(block)
+    assert not res.point_used[cursed]
+    assert res.dropped["points_diverged"] == 2 and res.dropped["points_readmitted"] >= 1
+    assert res.rounds < ATConfig().max_rounds and res.rounds <= base.rounds + 2, (res.rounds, base.rounds)
