@@ -16,8 +16,8 @@ drift along a flight as the ground under it gets brighter or darker.
 - **Controller** (:func:`schedule`): the wanted total exposure (time x gain, so that the
   metered mean photo-signal sits at ``target`` of the full well) is followed in log space by a
   first-order lag, ``L_k = L_{k-1} + (1 - exp(-dt / tau)) (W_k - L_{k-1})``, converged on the
-  first frame; then split as :func:`scenegen.image_sensor.auto_exposure` does: the exposure
-  first (up to the blur budget), then the gain (up to 24 dB). ``tau = 0`` follows every frame
+  first frame; then split into the exposure first (up to the blur budget), then the gain (up
+  to 24 dB), as a camera's auto-exposure does. ``tau = 0`` follows every frame
   at once.
 """
 

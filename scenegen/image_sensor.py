@@ -131,15 +131,3 @@ def capture(
     prnu, dsnu = fpn
     e = electrons(mean_photons, qe, prnu, rng) + dark(np.shape(mean_photons), spec, exposure_s, dsnu, rng)
     return digitise(saturate(e, spec), spec, gain_db)
-
-
-def auto_exposure(mean_signal_e_per_s: float, spec: SensorSpec, target: float, max_exposure_s: float,
-                  min_exposure_s: float = 2e-5) -> tuple[float, float]:  # fmt: skip
-    """Exposure time (s) and gain (dB) that put a mean photo-signal of
-    ``mean_signal_e_per_s`` (e-/s) at ``target`` of full scale: the exposure first (up to
-    ``max_exposure_s``, the blur budget), then the gain (up to 24 dB)."""
-    want_e = target * spec.full_well_e
-    t = want_e / max(mean_signal_e_per_s, 1e-9)
-    t = min(max(t, min_exposure_s), max_exposure_s)
-    gain = 20 * math.log10(max(1.0, want_e / max(mean_signal_e_per_s * t, 1e-9)))
-    return t, min(gain, 24.0)

@@ -1,4 +1,4 @@
-"""Auto-exposure: the controller against a closed-form lag and the single-frame split, the
+"""Auto-exposure: the controller against a closed-form lag and a single-frame split by hand, the
 meter against the rendered images it predicts."""
 
 import math
@@ -17,10 +17,16 @@ def test_without_a_lag_every_frame_gets_the_single_frame_setting(rng):
     rate = 10 ** rng.uniform(4, 8, 40)  # e-/s: from too dark (gain) to too bright (shortest exposure)
     t = np.arange(40) * 0.5
     e, g = exposure.schedule(rate, t, SPEC.full_well_e, 0.18, 0.004, 0.0)
-    want = [image_sensor.auto_exposure(r, SPEC, 0.18, 0.004) for r in rate]
-    np.testing.assert_allclose(e, [w[0] for w in want], rtol=1e-12)
-    np.testing.assert_allclose(g, [w[1] for w in want], rtol=1e-9, atol=1e-9)
-    assert (g > 0).any() and (g == 0).any()
+    # the single-frame split by hand: 18 % of full well by exposure first (2e-5 s .. the 4 ms
+    # blur budget), the rest by gain (up to 24 dB)
+    want_e = 0.18 * SPEC.full_well_e
+    t_hand = np.clip(want_e / rate, 2e-5, 0.004)
+    g_hand = np.minimum(20 * np.log10(np.maximum(1.0, want_e / (rate * t_hand))), 24.0)
+    np.testing.assert_allclose(e, t_hand, rtol=1e-12)
+    np.testing.assert_allclose(g, g_hand, rtol=1e-9, atol=1e-9)
+    assert (g > 0).any() and (g == 0).any() and (g == 24.0).any()
+    ok = (g > 0) & (g < 24.0)  # where the gain is at work and not at its limit, the target is met
+    np.testing.assert_allclose(rate[ok] * e[ok] * 10 ** (g[ok] / 20), want_e, rtol=1e-9)
 
 
 @pytest.mark.parametrize("tau", [0.43, 2.0])

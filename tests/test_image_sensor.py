@@ -71,12 +71,3 @@ def test_radiometry_of_a_meadow_by_hand():
     assert E == pytest.approx(0.12 * 130 * 0.9 / (4 * 5.6**2))
     n = sen.photons(E, 3.45e-6, 1e-3, 540e-9)
     assert n == pytest.approx(3620, rel=0.01)
-
-
-def test_auto_exposure_reaches_the_target():
-    rate = 2e6  # e-/s
-    t, g = sen.auto_exposure(rate, SPEC, 0.18, 0.004)
-    assert g == 0.0 and rate * t == pytest.approx(0.18 * SPEC.full_well_e)
-    t, g = sen.auto_exposure(1e5, SPEC, 0.18, 0.004)  # too dark: longest exposure, then gain
-    assert t == 0.004
-    assert 1e5 * t * 10 ** (g / 20) == pytest.approx(0.18 * SPEC.full_well_e, rel=1e-9)
