@@ -152,7 +152,11 @@ def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
             "nis_mean": float(np.mean(nis)) if len(nis) else None,
             "updates_rejected_nis": int(sum(bool(r.get("nis_rejected")) for r in log.epochs)),
             "fixes_gated_by_landmarks": int(sum(bool(r.get("fix_gated")) for r in log.epochs)),
-            "updates_forced_nis": int(sum(bool(r.get("nis_forced")) for r in log.epochs)),
+            # fixes taken with the gates open after nis_max_rejections gated ones; of them, those
+            # whose NIS was over the gate, taken with R inflated to it
+            "updates_gates_open": int(sum(bool(r.get("gates_open")) for r in log.epochs)),
+            "updates_forced_nis": int(sum("R_inflation" in r for r in log.epochs)),
+            "landmarks_misshapen": int(sum(r.get("landmarks_misshapen", 0) for r in log.epochs)),
             "landmarks_rejected": int(sum(r.get("landmarks_rejected", 0) for r in log.epochs)),
             "landmarks_gated": int(sum(r.get("landmarks_gated", 0) for r in log.epochs)),
             "normalised_error_rms": (
@@ -179,7 +183,7 @@ def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
     ds.atomic_write_text(d.root / OUT / f"{name}_epochs.csv", _epochs_csv(log, e))
 
 
-CACHE_FORMAT = 6  # version of the per-draw cache; part of its key
+CACHE_FORMAT = 7  # version of the per-draw cache; part of its key
 
 
 def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:

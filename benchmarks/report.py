@@ -69,7 +69,10 @@ def nav_metrics(nav: dict) -> dict:
             _metric(out, f"nav.{name}.{axis}.variance", [p[axis]["variance"] for p in per], f"{unit}^2")
         _metric(out, f"nav.{name}.position_rmse", m["position_rmse_m_over_seeds"], "m")
         s0 = m["seed0"]
-        for c in ("updates_rejected_nis", "updates_forced_nis", "landmarks_rejected", "landmarks_gated"):
+        for c in (
+            "updates_rejected_nis", "updates_gates_open", "updates_forced_nis",
+            "landmarks_misshapen", "landmarks_rejected", "landmarks_gated",
+        ):  # fmt: skip
             if s0.get(c) is not None:
                 out[f"nav.{name}.{c}"] = {"value": float(s0[c]), "unit": "count"}
         if "nees_mean_over_seeds" in m:

@@ -10,7 +10,15 @@ import pytest
 from estimators.nav import errormodel as em
 from estimators.nav.filter import H23, Images, NavConfig, Setup, run
 from estimators.nav.strapdown import NavState, step
-from estimators.nav.vision import VisionError, diagonal_intersection, dop, observation_matrix, resect, robust_resect
+from estimators.nav.vision import (
+    VisionError,
+    diagonal_intersection,
+    dop,
+    marker_shape_residual,
+    observation_matrix,
+    resect,
+    robust_resect,
+)
 from scenegen import scenario
 from scenegen.earth import RATE, normal_gravity, radii
 from scenegen.generate import make_plan, metadata_files
@@ -177,6 +185,68 @@ def test_robust_resection_refuses_three_landmarks_that_disagree(rng):
     X[1] += [-70.0, 40.0, 0.0]
     with pytest.raises(VisionError, match="agree"):
         robust_resect(xy, X, C_wc, p, 3.0 / 3000)
+
+
+def _marker_views(rng, n, half_m=2.5, h_m=300.0, tilt=0.2):
+    """``n`` views of a square marker of side ``2 half_m`` on tilted ground from ``h_m`` (the
+    defaults: ~50 px across at f = 3000 px), each from its own pose: normalised corners
+    ``(n, 4, 2)`` and the square in map coordinates ``(n, 4, 3)``."""
+    sq = np.array([[-1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [1.0, -1.0, 0.0], [-1.0, -1.0, 0.0]]) * half_m
+    xy, X = [], []
+    for _ in range(n):
+        C_wc = rot_z(rng.uniform(0, 2 * np.pi)) @ rot_x(np.pi + rng.uniform(-tilt, tilt))
+        p = np.r_[rng.uniform(-50, 50, 2), h_m]
+        ground = rot_x(rng.uniform(-tilt, tilt)) @ rot_z(rng.uniform(0, 2 * np.pi))
+        Xw = sq @ ground.T + [*rng.uniform(-80, 80, 2), 5.0]
+        Xc = (Xw - p) @ C_wc
+        xy.append(Xc[:, :2] / Xc[:, 2:3])
+        X.append(Xw)
+    return np.array(xy), np.array(X)
+
+
+def test_marker_shape_residual_has_two_degrees_of_freedom_and_sees_a_moved_corner(rng):
+    """Exact corners fit; independent corner noise of sigma s gives residual^2 / s^2 ~ chi-square(2)
+    on a marker large in the image (mean 2: a homography fit would leave 0, a fit of the centre
+    alone 6), less on a small nearly fronto-parallel one (the check is conservative there); a
+    corner moved 5 px is far outside the 1 px the filter allows."""
+    f, s = 3000.0, 0.25
+    xy, X = _marker_views(rng, 1500)
+    assert np.max(marker_shape_residual(xy, X)) * f < 1e-6
+    small = np.mean((marker_shape_residual(xy + rng.normal(0, s / f, xy.shape), X) * f) ** 2) / s**2
+    xyl, Xl = _marker_views(rng, 1500, half_m=10.0, h_m=100.0, tilt=0.6)  # ~600 px across
+    large = np.mean((marker_shape_residual(xyl + rng.normal(0, s / f, xyl.shape), Xl) * f) ** 2) / s**2
+    assert 1.85 < large < 2.15 and 1.0 < small < large, (small, large)
+    moved = xy[:64].copy()
+    ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    moved[np.arange(64), np.arange(64) % 4] += 5.0 / f * np.column_stack([np.cos(ang), np.sin(ang)])
+    r5 = marker_shape_residual(moved, X[:64]) * f
+    assert np.all(r5 > 2.0) and np.all(r5 < 5.0), (r5.min(), r5.max())
+
+
+def test_the_filter_drops_a_misshapen_marker_and_counts_it():
+    """One of four landmarks with a shape residual over ``marker_shape_px`` leaves three, and the
+    record says why; with the check off all four enter."""
+    from estimators.nav.filter import _camera_pose_w, _vision_update
+    from scenegen.earth import Anchor
+
+    anchor = Anchor(math.radians(30.0), math.radians(114.0), 0.0)
+    st = NavState(anchor.lat, anchor.lon, 200.0, np.zeros(3), np.eye(3))
+    setup = Setup(anchor, rot_z(np.pi / 2) @ rot_x(0.0), np.zeros(3), st, np.radians([0.1, 0.1, 0.5]))
+    C_wc, p_w, _ = _camera_pose_w(st, setup)
+    X = p_w + np.array([[30.0, 20.0, -200.0], [-25.0, 30.0, -200.0], [-30.0, -20.0, -200.0], [20.0, -35.0, -200.0]])
+    Xc = (X - p_w) @ C_wc
+    assert np.all(Xc[:, 2] > 0)
+    f = 2000.0
+    shape = np.array([0.1, 3.0, 0.2, 0.1]) / f
+    imgs = Images(np.array([0.0]), [Xc[:, :2] / Xc[:, 2:3]], [X], f, [shape])
+    P = np.diag([0.5**2] * 3 + [0.1**2] * 3 + [1e-6] * 3 + [1e-4] * 3 + [1e-10] * 3)
+    for limit, want in ((1.0, 3), (1e9, 4)):
+        cfg = NavConfig(marker_shape_px=limit)
+        rec = {}
+        sig_n = cfg.sigma_landmark_px / f
+        _vision_update(st, P, np.zeros(3), np.zeros(3), imgs, 0, setup, "dop", cfg, sig_n, None, rec)
+        assert rec["landmarks"] == want and rec["landmarks_misshapen"] == 4 - want
+        assert rec["updated"]
 
 
 def test_observation_matrix_matches_central_differences(rng):

@@ -7,7 +7,8 @@ landmark sigmas, on one dataset with landmark detections, over seeded IMU draws.
 (the navigation writes only ``nav/``, by atomic renames). Printed per setting: position RMSE over
 the draws, the mean NEES of the 9 navigation states (a consistent filter: 9), the fraction of
 epochs whose NEES lies in the two-sided 95 % band of chi-square(9) [2.70, 19.02] (consistent:
-0.95), the mean NIS of the accepted fixes (6 states) and the fixes gated and forced.
+0.95), the mean NIS of the accepted fixes (6 states) and the fixes gated and forced, the
+landmarks dropped by the shape check and by the landmark gate.
 """
 
 from __future__ import annotations
@@ -23,13 +24,16 @@ import numpy as np
 
 from benchmarks.nav import run_nav
 
+NO_SHAPE = {"marker_shape_px": 1e9}
 SETTINGS = (
-    ("defaults (covariance R, sigma 0.12 px, NIS gate)", {}),
+    ("defaults (covariance R, sigma 0.06 px, shape check 1 px, gates)", {}),
     ("covariance R, no NIS gate", {"nis_gate": 1.0}),
-    ("covariance R, sigma 0.05 px", {"sigma_landmark_px": 0.05}),
-    ("covariance R, sigma 0.05 px, gate never forced", {"sigma_landmark_px": 0.05, "nis_max_rejections": 10**9}),
-    ("paper B's DOP R, sigma 0.12 px", {"r_model": "dop"}),
-    ("paper B's DOP R, sigma 0.25 px (the former default)", {"r_model": "dop", "sigma_landmark_px": 0.25}),
+    ("paper B's DOP R", {"r_model": "dop"}),
+    ("no shape check, sigma 0.12 px (the former default)", {**NO_SHAPE, "sigma_landmark_px": 0.12}),
+    ("sigma 0.05 px", {"sigma_landmark_px": 0.05}),
+    ("sigma 0.07 px", {"sigma_landmark_px": 0.07}),
+    ("no shape check", NO_SHAPE),
+    ("no shape check, gate never forced", {**NO_SHAPE, "nis_max_rejections": 10**9}),
 )
 
 
@@ -45,8 +49,11 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None)
     a = ap.parse_args(argv)
     work = a.work or Path(tempfile.mkdtemp(prefix="nav-consistency-"))
-    print("| setting | draws | position RMSE (m) | mean NEES | epochs in 95 % band | mean NIS | gated | forced |")
-    print("| --- | ---: | --- | --- | --- | --- | --- | --- |")
+    print(
+        "| setting | draws | position RMSE (m) | mean NEES | epochs in 95 % band | mean NIS | fixes gated"
+        " | fixes forced | landmarks misshapen | landmarks gated |"
+    )
+    print("| --- | ---: | --- | --- | --- | --- | --- | --- | --- | --- |")
     for i, (label, over) in enumerate(SETTINGS):
         root = work / f"setting{i}"
         if root.exists():
@@ -61,7 +68,9 @@ def main(argv=None) -> int:
         print(
             f"| {label} | {a.seeds} | {_rng(m['position_rmse_m_over_seeds'])} | {_rng(m['nees_mean_over_seeds'])}"
             f" | {_rng([p['nees_inside_95pct'] for p in per])} | {_rng([p['nis_mean'] for p in per])}"
-            f" | {_rng([p['updates_rejected_nis'] for p in per])} | {_rng([p['updates_forced_nis'] for p in per])} |",
+            f" | {_rng([p['updates_rejected_nis'] + p['fixes_gated_by_landmarks'] for p in per])}"
+            f" | {_rng([p['updates_forced_nis'] for p in per])} | {_rng([p['landmarks_misshapen'] for p in per])}"
+            f" | {_rng([p['landmarks_gated'] for p in per])} |",
             flush=True,
         )
         shutil.rmtree(root)

@@ -1,6 +1,7 @@
 """Navigation with wrong landmark detections: corrupt a fraction of a dataset's marker
-detections (a wrong id, or one corner moved 5-50 px), run the navigation with the robust
-vision fix and NIS gate, and without them, and compare the with-DOP position RMSE.
+detections (a wrong id, or one corner moved 5-50 px), run the navigation with the defaults
+(shape check of each marker, landmark gate, robust resection, NIS gate), with the shape check
+or the robust resection alone, and without any check, and compare the with-DOP position RMSE.
 
     python -m benchmarks.perf.nav_outliers DIR [--fraction 0.1] [--seeds 10] [--work WORK]
 
@@ -62,6 +63,9 @@ def corrupt(root: Path, fraction: float, rng: np.random.Generator) -> dict:
     return s["corrupted"]
 
 
+NO_REJECTION = {"marker_shape_px": 1e9, "outlier_px": 1e9, "nis_gate": 1.0, "landmark_gate": 1.0}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dir")
@@ -74,9 +78,10 @@ def main(argv=None) -> int:
     for label, corrupted, over in (
         ("clean detections, defaults (landmark and NIS gates, robust resection)", False, None),
         (f"{a.fraction:.0%} corrupted, defaults", True, None),
-        (f"{a.fraction:.0%} corrupted, no rejection", True, {"outlier_px": 1e9, "nis_gate": 1.0, "landmark_gate": 1.0}),
-        (f"{a.fraction:.0%} corrupted, robust resection alone", True, {"nis_gate": 1.0, "landmark_gate": 1.0}),
-        ("clean detections, no rejection", False, {"outlier_px": 1e9, "nis_gate": 1.0, "landmark_gate": 1.0}),
+        (f"{a.fraction:.0%} corrupted, no rejection", True, NO_REJECTION),
+        (f"{a.fraction:.0%} corrupted, shape check alone", True, {**NO_REJECTION, "marker_shape_px": 1.0}),
+        (f"{a.fraction:.0%} corrupted, robust resection alone", True, {**NO_REJECTION, "outlier_px": 3.0}),
+        ("clean detections, no rejection", False, NO_REJECTION),
     ):
         root = work / label.split(" (")[0].replace(" ", "_").replace(",", "").replace("%", "pct")
         if not root.exists():
@@ -94,6 +99,8 @@ def main(argv=None) -> int:
                 "with_dop_position_rmse_m_mean": float(np.mean(m["position_rmse_m_over_seeds"])),
                 "nees_mean": float(np.mean(m["nees_mean_over_seeds"])),
                 "updates_rejected_nis_seed0": m["seed0"]["updates_rejected_nis"],
+                "landmarks_misshapen_seed0": m["seed0"]["landmarks_misshapen"],
+                "landmarks_gated_seed0": m["seed0"]["landmarks_gated"],
                 "landmarks_rejected_seed0": m["seed0"]["landmarks_rejected"],
                 "epochs_with_fix": m["seed0"]["epochs_with_fix"],
                 "wall_s": time.perf_counter() - t0,

@@ -32,10 +32,17 @@ from .vision import VisionError, dop, observation_matrix, robust_resect
 class NavConfig:
     """Filter settings (TOML section ``[nav]``; unknown keys are rejected)."""
 
-    # landmark-centre detection sigma (px, per axis): the RMS of the centre (mean of the four ArUco
-    # corners) errors within 3 px, measured on ci-nav's renders: 0.12 px (matching summary
-    # landmark_centre_error_px; corner errors are ~0.25 px but correlated within a marker)
-    sigma_landmark_px: float = 0.12
+    # landmark-centre detection sigma (px, per axis): the RMS of the centre errors (where the
+    # diagonals of the detected corners meet) of the detections that pass the shape check below,
+    # pooled over ci-nav (0.069 px, 1,528 detections) and paper-b-figure8-2hz (0.055 px, 1,728):
+    # 0.062 px (benchmarks/perf/landmark_shape.py). Over all detections: 0.16 and 0.11 px, a
+    # heavy tail of markers cut by the image border that the shape check removes
+    sigma_landmark_px: float = 0.06
+    # a detection whose four corners are farther than this from the image of the surveyed square
+    # (root sum of squares over the corners, px, at the best pose of that marker alone) is
+    # dropped: 1.07 px is the 99.99 % quantile of chi-square(2) for independent corner errors of
+    # 0.25 px (the corners' RMS error); a corner moved by d px gives about d / 2
+    marker_shape_px: float = 1.0
     visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
     min_landmarks: int = 3  # fewer: time update only
     cov_every: int = 10  # propagate the covariance every this many IMU samples
@@ -71,7 +78,7 @@ class NavConfig:
     gyro_arw: float = 0.5 * math.pi / 180 / 60  # rad/sqrt(s)
 
     def __post_init__(self):
-        for k in ("sigma_landmark_px", "visible_range_m", "init_sigma_pos_m", "init_sigma_vel_mps"):
+        for k in ("sigma_landmark_px", "marker_shape_px", "visible_range_m", "init_sigma_pos_m", "init_sigma_vel_mps"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"nav.{k}: expected a positive number, got {getattr(self, k)!r}")
         if self.min_landmarks < 3:
@@ -98,6 +105,8 @@ class Images:
     xy_n: list  # per image: (k, 2) undistorted normalised image points (OpenCV axes)
     X_w: list  # per image: (k, 3) surveyed landmark positions in w (m)
     f_px: float  # focal length (px), to express the sigma in rad
+    # per image: (k,) the marker's shape residual (rad, vision.marker_shape_residual); None: unchecked
+    shape_rad: list | None = None
 
 
 @dataclass(frozen=True)
@@ -226,7 +235,7 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
                     gated_in_row += 1
                 elif rec["updated"]:
                     gated_in_row = 0
-                    rec["nis_forced"] = not gate
+                    rec["gates_open"] = not gate
             log.lat[j], log.lon[j], log.h[j] = st.lat, st.lon, st.h
             log.vel_n[j] = st.vel_n
             log.rpy[j] = rpy_from_C_nb(st.C_nb)
@@ -269,6 +278,10 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     if len(X):
         near = np.linalg.norm(X - p_w, axis=1) <= cfg.visible_range_m
         X, xy = X[near], xy[near]
+    if len(X) and images.shape_rad is not None:  # a detection that is no image of its square
+        good = images.shape_rad[j][near] * images.f_px <= cfg.marker_shape_px
+        rec["landmarks_misshapen"] = int((~good).sum())
+        X, xy = X[good], xy[good]
     rec["landmarks"] = int(len(X))
     if gate and cfg.landmark_gate < 1 and len(X) >= cfg.min_landmarks:
         ok = prediction_gate(st, P, setup, X, xy, sig_n, chi2.ppf(cfg.landmark_gate, 2))

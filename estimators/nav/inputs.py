@@ -17,7 +17,7 @@ from scenegen.rotations import C_nb_from_rpy
 from ..at.inputs import read_table
 from .filter import Images, NavConfig, Setup
 from .strapdown import NavState
-from .vision import diagonal_intersection
+from .vision import diagonal_intersection, marker_shape_residual
 
 
 def anchor_of(d: ds.Dataset) -> Anchor:
@@ -76,15 +76,18 @@ def images(d: ds.Dataset) -> Images:
     per: dict[str, dict[int, np.ndarray]] = {}
     for name, row in zip(tab.names, rows):
         per.setdefault(str(name), {}).setdefault(int(row[0]), np.full((4, 2), np.nan))[int(row[1])] = row[2:4]
-    xy_n, X_w = [], []
+    xy_n, X_w, shape = [], [], []
     for name in names:
         marks = {m: c for m, c in per.get(name, {}).items() if np.isfinite(c).all() and m in survey}
         if marks:
             ids = sorted(marks)
-            uv = diagonal_intersection(np.stack([marks[m] for m in ids]))
-            xy_n.append(rays_c(camera, uv)[:, :2])
+            uv = np.stack([marks[m] for m in ids])  # (k, 4, 2) px
+            xy_n.append(rays_c(camera, diagonal_intersection(uv))[:, :2])
             X_w.append(np.stack([survey[m].mean(axis=0) for m in ids]))
+            corners_n = rays_c(camera, uv.reshape(-1, 2))[:, :2].reshape(-1, 4, 2)
+            shape.append(marker_shape_residual(corners_n, np.stack([survey[m] for m in ids])))
         else:
             xy_n.append(np.zeros((0, 2)))
             X_w.append(np.zeros((0, 3)))
-    return Images(t, xy_n, X_w, camera.f_px)
+            shape.append(np.zeros(0))
+    return Images(t, xy_n, X_w, camera.f_px, shape)

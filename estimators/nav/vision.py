@@ -10,6 +10,8 @@ eqs. (12)-(15).
 
 Landmarks are ArUco markers: the landmark point is the marker centre, measured as the
 intersection of the diagonals of the four detected corners (a projective invariant).
+:func:`marker_shape_residual` checks a detection on its own: its four corners must be the
+image of the surveyed square under some camera pose.
 """
 
 from __future__ import annotations
@@ -38,6 +40,40 @@ def diagonal_intersection(corners) -> np.ndarray:
     qp = q - p
     t = (qp[:, 0] * s[:, 1] - qp[:, 1] * s[:, 0]) / cross
     return p + t[:, None] * r
+
+
+def marker_shape_residual(xy_n, X_w) -> np.ndarray:
+    """How far detected corners ``xy_n (k, 4, 2)`` (undistorted normalised image points, OpenCV
+    axes, ArUco order) are from the image of their surveyed square ``X_w (k, 4, 3)`` (m) under
+    the best camera pose for that marker alone: 8 measurements, 6 unknowns, so 2 degrees of
+    freedom check the detection. The pose is OpenCV's IPPE (both planar solutions) refined by
+    Levenberg-Marquardt; returns the root sum of squares of the 4 corner residuals at the
+    better one ``(k,)`` (rad; times the focal length in px: px). With independent corner
+    errors of sigma s, ``residual^2 / s^2`` follows chi-square(2) on a marker large in the
+    image; a small, nearly fronto-parallel one leaves less (its two planar poses merge). A
+    marker cut by the image border, partly hidden or with one corner wrong gives a large one;
+    one whose corners cannot be fitted at all gives inf."""
+    xy = np.asarray(xy_n, dtype=np.float64)
+    X = np.asarray(X_w, dtype=np.float64)
+    out = np.full(len(xy), np.inf)
+    K = np.eye(3)
+    for i in range(len(xy)):
+        # the square in its own plane (z = 0): OpenCV's IPPE finds no pose for some
+        # placements of a plane given in map coordinates
+        c = X[i] - X[i].mean(axis=0)
+        local = c @ np.linalg.svd(c)[2].T
+        local[:, 2] = 0.0
+        obj = np.ascontiguousarray(local).reshape(4, 1, 3)
+        img = np.ascontiguousarray(xy[i]).reshape(4, 1, 2)
+        try:
+            n, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, None, flags=cv2.SOLVEPNP_IPPE)
+        except cv2.error:
+            continue
+        for rv, tv in zip(rvecs[:n], tvecs[:n]):
+            rv, tv = cv2.solvePnPRefineLM(obj, img, K, None, rv, tv)
+            proj, _ = cv2.projectPoints(obj, rv, tv, K, None)
+            out[i] = min(out[i], float(np.sqrt(np.sum((proj.reshape(4, 2) - xy[i]) ** 2))))
+    return out
 
 
 @dataclass(frozen=True)
