@@ -209,6 +209,8 @@ def _cmd_gate(args) -> int:
 
 
 def _cmd_peer(args) -> int:
+    if args.pipeline == "gtsam-at":
+        return _peer_gtsam_at(args)
     from .peers.colmap_run import run_colmap
 
     s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr))
@@ -227,6 +229,24 @@ def _cmd_peer(args) -> int:
             line += "   ours " + " ".join(f"{o[part][k]['rmse']:8.3f}" for k in keys)
         print(line)
     print(f"results: {args.dir}/peers/colmap/report.md, summary.json")
+    return 0
+
+
+def _peer_gtsam_at(args) -> int:
+    from .peers.gtsam_at import run_gtsam_at
+
+    s = run_gtsam_at(args.dir, progress=lambda m: print(m, file=sys.stderr))
+    for label, keys, part in (
+        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
+        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
+        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
+    ):
+        print(f"  {label:26s} GTSAM " + " ".join(f"{s['peer'][part][k]['rmse']:8.3f}" for k in keys)
+              + "   ours " + " ".join(f"{s['ours'][part][k]['rmse']:8.3f}" for k in keys))  # fmt: skip
+    d = s["same_cost"]["largest_difference_to_ours"]
+    print(f"  same cost as our last round: GTSAM's optimum within {d['eo_position_m'] * 1e3:.3f} mm, "
+          f"{d['eo_angle_deg'] * 3600:.3f} arcsec (EO) and {d['ground_m'] * 1e3:.3f} mm (ground) of ours")  # fmt: skip
+    print(f"results: {args.dir}/peers/gtsam-at/report.md, summary.json")
     return 0
 
 
@@ -353,7 +373,10 @@ def main(argv=None) -> int:
     g.add_argument("--scenario", help="take the gates from this scenario name or file instead of the report")
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
-    pe.add_argument("pipeline", choices=["colmap"], help="colmap: pycolmap's features, matching and mapping")
+    pe.add_argument(
+        "pipeline", choices=["colmap", "gtsam-at"],
+        help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's block",
+    )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)
     ex = sub.add_parser("export", help="write a dataset as COLMAP, OPK, EuRoC/ASL or TUM for other pipelines")

@@ -248,3 +248,45 @@ def test_tum_body_trajectories_score_like_our_navigation(tiny_nav_dataset, tmp_p
             assert got[a]["variance"] == pytest.approx(v["variance"], rel=1e-6, abs=1e-10), (mode, a)
     with pytest.raises(ValueError, match="absolute only"):
         score_file(root, "tum-body", root / "truth" / "trajectory_tum.txt", align="sim3")
+
+
+def test_gtsam_projects_our_eo_as_our_collinearity_does(rng):
+    """GTSAM's pinhole camera at the pose we hand it (OPK -> C_wc, photo coordinates -> OpenCV
+    pixels) projects ground points where our collinearity equation does: an independent
+    construction of the geometry the peer and our AT share only through scenegen.axes."""
+    import gtsam
+
+    from estimators.at.collinearity import project
+    from scenegen.axes import C_wc_from_opk
+
+    c, pix = 0.017, 3.45e-6
+    eo = np.array([[10.0, -20.0, 210.0, 0.03, -0.02, 1.2], [60.0, 5.0, 190.0, -0.04, 0.05, -2.9]])
+    K = gtsam.Cal3_S2(c / pix, c / pix, 0.0, 0.0, 0.0)
+    for e in eo:
+        X = np.column_stack([rng.uniform(-60, 60, (20, 2)) + e[:2], rng.uniform(-5, 5, 20)])
+        xy = project(np.tile(e, (20, 1)), X, c)
+        cam = gtsam.PinholeCameraCal3_S2(gtsam.Pose3(gtsam.Rot3(C_wc_from_opk(e[None, 3:])[0]), e[:3]), K)
+        uv = np.array([cam.project(x) for x in X])
+        np.testing.assert_allclose(uv, np.column_stack([xy[:, 0], -xy[:, 1]]) / pix, atol=1e-6)
+
+
+def test_peer_gtsam_at_minimises_the_cost_our_last_round_minimised(matched_tiny, tmp_path):
+    import shutil
+
+    from benchmarks.peers.gtsam_at import run_gtsam_at
+
+    root = tmp_path / "ds"
+    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    s = run_gtsam_at(root)
+    m = s["same_cost"]["started_at_ours"]
+    # our AT stops when its corrections fall below 1 mm and 1e-5 rad: started at our solution,
+    # GTSAM (its own projection, Jacobians and solver) stays within that and finds no lower cost
+    assert m["eo_position_m"] < 1e-3 and np.radians(m["eo_angle_deg"]) < 1e-5 and m["ground_m"] < 1e-2, m
+    assert m["error_after"] >= m["error_at_ours"] * (1 - 1e-5), m
+    # from the same start it finds no lower cost than ours either (it may stop short on this
+    # single five-image strip)
+    assert s["same_cost"]["error"] >= m["error_at_ours"] * (1 - 1e-5)
+    # the peer on its own (no rejection, the a-priori sigma) is scored like ours and lands in the GPS datum
+    assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
+    assert s["peer"]["iterations"] > 0 and s["peer"]["solve_s"] > 0
+    assert "same cost as our last round" in (root / "peers" / "gtsam-at" / "report.md").read_text().lower()

@@ -1,0 +1,348 @@
+"""``uavbench peer gtsam-at DIR``: GTSAM's Levenberg-Marquardt on the block our AT adjusts,
+scored by our metrics and reported beside it.
+
+Same inputs as our AT (mode a, draw 0): the thinned tie-point tracks of ``matching/``
+(:func:`benchmarks.at._mode_a_block`), the GPS/IMU EO with its sigmas (``eo/measured.csv``),
+the known camera (photo coordinates as pixels about the principal point, held fixed), no
+ground control; the same start (the GPS/IMU EO and the ground points intersected from it,
+the points our AT admits at the start, :func:`estimators.at.bundle._initial_points`); the
+same weights: the image sigma of ``[at]`` with GTSAM's Huber at ``at.huber_k`` on each
+observation's 2-D whitened error (as ours), the GPS positions as ``GPSFactor`` (world frame:
+``PriorFactorPose3``'s translation would be in the body frame) and the attitudes as a
+factor on omega-phi-kappa, our prior's own residual (``PoseRotationPrior3D``'s tangent-space
+error equals it only to first order). What GTSAM does not do: reject observations, re-estimate
+the image sigma, readmit deferred points. Its posterior covariance (``Marginals``) is with
+the a-priori sigmas; sigma0 is ``sqrt(2 E / r)`` with E the graph's (robust) error.
+
+Written to ``DIR/peers/gtsam-at/summary.json`` and ``report.md``:
+
+- ``peer``: GTSAM on the block as above (what a user of GTSAM given our inputs gets);
+- ``same_cost``: GTSAM given our AT's final observation set and final image sigma: it
+  minimises the cost our last round minimised, from the same start (the optima should agree;
+  on a single short strip GTSAM's LM crawls along the weak roll direction and may stop short)
+  and started at our solution (it should not move nor find a lower cost: an independent
+  evaluation of our collinearity, Jacobians and solver).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from estimators.at.bundle import _initial_points, adjust
+from estimators.at.problem import ATConfig, Block
+from scenegen import dataset as ds
+from scenegen.axes import C_wc_from_opk, opk_from_C_wc
+from scenegen.errors import UavBenchError
+
+from .. import metrics
+
+OUT = "peers/gtsam-at"
+
+
+def _gtsam():
+    try:
+        import gtsam
+    except ImportError:
+        raise UavBenchError(
+            "uavbench peer gtsam-at: needs GTSAM (pip install 'uavbench[gtsam]', or pip install gtsam)"
+        ) from None
+    return gtsam
+
+
+def _opk(pose) -> np.ndarray:
+    return opk_from_C_wc(pose.rotation().matrix()[None])[0]
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _attitude_factor(gtsam, key, opk_prior, sigma_rad):
+    """Residual ``opk(pose) - opk_prior`` (wrapped) with its Jacobian by central differences
+    over the pose's rotation tangent (1e-6 rad; the translation columns are zero)."""
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma_rad, dtype=float))
+    prior = np.asarray(opk_prior, dtype=float)
+
+    def error(this, values, H):
+        pose = values.atPose3(this.keys()[0])
+        e = _wrap(_opk(pose) - prior)
+        if H is not None:
+            J = np.zeros((3, 6))
+            R = pose.rotation()
+            for c in range(3):
+                d = np.zeros(3)
+                d[c] = 1e-6
+                plus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(d)).matrix()[None])[0]
+                minus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(-d)).matrix()[None])[0]
+                J[:, c] = _wrap(plus - minus) / 2e-6
+            H[0] = J
+        return e
+
+    return gtsam.CustomFactor(noise, [key], error)
+
+
+def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sigma_px: float, huber_k: float,
+          robust: bool = True, marginals: bool = False, eo_start=None, max_iterations: int = 500) -> dict:  # fmt: skip
+    """GTSAM on the observations ``obs`` (bool ``(n,)``) of ``block`` whose points are in
+    ``points`` (bool ``(n_points,)``), started from the GPS/IMU EO (or ``eo_start``) and ``X0``
+    (``max_iterations = 0`` only evaluates). Returns the EO ``(m, 6)``, the points
+    ``(n_points, 3)`` (NaN where not solved), the graph's error before and after, the
+    iterations, the solve time (optimiser only) and, with ``marginals``, the posterior sigmas
+    (EO in m and rad, points in m)."""
+    gtsam = _gtsam()
+    X = gtsam.symbol_shorthand.X
+    L = gtsam.symbol_shorthand.L
+    pix = block.pixel_m
+    f_px = block.c_m / pix
+    K = gtsam.Cal3_S2(f_px, f_px, 0.0, 0.0, 0.0)
+    base = gtsam.noiseModel.Isotropic.Sigma(2, float(sigma_px))
+    huber = gtsam.noiseModel.mEstimator.Huber.Create(float(huber_k))
+    noise = gtsam.noiseModel.Robust.Create(huber, base) if robust else base
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    eo0 = block.eo_prior
+    start = eo0 if eo_start is None else np.asarray(eo_start, dtype=float)
+    C0 = C_wc_from_opk(start[:, 3:])
+    for i in range(block.images):
+        values.insert(X(i), gtsam.Pose3(gtsam.Rot3(C0[i]), start[i, :3]))
+        graph.add(gtsam.GPSFactor(X(i), eo0[i, :3], gtsam.noiseModel.Diagonal.Sigmas(block.eo_sigma[i, :3])))
+        graph.add(_attitude_factor(gtsam, X(i), eo0[i, 3:], block.eo_sigma[i, 3:]))
+    use = obs & points[block.point]
+    for j in np.flatnonzero(points):
+        values.insert(L(int(j)), np.asarray(X0[j], dtype=float))
+    # photo coordinates (x right, y up, m) -> OpenCV pixels about the principal point (x right, y down)
+    uv = np.column_stack([block.xy_m[:, 0], -block.xy_m[:, 1]]) / pix
+    for o in np.flatnonzero(use):
+        graph.add(gtsam.GenericProjectionFactorCal3_S2(uv[o], noise, X(int(block.image[o])), L(int(block.point[o])), K))
+    params = gtsam.LevenbergMarquardtParams()
+    # damping scaled by the diagonal (as ours): with lambda * I the steps crawl along the weak
+    # directions of a single strip (roll about its axis against the GPS positions)
+    params.setDiagonalDamping(True)
+    params.setMaxIterations(int(max_iterations))
+    params.setRelativeErrorTol(1e-12)
+    params.setAbsoluteErrorTol(0.0)
+    err0 = graph.error(values)
+    t0 = time.perf_counter()
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = opt.optimize()
+    solve_s = time.perf_counter() - t0
+    eo = np.zeros((block.images, 6))
+    for i in range(block.images):
+        p = result.atPose3(X(i))
+        eo[i, :3] = p.translation()
+        eo[i, 3:] = _opk(p)
+    Xw = np.full((block.n_points, 3), np.nan)
+    for j in np.flatnonzero(points):
+        Xw[j] = result.atPoint3(L(int(j)))
+    err = graph.error(result)
+    redundancy = 2 * int(use.sum()) - 3 * int(points.sum())  # the 6 prior rows per image balance its 6 unknowns
+    out = {
+        "eo": eo,
+        "X_w": Xw,
+        "error_start": float(err0),
+        "error": float(err),
+        "sigma0": float(np.sqrt(2 * err / redundancy)) if redundancy > 0 else float("nan"),
+        "redundancy": redundancy,
+        "iterations": int(opt.iterations()),
+        "observations": int(use.sum()),
+        "solve_s": solve_s,
+    }
+    if marginals:
+        t1 = time.perf_counter()
+        mg = gtsam.Marginals(graph, result)
+        s_eo = np.zeros((block.images, 6))
+        for i in range(block.images):
+            P = mg.marginalCovariance(X(i))  # tangent (rotation, translation), body frame
+            R = result.atPose3(X(i)).rotation().matrix()
+            s_eo[i, :3] = np.sqrt(np.diag(R @ P[3:, 3:] @ R.T))
+            J = np.zeros((3, 3))  # opk per body rotation vector, central differences
+            for c in range(3):
+                d = np.zeros(3)
+                d[c] = 1e-6
+                Rp = gtsam.Rot3(R).compose(gtsam.Rot3.Expmap(d)).matrix()
+                Rm = gtsam.Rot3(R).compose(gtsam.Rot3.Expmap(-d)).matrix()
+                J[:, c] = _wrap(opk_from_C_wc(Rp[None])[0] - opk_from_C_wc(Rm[None])[0]) / 2e-6
+            s_eo[i, 3:] = np.sqrt(np.diag(J @ P[:3, :3] @ J.T))
+        s_X = np.full((block.n_points, 3), np.nan)
+        for j in np.flatnonzero(points):
+            s_X[j] = np.sqrt(np.diag(mg.marginalCovariance(L(int(j)))))
+        out["sigma_eo"] = s_eo
+        out["sigma_X"] = s_X
+        out["marginals_s"] = time.perf_counter() - t1
+    return out
+
+
+def _scores(sol: dict, block: Block, eo_true, X_true, points) -> dict:
+    gm = points & np.isfinite(X_true[:, 0]) & np.isfinite(sol["X_w"][:, 0])
+    sc = {
+        "eo": metrics.eo_table(metrics.eo_errors(sol["eo"], eo_true)),
+        "gp": metrics.gp_table((sol["X_w"] - X_true)[gm]),
+    }
+    if "sigma_eo" in sol:
+        v = sol["sigma_eo"]
+        v = np.column_stack([v[:, :3], np.degrees(v[:, 3:])])
+        sc["posterior_sigma_rms"] = {a: float(np.sqrt(np.mean(v[:, i] ** 2))) for i, a in enumerate(metrics.EO_AXES)}
+        g = sol["sigma_X"][gm]
+        sc["posterior_sigma_rms"] |= {a: float(np.sqrt(np.mean(g[:, i] ** 2))) for i, a in enumerate(metrics.GP_AXES)}
+    return sc
+
+
+def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
+    """Both solves (module docstring) on a matched dataset; writes and returns the summary."""
+    from benchmarks.at import _mode_a_block, _true_eo
+
+    say = progress or (lambda m: None)
+    t_start = time.perf_counter()
+    d = ds.Dataset(root)
+    if not (d.root / "matching" / "summary.json").is_file():
+        raise UavBenchError(f"{d.root}: not matched; run 'uavbench match {d.root}' first")
+    _, block, _, X_true, _ = _mode_a_block(d, cfg)
+    eo_true = _true_eo(d)
+    all_obs = np.ones(len(block.image), bool)
+    X0, start_points, _ = _initial_points(block, block.eo_prior, all_obs, cfg)
+    sig = cfg.sigma_image_px
+    robust = cfg.robust == "huber"
+    say(f"gtsam-at: {block.images} images, {int(start_points.sum())} points, solving")
+    peer = solve(block, all_obs, start_points, X0, sig, cfg.huber_k, robust, marginals=True)
+    say(f"gtsam-at: {peer['iterations']} iterations, {peer['solve_s']:.1f} s; our AT for the same-cost check")
+    t0 = time.perf_counter()
+    ours = adjust(block, cfg)
+    ours_s = time.perf_counter() - t0
+    # the same start; a point our AT deferred at the start and readmitted later starts, as in
+    # ours, from its intersection with the adjusted EO
+    final = ours.used & ~ours.rejected
+    X1, _, _ = _initial_points(block, ours.eo, final, cfg)
+    Xs = np.where(start_points[:, None], X0, X1)
+    same = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust)
+    # and started at our solution: an independent evaluation of our optimum (GTSAM's own
+    # projection and Jacobians): it should not move, nor find a lower cost
+    X_ours = np.where(np.isfinite(ours.X_w), ours.X_w, 0.0)
+    at_ours = solve(block, final, ours.point_used, X_ours, ours.sigma_image_px, cfg.huber_k, robust, eo_start=ours.eo)
+    both = ours.point_used & np.isfinite(same["X_w"][:, 0])
+
+    def difference(sol):
+        return {
+            "eo_position_m": float(np.max(np.abs(sol["eo"][:, :3] - ours.eo[:, :3]))),
+            "eo_angle_deg": float(np.degrees(np.max(np.abs(_wrap(sol["eo"][:, 3:] - ours.eo[:, 3:]))))),
+            "ground_m": float(np.max(np.abs(sol["X_w"][both] - ours.X_w[both]))),
+        }
+
+    diff = difference(same)
+    moved = difference(at_ours) | {
+        "error_at_ours": at_ours["error_start"],
+        "error_after": at_ours["error"],
+        "iterations": at_ours["iterations"],
+    }
+    say(
+        f"gtsam-at: same cost as our last round: from the same start within {diff['eo_position_m'] * 1e3:.3f} mm, "
+        f'{diff["eo_angle_deg"] * 3600:.4f}" (EO) and {diff["ground_m"] * 1e3:.3f} mm (ground) of ours '
+        f"(error {same['error']:.6g} against {at_ours['error_start']:.6g} at ours); started at ours it moves "
+        f"{moved['eo_position_m'] * 1e3:.3f} mm"
+    )
+    ours_sc = {
+        "eo": metrics.eo_table(metrics.eo_errors(ours.eo, eo_true)),
+        "gp": metrics.gp_table((ours.X_w - X_true)[ours.point_used & np.isfinite(X_true[:, 0])]),
+    }
+
+    def rec(sol, sc):
+        return {
+            **sc,
+            "sigma0": sol["sigma0"],
+            "iterations": sol["iterations"],
+            "observations": sol["observations"],
+            "solve_s": sol["solve_s"],
+            **({"marginals_s": sol["marginals_s"]} if "marginals_s" in sol else {}),
+        }
+
+    summary = {
+        "format": "uavbench-peer-gtsam-at",
+        "dataset": str(d.root),
+        "gtsam": _gtsam_version(),
+        "inputs": {
+            "images": block.images,
+            "points_at_start": int(start_points.sum()),
+            "observations": len(block.image),
+            "sigma_image_px": sig,
+            "robust": cfg.robust,
+            "huber_k": cfg.huber_k,
+        },
+        "peer": rec(peer, _scores(peer, block, eo_true, X_true, start_points)),
+        "same_cost": {
+            **rec(same, _scores(same, block, eo_true, X_true, ours.point_used)),
+            "sigma_image_px": ours.sigma_image_px,
+            "largest_difference_to_ours": diff,
+            "error": same["error"],
+            "started_at_ours": moved,
+        },
+        "ours": {
+            **ours_sc,
+            "sigma0": ours.sigma0,
+            "iterations": ours.iterations,
+            "rounds": ours.rounds,
+            "observations": int((ours.used & ~ours.rejected).sum()),
+            "rejected": int(ours.rejected.sum()),
+            "solve_s": ours_s,
+        },
+        "wall_s": time.perf_counter() - t_start,
+    }
+    out = d.root / OUT
+    out.mkdir(parents=True, exist_ok=True)
+    ds.atomic_write_text(out / "report.md", report(summary))
+    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
+    return summary
+
+
+def _gtsam_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gtsam")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def report(s: dict) -> str:
+    cols = (("ours", "ours"), ("peer", "GTSAM"), ("same_cost", "GTSAM, our final observations and sigma"))
+    lines = [
+        f"# GTSAM {s['gtsam']} on our AT's block (mode a, draw 0)",
+        "",
+        f"{s['inputs']['images']} images, {s['inputs']['observations']} thinned observations, "
+        f"{s['inputs']['points_at_start']} points at the start; image sigma {s['inputs']['sigma_image_px']} px, "
+        f"robust {s['inputs']['robust']} (k = {s['inputs']['huber_k']}); no ground control. Absolute errors "
+        "against the truth (the GPS fixes the datum). GTSAM has no outlier rejection nor variance-component "
+        "rounds: ours rejects observations and re-estimates the image sigma.",
+        "",
+        "| metric | unit | " + " | ".join(c[1] for c in cols) + " |",
+        "| --- | --- |" + " --- |" * len(cols),
+    ]
+    for part, axes in (("eo", metrics.EO_AXES), ("gp", metrics.GP_AXES)):
+        for a in axes:
+            unit = s["ours"][part][a]["unit"]
+            lines.append(f"| {a} RMSE | {unit} | " + " | ".join(f"{s[c][part][a]['rmse']:.4f}" for c, _ in cols) + " |")
+    post = s["peer"].get("posterior_sigma_rms", {})
+    if post:
+        lines.append("| posterior sigma RMS (GTSAM, a-priori scale) X Y Z / GP Z | m | | "
+                     + " ".join(f"{post[a]:.4f}" for a in ("X", "Y", "Z", "GP_Z")) + " | |")  # fmt: skip
+    for key, label, fmt in (
+        ("sigma0", "sigma0", "{:.3f}"),
+        ("observations", "observations used", "{:d}"),
+        ("iterations", "iterations", "{:d}"),
+        ("solve_s", "solve time (solver only)", "{:.2f} s"),
+    ):
+        lines.append(f"| {label} | | " + " | ".join(fmt.format(s[c][key]) for c, _ in cols) + " |")
+    d = s["same_cost"]["largest_difference_to_ours"]
+    m = s["same_cost"]["started_at_ours"]
+    lines += [
+        "",
+        f"Same cost as our last round (our final observation set and image sigma "
+        f"{s['same_cost']['sigma_image_px']:.3f} px, the same start): largest difference to ours "
+        f"{d['eo_position_m'] * 1e3:.3f} mm in EO position, {d['eo_angle_deg'] * 3600:.4f} arcsec in attitude, "
+        f"{d['ground_m'] * 1e3:.3f} mm in the ground points; graph error {s['same_cost']['error']:.6g} "
+        f"against {m['error_at_ours']:.6g} at our solution. Started at our solution, GTSAM moves it by "
+        f"{m['eo_position_m'] * 1e3:.4f} mm, {m['eo_angle_deg'] * 3600:.5f} arcsec and {m['ground_m'] * 1e3:.4f} mm "
+        f"(error {m['error_after']:.6g}, {m['iterations']} iterations).",
+        f"Wall time {s['wall_s']:.1f} s (the three GTSAM solves, the peer's marginals, and our AT).",
+    ]
+    return "\n".join(lines) + "\n"
