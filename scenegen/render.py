@@ -74,6 +74,19 @@ def _stable_context_keys():
     cd.getContext = getContext
 
 
+class _DrawOrder(set):
+    """The scene's mesh nodes, iterated by mesh name. pyrender draws them in the order it
+    iterates this set (it sorts by the distance of each node's pose, the same for all of
+    ours: the vertices are in w); a plain set iterates in memory-address order, so where two
+    surfaces meet at the same depth (tile borders, crowns touching) a few pixels per frame
+    depended on what the worker had drawn before (seen: 10-17 pixels of 12 million, up to
+    39 DN, between two renders of paper-b-figure8-short). By name, a frame's pixels depend
+    on the frame only (every part's name is unique: ``terrain_I_J``, ``trees_I_J``, ...)."""
+
+    def __iter__(self):
+        return iter(sorted(set.__iter__(self), key=lambda n: n.mesh.name or ""))
+
+
 class Renderer:
     """Off-screen renderer of a :class:`SceneModel` through an undistorted pinhole camera."""
 
@@ -88,6 +101,7 @@ class Renderer:
         self.cam = cam
         self.max_range_m = max_range_m
         self._scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
+        self._scene._mesh_nodes = _DrawOrder()
         # pyrender's cx, cy put the top-left pixel's corner at 0: OpenCV centre + 0.5
         self._camera = pr.IntrinsicsCamera(
             cam.f_px, cam.f_px, cam.cx_px + 0.5, cam.cy_px + 0.5, znear=znear_m, zfar=zfar_m
@@ -167,6 +181,7 @@ class Renderer:
             if ij not in need:
                 for node in self._in_scene.pop(ij):
                     self._scene.remove_node(node)
+        self.model.prefetch_textures([ij for ij in need if ij not in self._cache])
         for ij in need:
             meshes = self._tile_meshes(ij, need)
             if ij not in self._in_scene:

@@ -166,3 +166,39 @@ def test_lens_distortion_render(rng):
     # nearest-neighbour depth remap: a pixel's depth is that of the pinhole pixel nearest to
     # its ray, so allow the depth change over half a pinhole pixel
     assert np.median(err) < 0.01 and np.percentile(err, 90) < 0.03
+
+
+def test_surfaces_at_the_same_depth_are_drawn_in_name_order_whatever_the_insertion_order():
+    """Two coplanar quads of different colours: the pixel is decided by the draw order at equal
+    depth. With the renderer's node set, every insertion order gives the same image (a plain
+    set iterates in memory order: on paper-b-figure8-short 10-17 pixels per frame changed with
+    the worker's history)."""
+    import os
+
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    import pyrender
+
+    from scenegen.render import _DrawOrder
+
+    def quad(name, rgb):
+        v = np.array([[-1.0, -1.0, -5.0], [1.0, -1.0, -5.0], [1.0, 1.0, -5.0], [-1.0, 1.0, -5.0]])
+        mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=[*rgb, 1.0])
+        prim = pyrender.Primitive(positions=v.astype(np.float32), indices=np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+                                  material=mat)  # fmt: skip
+        return pyrender.Mesh([prim], name=name)
+
+    r = pyrender.OffscreenRenderer(32, 32)
+    try:
+        images = []
+        for trial in range(8):
+            sc = pyrender.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
+            sc._mesh_nodes = _DrawOrder()
+            sc.add(pyrender.IntrinsicsCamera(30, 30, 16, 16, znear=0.1, zfar=100), pose=np.eye(4))
+            meshes = [quad(f"q{k}", c) for k, c in enumerate([(1, 0, 0), (0, 1, 0), (0, 0, 1)])]
+            for m in meshes[trial % 3 :] + meshes[: trial % 3]:
+                sc.add(m)
+            images.append(r.render(sc, flags=pyrender.RenderFlags.FLAT)[0][16, 16].tolist())
+    finally:
+        r.delete()
+    assert all(im == images[0] for im in images), images
+    assert images[0] in ([255, 0, 0], [0, 0, 255])  # the first or the last by name
