@@ -4,7 +4,8 @@ Runs the whole pipeline (``uavbench run``) once per row: the ``clean`` look, the
 effect of the preset alone on top of the clean look (:func:`scenegen.realism.effect_alone`),
 then the whole preset. Every row is its own run folder ``DIR/rows/NAME/`` (resumable; a
 finished row is kept) made from a scenario file ``DIR/rows/NAME.toml`` that extends the
-given scenario with a ``[realism]`` table. Writes ``DIR/ablation.json`` and
+given scenario with a ``[realism]`` table; the rows share one tile-texture cache
+(``DIR/tiles/``, a folder per world). Writes ``DIR/ablation.json`` and
 ``DIR/ablation.md``: per row, features and tie points per image, the tie points' true error
 (median, p95) and residual under the true poses (median, mean), the true-outlier fraction,
 the landmark corner error, the AT mode-a RMSE after adjustment and the estimated image
@@ -82,7 +83,8 @@ def ablate(name_or_path: str, out, preset: str = "survey", effects=None, seeds: 
         f = root / "rows" / f"{name}.toml"
         ds.atomic_write_text(f, row_file(name_or_path, real, seeds))
         say(f"ablate: row {name}")
-        rep = run(str(f), root / "rows" / name, workers=workers, progress=say)
+        # the rows of one world (the clean look and every camera effect) share its tile textures
+        rep = run(str(f), root / "rows" / name, workers=workers, progress=say, tile_cache=root / "tiles")
         m = {k: v["value"] for k, v in rep["metrics"].items() if isinstance(v, dict) and "value" in v}
         summary = root / "rows" / name / "matching" / "summary.json"
         if summary.is_file():

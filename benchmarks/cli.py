@@ -42,7 +42,7 @@ def _cmd_render(args) -> int:
     from scenegen.generate import render_dataset
 
     s = scenario.load(args.scenario, seed=args.seed)
-    res = render_dataset(s, args.out, frames=args.frames, workers=args.workers)
+    res = render_dataset(s, args.out, frames=args.frames, workers=args.workers, tile_cache=args.tile_cache)
     if res.complete:
         from scenegen.dataset import Dataset
 
@@ -321,6 +321,11 @@ def main(argv=None) -> int:
     r.add_argument("--frames", help="only frames A:B (half-open, 0-based)")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--workers", type=_positive_int, help="render processes (default: one per core)")
+    r.add_argument(
+        "--tile-cache", dest="tile_cache",
+        help="folder of tile textures to share with other renders of the same world (kept; default: "
+        "the dataset's cache/tiles, removed when the render completes)",
+    )  # fmt: skip
     r.set_defaults(func=_cmd_render)
     m = sub.add_parser("match", help="tie points and landmark detections of a rendered dataset")
     m.add_argument("dir", help="a dataset folder made by 'uavbench render'")

@@ -68,8 +68,11 @@ def run(
     workers: int | None = None,
     progress=None,
     progress_stream=None,
+    tile_cache=None,
 ) -> dict:
-    """Run every stage of a scenario into ``out``; returns the report (``out/report.json``)."""
+    """Run every stage of a scenario into ``out``; returns the report (``out/report.json``).
+    ``tile_cache``: a folder of tile textures shared with other runs of the same world
+    (:func:`scenegen.generate.render_dataset`)."""
     say = progress or (lambda m: None)
     s = scenario.load(name_or_path)
     rs, gate_list = spec.load(name_or_path)
@@ -102,7 +105,7 @@ def run(
 
         say(f"run: {s.name} into {root} ({n_seeds} draw(s), estimator {est})")
         with stage("render") as (ex, rec):
-            res = render_dataset(s, root, executor=ex, progress_stream=progress_stream)
+            res = render_dataset(s, root, executor=ex, progress_stream=progress_stream, tile_cache=tile_cache)
             rec["reused"] = res.frames_rendered == 0
         if not res.complete:  # pragma: no cover - render_dataset renders every frame without --frames
             raise UavBenchError(f"{root}: the dataset is not complete")

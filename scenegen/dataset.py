@@ -40,12 +40,12 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-_TEMPORARY = re.compile(r"^\..+\.(\d+)\.tmp(\.exr)?$")
+_TEMPORARY = re.compile(r"^\..+\.(\d+)\.tmp(\.exr|\.npy)?$")
 
 
 def remove_stale_temporaries(folder: Path) -> int:
     """Remove the temporary files the atomic writers leave under ``folder`` when their process
-    is killed between write and rename (``.NAME.PID.tmp``, ``.NAME.PID.tmp.exr``) if that PID is
+    is killed between write and rename (``.NAME.PID.tmp``, ``.NAME.PID.tmp.exr``, ``.tmp.npy``) if that PID is
     no longer alive: a writer still running keeps its file. Returns how many were removed."""
     n = 0
     if not Path(folder).is_dir():

@@ -14,6 +14,7 @@ import contextlib
 import json
 import os
 import platform
+import shutil
 from concurrent.futures import as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -423,16 +424,19 @@ def write_frame(
 _WORKER: dict = {}
 
 
-def _render_task(scenario_dict: dict, root: str, frames: list[int], parent_pid: int | None) -> list[dict]:
-    """Render and write ``frames`` (one task); the scene is built once per worker process."""
+def _render_task(
+    scenario_dict: dict, root: str, frames: list[int], parent_pid: int | None, tile_cache: str | None = None
+) -> list[dict]:
+    """Render and write ``frames`` (one task); the scene is built once per worker process, its
+    tile textures shared by every worker through ``tile_cache`` (:mod:`scenegen.tile_cache`)."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    key = ds.json_text(scenario_dict)
+    key = ds.json_text({"scenario": scenario_dict, "tile_cache": tile_cache})
     if _WORKER.get("key") != key:
         if "fr" in _WORKER:
             _WORKER["fr"].close()
         _WORKER.clear()
         _WORKER["key"] = key
-        _WORKER["fr"] = FrameRenderer(make_plan(from_dict(scenario_dict)))
+        _WORKER["fr"] = FrameRenderer(make_plan(from_dict(scenario_dict)), tile_cache)
         # release the GL context before the interpreter tears down (else PyOpenGL prints
         # its handler table on stdout while deleting it at exit)
         atexit.register(_WORKER["fr"].close)
@@ -497,12 +501,21 @@ class RenderResult:
     complete: bool
 
 
+TILE_CACHE = "cache/tiles"  # a dataset's own tile cache, removed when its render completes
+
+
 def render_dataset(
-    s: Scenario, out, frames: str | None = None, workers: int | None = None, progress_stream=None, executor=None
-) -> RenderResult:
+    s: Scenario, out, frames: str | None = None, workers: int | None = None, progress_stream=None, executor=None,
+    tile_cache=None,
+) -> RenderResult:  # fmt: skip
     """Render (or resume) the dataset of scenario ``s`` into ``out``; frames run as tasks on
-    ``executor`` (default: a local pool of ``workers`` processes, see :mod:`scenegen.parallel`)."""
+    ``executor`` (default: a local pool of ``workers`` processes, see :mod:`scenegen.parallel`).
+    Tile textures are made once and shared by the workers in ``tile_cache`` (a folder, kept:
+    datasets of the same world can share it), by default in ``out/cache/tiles`` (removed
+    when the render completes)."""
     root = Path(out)
+    own_cache = tile_cache is None
+    cache_dir = root / TILE_CACHE if own_cache else Path(tile_cache)
     plan = make_plan(s)
     want = _parse_frames(frames, plan.frames)
     meta = metadata_files(plan)
@@ -532,7 +545,8 @@ def render_dataset(
             # built once per worker process, not per task
             size = max(1, min(4, len(todo) // 8))
             chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
-            futs = [ex.submit(_render_task, to_dict(s), str(root), [int(k) for k in c], parent) for c in chunks]
+            sd, cd = to_dict(s), str(cache_dir.resolve())
+            futs = [ex.submit(_render_task, sd, str(root), [int(k) for k in c], parent, cd) for c in chunks]
             for fut in as_completed(futs):
                 for rec in fut.result():  # re-raises a worker's exception
                     records[rec["frame"]] = rec
@@ -545,6 +559,8 @@ def render_dataset(
     complete = len(records) == plan.frames
     if complete:
         write_manifest(root, s, records, sorted(meta))
+        if own_cache:
+            shutil.rmtree(root / "cache", ignore_errors=True)
     return RenderResult(root, plan.frames, len(todo), complete)
 
 

@@ -30,6 +30,7 @@ from . import camera as camera_mod
 from . import colour, exposure, image_sensor, motion_blur, optics
 from .camera import Camera
 from .sensors import sensor_rng
+from .tile_cache import TileCache, world_key
 
 
 def oversized_pinhole(cam: Camera):
@@ -56,7 +57,7 @@ class FrameRenderer:
     Built once per worker process: the scene model, the renderer, the remap tables, the
     PSF kernels, the vignetting map and the sensor's fixed patterns."""
 
-    def __init__(self, plan):
+    def __init__(self, plan, tile_cache_dir=None):
         from .render import Renderer
 
         self.plan = plan
@@ -68,6 +69,8 @@ class FrameRenderer:
             self.pinhole, self.maps = oversized_pinhole(cam)
         alt = plan.scenario.flight.altitude_m
         scene = plan.scene()  # built once: material textures and marker meshes
+        if tile_cache_dir is not None:  # tile textures made once for every worker (scenegen.tile_cache)
+            scene.tile_cache = TileCache(tile_cache_dir, world_key(scene.spec, scene.lighting, scene.exclusions))
         self.scene = scene
         self._schedule = None  # auto-exposure of every frame, on first use
         zr = scene.z_range

@@ -80,6 +80,8 @@ class SceneModel:
     def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None, lighting: Lighting | None = None):
         self.spec = spec
         self.lighting = lighting
+        self.tile_cache = None  # a scenegen.tile_cache.TileCache shared by the render workers, or None
+        self._ready: dict = {}  # textures fetched ahead by prefetch_textures
         self._casters: dict = {}
         self.survey = markers
         self.exclusions = []
@@ -109,7 +111,30 @@ class SceneModel:
         spec = self.spec
         if texels is not None and texels < spec.tile_texels:
             spec = dataclasses.replace(spec, tile_texels=int(texels), texel_m=spec.tile_m / int(texels))
-        return parts, terrain.tile_texture(spec, i, j, shading=shading)
+        if self.tile_cache is None:
+            return parts, terrain.tile_texture(spec, i, j, shading=shading)
+        tex = self._ready.pop((i, j, spec.tile_texels), None)
+        if tex is None:
+            tex = self.tile_cache.get(f"{i}_{j}_{spec.tile_texels}", self._texture_maker(spec, i, j, shading))
+        return parts, tex
+
+    @staticmethod
+    def _texture_maker(spec, i, j, shading):
+        return lambda: terrain.tile_texture(spec, i, j, shading=shading)
+
+    def prefetch_textures(self, tiles) -> None:
+        """With a shared tile cache, fetch (read or make) the full-resolution textures of
+        ``tiles`` that no other worker is making now, before waiting for those that one is:
+        two workers starting on neighbouring frames split the tiles instead of one idling."""
+        if self.tile_cache is None:
+            return
+        n = self.spec.tile_texels
+        for i, j in tiles:
+            if (i, j, n) not in self._ready:
+                shading = self.shading(i, j) if self.lighting is not None else None
+                tex = self.tile_cache.get(f"{i}_{j}_{n}", self._texture_maker(self.spec, i, j, shading), wait=False)
+                if tex is not None:
+                    self._ready[(i, j, n)] = tex
 
     # ------------------------------------------------------------------ light and shadows
 

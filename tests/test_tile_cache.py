@@ -1,0 +1,85 @@
+"""The shared tile-texture cache: the same pixels as without it, one maker per tile across
+processes, a damaged tile or a dead maker's lock recovered, another world in another folder."""
+
+import multiprocessing as mp
+import os
+
+import numpy as np
+import pytest
+
+from scenegen import scenario
+from scenegen.generate import make_plan
+from scenegen.imaging import FrameRenderer
+from scenegen.tile_cache import TileCache, world_key
+
+
+def _make_slowly(root, key, out):
+    import time
+
+    def make():
+        time.sleep(0.5)
+        return np.full((4, 4, 3), 7, np.uint8)
+
+    c = TileCache(root, key)
+    tex = c.get("0_0_4", make)
+    out.put((c.made, int(tex.sum())))
+
+
+def test_two_processes_make_a_tile_once(tmp_path):
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    key = {"world": 1}
+    ps = [ctx.Process(target=_make_slowly, args=(tmp_path, key, q)) for _ in range(2)]
+    for p in ps:
+        p.start()
+    got = [q.get(timeout=60) for _ in ps]
+    for p in ps:
+        p.join(timeout=60)
+    assert sorted(m for m, _ in got) == [0, 1]  # one made it, the other read it
+    assert {s for _, s in got} == {7 * 48}
+
+
+def test_a_damaged_tile_and_a_dead_makers_lock_are_recovered(tmp_path):
+    c = TileCache(tmp_path, {"world": 2})
+    a = c.get("1_2_4", lambda: np.arange(48, dtype=np.uint8).reshape(4, 4, 3))
+    path = c.dir / "1_2_4.npy"
+    path.write_bytes(path.read_bytes()[:40])  # truncated
+    b = c.get("1_2_4", lambda: np.arange(48, dtype=np.uint8).reshape(4, 4, 3))
+    np.testing.assert_array_equal(a, b)
+    assert c.made == 2
+    # a lock left by a killed worker (its PID no longer exists) does not block the next one
+    dead = mp.get_context("spawn").Process(target=os.getpid)
+    dead.start()
+    dead.join()
+    (c.dir / "3_3_4.lock").write_text(str(dead.pid))
+    t = c.get("3_3_4", lambda: np.ones((4, 4, 3), np.uint8))
+    assert t.sum() == 48 and not (c.dir / "3_3_4.lock").exists()
+    # another world lives in another folder
+    assert TileCache(tmp_path, {"world": 3}).dir != c.dir
+
+
+@pytest.mark.parametrize("look", ["clean", "survey"])
+def test_frames_rendered_through_the_cache_are_the_pixels_made_without_it(tmp_path, look):
+    s = scenario.with_overrides(
+        "ci-at", {"camera": {"downscale": 8.0}, "realism": {"preset": look, "motion_blur": False}}
+    )
+    plan = make_plan(s)
+    direct = FrameRenderer(plan)
+    first = FrameRenderer(plan, tmp_path)
+    try:
+        a = [direct.render(k)[0] for k in (0, 3)]
+        b = [first.render(k)[0] for k in (0, 3)]
+    finally:
+        direct.close()
+        first.close()
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    cache = first.scene.tile_cache
+    assert cache.made > 0 and cache.read == 0
+    second = FrameRenderer(plan, tmp_path)  # another worker: reads every tile, makes none
+    try:
+        np.testing.assert_array_equal(second.render(3)[0], a[1])
+    finally:
+        second.close()
+    assert second.scene.tile_cache.made == 0 and second.scene.tile_cache.read > 0
+    assert cache.dir == TileCache(tmp_path, world_key(plan.terrain, plan.lighting, first.scene.exclusions)).dir
