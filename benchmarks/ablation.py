@@ -107,7 +107,8 @@ def markdown(res: dict) -> str:
         f"# Ablation: {res['scenario']}, preset {res['preset']}",
         "",
         "Each row: the clean look with one effect of the preset switched on (its parameters as in the "
-        "preset), then the whole preset. Render time from that row's run (a kept render shows —).",
+        "preset), then the whole preset. Render time from that row's run (a kept render shows —); "
+        "the rows share the tile textures of their world, so only the first row of a world pays for them.",
         "",
         "| row | " + " | ".join(c[1] for c in cols) + " |",
         "| --- |" + " --- |" * len(cols),

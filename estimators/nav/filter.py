@@ -41,7 +41,7 @@ class NavConfig:
     # a detection whose four corners are farther than this from the image of the surveyed square
     # (root sum of squares over the corners, px, at the best pose of that marker alone) is
     # dropped: 1.07 px is the 99.99 % quantile of chi-square(2) for independent corner errors of
-    # 0.25 px (the corners' RMS error); a corner moved by d px gives about d / 2
+    # 0.25 px (the corners' RMS error); a corner moved by d px gives d / 2 to d
     marker_shape_px: float = 1.0
     visible_range_m: float = 500.0  # landmarks farther from the camera are ignored (m)
     min_landmarks: int = 3  # fewer: time update only
