@@ -193,13 +193,23 @@ class FrameRenderer:
         return colour.srgb_from_linear(sig * colour.white_balance_gains(spec.qe))
 
     def _poses(self, k: int, t_exp: float):
-        """``s -> (C_wc, pos_w)`` of the true camera at mid-exposure + ``s`` exposures."""
+        """``s -> (C_wc, pos_w)`` of the true camera at mid-exposure + ``s`` exposures. The
+        trajectory is defined over the flight only; the first and last frames' exposures reach
+        past its ends by half an exposure, where the motion continues at the end's velocity
+        and body rate (a frame at t = 0 or at the end would otherwise have no smear to draw)."""
         p = self.plan
         lever = np.asarray(p.scenario.camera.lever_arm_m, dtype=float)
         t0 = float(p.flight.exposure_t[k])
+        traj = p.flight.trajectory
 
         def at(s: float):
-            st = p.flight.trajectory.at(t0 + s * t_exp)
-            return st.C_wb[0] @ p.C_bc, st.pos_w[0] + st.C_wb[0] @ lever
+            t = t0 + s * t_exp
+            tc = min(max(t, 0.0), traj.duration_s)
+            st = traj.at(tc)
+            C_wb, pos = st.C_wb[0], st.pos_w[0]
+            if t != tc:
+                C_wb = C_wb @ cv2.Rodrigues(st.omega_wb_b[0] * (t - tc))[0]
+                pos = pos + st.vel_w[0] * (t - tc)
+            return C_wb @ p.C_bc, pos + C_wb @ lever
 
         return at

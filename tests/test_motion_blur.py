@@ -60,3 +60,36 @@ def test_rotation_smear_is_f_times_the_angle():
     assert abs(c[1]) == pytest.approx(CAM.f_px * 2 * np.tan(om * T / 2), rel=1e-3)
     assert abs(c[0]) < 1e-4
     assert motion_blur.samples_needed(abs(c[1])) >= 5
+
+
+def test_the_first_and_last_exposures_continue_past_the_ends_of_the_flight():
+    """A frame at the very start or end of the flight is exposed half before or after it (seen:
+    the survey look of paper-b-figure8-short refused its last frame); there the camera moves
+    on at the end's velocity and body rate, continuous with the trajectory inside."""
+    from types import SimpleNamespace
+
+    from scenegen import scenario
+    from scenegen.generate import make_plan
+    from scenegen.imaging import FrameRenderer
+
+    plan = make_plan(scenario.load("ci-nav"))
+    traj, t = plan.flight.trajectory, plan.flight.exposure_t
+    fake = SimpleNamespace(plan=plan)
+    lever = np.asarray(plan.scenario.camera.lever_arm_m, dtype=float)
+    for k, end in ((0, 0.0), (len(t) - 1, traj.duration_s)):
+        T = 2 * abs(t[k] - end) + 0.01  # an exposure that crosses the end (long: the motion shows)
+        at = FrameRenderer._poses(fake, k, T)
+        st = traj.at(end)
+        C_m, p_m = at(0.0)  # mid-exposure is the truth
+        np.testing.assert_allclose(p_m, plan.pos_w[k], atol=1e-9)
+        np.testing.assert_allclose(C_m, plan.C_wc[k], atol=1e-12)
+        sign = -1.0 if k == 0 else 1.0
+        C_out, p_out = at(sign * 0.5)  # half an exposure: beyond the end
+        dt = t[k] + sign * T / 2 - end
+        assert sign * dt > 0
+        expect = st.pos_w[0] + st.vel_w[0] * dt + (C_out @ plan.C_bc.T) @ lever
+        np.testing.assert_allclose(p_out, expect, atol=1e-9)
+        # the rotation past the end is the end's body rate times the time
+        c = (np.trace(C_out.T @ (st.C_wb[0] @ plan.C_bc)) - 1) / 2
+        angle = np.linalg.norm(st.omega_wb_b[0]) * abs(dt)
+        assert np.arccos(np.clip(c, -1, 1)) == pytest.approx(angle, rel=1e-6, abs=1e-9)
