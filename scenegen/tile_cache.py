@@ -27,6 +27,7 @@ import numpy as np
 
 FORMAT = 1  # bump when tile textures change for the same inputs
 WAIT_S = 600.0  # longest wait for a tile another live worker is making
+STALE_EMPTY_LOCK_S = 5.0  # a lock still without its maker's PID after this long is an orphan
 
 
 def world_key(spec, lighting, exclusions) -> dict:
@@ -93,9 +94,12 @@ class TileCache:
             except FileExistsError:
                 try:
                     holder = int(lock.read_text() or "0")
+                    age = time.time() - lock.stat().st_mtime
                 except (OSError, ValueError):
-                    holder = 0
-                if (holder and not _alive(holder)) or time.monotonic() > deadline:
+                    holder, age = 0, 0.0
+                # no PID in it after a few seconds: its maker was killed between creating and writing it
+                orphan = holder == 0 and age > STALE_EMPTY_LOCK_S
+                if (holder and not _alive(holder)) or orphan or time.monotonic() > deadline:
                     lock.unlink(missing_ok=True)  # its maker is gone (or stuck): take over
                     continue
                 if not wait:

@@ -21,7 +21,7 @@ def test_a_killed_stage_resumes_to_the_uninterrupted_output(stages, name):
     res = kp.run_stage(st[name], top / "work" / name, 1, rng, progress=lambda m: None)
     killed = [k for k in res.kills if k["outcome"] != "ended before the kill"]
     assert len(killed) == 1, res.kills
-    assert killed[0]["outcome"] == "identical", killed[0]
+    assert killed[0]["outcome"] == "identical", (killed[0].get("paths"), killed[0])
     assert not killed[0]["workers_left"]
 
 

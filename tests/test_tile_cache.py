@@ -54,6 +54,11 @@ def test_a_damaged_tile_and_a_dead_makers_lock_are_recovered(tmp_path):
     (c.dir / "3_3_4.lock").write_text(str(dead.pid))
     t = c.get("3_3_4", lambda: np.ones((4, 4, 3), np.uint8))
     assert t.sum() == 48 and not (c.dir / "3_3_4.lock").exists()
+    # a lock its maker was killed before writing its PID into (empty), a few seconds old
+    empty = c.dir / "4_4_4.lock"
+    empty.write_text("")
+    os.utime(empty, (0, 0))
+    assert c.get("4_4_4", lambda: np.ones((4, 4, 3), np.uint8)).sum() == 48
     # another world lives in another folder
     assert TileCache(tmp_path, {"world": 3}).dir != c.dir
 
