@@ -59,6 +59,19 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+def _opk_jacobian(gtsam, R) -> np.ndarray:
+    """d(omega, phi, kappa) / d(body rotation vector) at the ``gtsam.Rot3`` R, ``(3, 3)``:
+    central differences of 1e-6 rad."""
+    J = np.zeros((3, 3))
+    for c in range(3):
+        d = np.zeros(3)
+        d[c] = 1e-6
+        plus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(d)).matrix()[None])[0]
+        minus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(-d)).matrix()[None])[0]
+        J[:, c] = _wrap(plus - minus) / 2e-6
+    return J
+
+
 def _attitude_factor(gtsam, key, opk_prior, sigma_rad):
     """Residual ``opk(pose) - opk_prior`` (wrapped) with its Jacobian by central differences
     over the pose's rotation tangent (1e-6 rad; the translation columns are zero)."""
@@ -69,15 +82,7 @@ def _attitude_factor(gtsam, key, opk_prior, sigma_rad):
         pose = values.atPose3(this.keys()[0])
         e = _wrap(_opk(pose) - prior)
         if H is not None:
-            J = np.zeros((3, 6))
-            R = pose.rotation()
-            for c in range(3):
-                d = np.zeros(3)
-                d[c] = 1e-6
-                plus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(d)).matrix()[None])[0]
-                minus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(-d)).matrix()[None])[0]
-                J[:, c] = _wrap(plus - minus) / 2e-6
-            H[0] = J
+            H[0] = np.column_stack([_opk_jacobian(gtsam, pose.rotation()), np.zeros((3, 3))])
         return e
 
     return gtsam.CustomFactor(noise, [key], error)
@@ -155,15 +160,10 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
         s_eo = np.zeros((block.images, 6))
         for i in range(block.images):
             P = mg.marginalCovariance(X(i))  # tangent (rotation, translation), body frame
-            R = result.atPose3(X(i)).rotation().matrix()
+            rot = result.atPose3(X(i)).rotation()
+            R = rot.matrix()
             s_eo[i, :3] = np.sqrt(np.diag(R @ P[3:, 3:] @ R.T))
-            J = np.zeros((3, 3))  # opk per body rotation vector, central differences
-            for c in range(3):
-                d = np.zeros(3)
-                d[c] = 1e-6
-                Rp = gtsam.Rot3(R).compose(gtsam.Rot3.Expmap(d)).matrix()
-                Rm = gtsam.Rot3(R).compose(gtsam.Rot3.Expmap(-d)).matrix()
-                J[:, c] = _wrap(opk_from_C_wc(Rp[None])[0] - opk_from_C_wc(Rm[None])[0]) / 2e-6
+            J = _opk_jacobian(gtsam, rot)
             s_eo[i, 3:] = np.sqrt(np.diag(J @ P[:3, :3] @ J.T))
         s_X = np.full((block.n_points, 3), np.nan)
         for j in np.flatnonzero(points):
