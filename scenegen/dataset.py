@@ -43,24 +43,38 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 _TEMPORARY = re.compile(r"^\..+\.(\d+)\.tmp(\.exr|\.npy)?$")
 
 
+def process_alive(pid: int) -> bool:
+    """True if process ``pid`` runs. A zombie (killed, not yet reaped by its parent) is dead:
+    it writes nothing more. Killed pool workers are reparented to the system's init, which
+    may reap them late (1-2 s seen in a Firecracker VM) or never (a Docker container without
+    ``--init``); seen as alive, their temporary files and tile locks outlived them."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # another user's process: it exists
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return not Path("/proc/self/stat").is_file()  # reaped meanwhile; or no /proc: trust the signal
+    return stat[stat.rindex(")") + 2] not in "ZX"  # the state field follows the command's ")"
+
+
 def remove_stale_temporaries(folder: Path) -> int:
     """Remove the temporary files the atomic writers leave under ``folder`` when their process
     is killed between write and rename (``.NAME.PID.tmp``, ``.NAME.PID.tmp.exr``, ``.tmp.npy``) if that PID is
-    no longer alive: a writer still running keeps its file. Returns how many were removed."""
+    no longer alive (:func:`process_alive`): a writer still running keeps its file. Returns how
+    many were removed."""
     n = 0
     if not Path(folder).is_dir():
         return 0
     for p in Path(folder).rglob(".*.tmp*"):
         m = _TEMPORARY.match(p.name)
-        if not m or int(m.group(1)) == os.getpid():
+        if not m or int(m.group(1)) == os.getpid() or process_alive(int(m.group(1))):
             continue
-        try:
-            os.kill(int(m.group(1)), 0)
-            continue  # alive: not ours to remove
-        except ProcessLookupError:
-            pass
-        except PermissionError:
-            continue  # alive, another user's
         p.unlink(missing_ok=True)
         n += 1
     return n

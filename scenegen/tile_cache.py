@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .dataset import process_alive
+
 FORMAT = 1  # bump when tile textures change for the same inputs
 WAIT_S = 600.0  # longest wait for a tile another live worker is making
 STALE_EMPTY_LOCK_S = 5.0  # a lock still without its maker's PID after this long is an orphan
@@ -38,16 +40,6 @@ def world_key(spec, lighting, exclusions) -> dict:
         "exclusions": [list(map(float, e)) for e in exclusions],
         "format": FORMAT,
     }
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class TileCache:
@@ -99,7 +91,7 @@ class TileCache:
                     holder, age = 0, 0.0
                 # no PID in it after a few seconds: its maker was killed between creating and writing it
                 orphan = holder == 0 and age > STALE_EMPTY_LOCK_S
-                if (holder and not _alive(holder)) or orphan or time.monotonic() > deadline:
+                if (holder and not process_alive(holder)) or orphan or time.monotonic() > deadline:
                     lock.unlink(missing_ok=True)  # its maker is gone (or stuck): take over
                     continue
                 if not wait:

@@ -1,6 +1,7 @@
 """SIGKILL at a random point of every stage, then resume: the output is what an uninterrupted
 run writes. ``python -m benchmarks.faults.kill_points`` runs 20 points per stage; the suite
-runs one per stage (seeded), each a real kill of the process group."""
+runs two per stage (seeded: one at a uniform time, one mid-write), each a real kill of the
+process group."""
 
 import numpy as np
 import pytest
@@ -18,11 +19,14 @@ def stages(matched_tiny, tiny_nav_dataset, tmp_path_factory):
 def test_a_killed_stage_resumes_to_the_uninterrupted_output(stages, name):
     top, st = stages
     rng = np.random.default_rng(list(kp.STAGES).index(name) + 100)
-    res = kp.run_stage(st[name], top / "work" / name, 1, rng, progress=lambda m: None)
+    # one kill at a uniform time, one at the moment a writer has a temporary file (the resume
+    # must clear it though the killed writer may not be reaped yet)
+    res = kp.run_stage(st[name], top / "work" / name, 1, rng, progress=lambda m: None, mid_write=1)
     killed = [k for k in res.kills if k["outcome"] != "ended before the kill"]
-    assert len(killed) == 1, res.kills
-    assert killed[0]["outcome"] == "identical", (killed[0].get("paths"), killed[0])
-    assert not killed[0]["workers_left"]
+    assert len(killed) == 2, res.kills
+    for k in killed:
+        assert k["outcome"] == "identical", (k.get("paths"), k)
+        assert not k["workers_left"]
 
 
 def test_the_comparison_sees_a_changed_value_and_ignores_timings(tmp_path):

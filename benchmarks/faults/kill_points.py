@@ -2,6 +2,7 @@
 uninterrupted run writes (bytes for data, values for reports without their timings).
 
     python -m benchmarks.faults.kill_points [--per-stage 20] [--seed 1] [--work DIR] [--stages render,match,...]
+                                            [--mid-write N]
 
 Stages, each a ``uavbench`` command on a small scenario (a 40 m strip of ``ci-at``: 4 frames;
 ``ci-nav`` at 1 Hz for the navigation):
@@ -30,7 +31,10 @@ write into the folder to 95 % of its wall time (the Python start-up before it is
 kill there tests nothing). The process group is killed, so pool workers die with it. A kill
 point where the process had already ended (the machine ran faster than in the reference) is
 reported as such and another time drawn in a window narrowed to that run's end, up to twice
-the kill points asked for.
+the kill points asked for. ``--mid-write N`` adds N points that each wait from the drawn time for the
+first temporary file of an atomic writer to appear and kills then: the moment a uniform draw
+rarely hits (a frame's PNG or EXR, a tile texture, a CSV between its write and its rename),
+and the one the resume's clean-up exists for.
 Each point starts from a copy of the stage's input folder whose files are hard links to the
 reference input: the reference is hashed again at the end, so a stage that writes a file in
 place (rather than by an atomic rename) is caught too.
@@ -251,9 +255,19 @@ def reference(stage: Stage, work: Path) -> tuple[dict, float, float]:
     return stage.compared(work), wall, wall * 0.5 if first is None else first
 
 
-def kill_and_resume(stage: Stage, work: Path, t_kill: float, ref: dict) -> dict:
+def temporaries(root: Path) -> list[str]:
+    """The atomic writers' temporary files under ``root`` now (``.NAME.PID.tmp*``)."""
+    found = []
+    for dirpath, _, filenames in os.walk(root):
+        found += [os.path.join(dirpath, n) for n in filenames if n.startswith(".") and ".tmp" in n]
+    return found
+
+
+def kill_and_resume(stage: Stage, work: Path, t_kill: float, ref: dict, mid_write: bool = False) -> dict:
     """One kill point: start the stage on a fresh input copy, SIGKILL its process group at
-    ``t_kill`` s, run it again to the end and compare with ``ref``."""
+    ``t_kill`` s, run it again to the end and compare with ``ref``. ``mid_write``: kill at the
+    first moment after ``t_kill`` when a writer has a temporary file open (between its write
+    and its rename: what the atomic writes and the clean-up of a resume are for)."""
     stage.fresh(work)
     cmd = stage.command(work)
     t0 = time.perf_counter()
@@ -262,6 +276,9 @@ def kill_and_resume(stage: Stage, work: Path, t_kill: float, ref: dict) -> dict:
     )
     while p.poll() is None and time.perf_counter() - t0 < t_kill:
         time.sleep(0.005)
+    caught = []
+    while mid_write and p.poll() is None and not caught:
+        caught = temporaries(work)
     ended = p.poll() is not None
     t_end = time.perf_counter() - t0
     if not ended:
@@ -270,7 +287,9 @@ def kill_and_resume(stage: Stage, work: Path, t_kill: float, ref: dict) -> dict:
     survivors = live_members(p.pid)
     at_kill = stage.compared(work)
     done = sum(at_kill.get(k) == v for k, v in ref.items()) / max(len(ref), 1)
-    rec = {"t_kill_s": round(t_kill, 3), "outputs_done_at_kill": round(done, 3), "workers_left": survivors}
+    rec = {"t_kill_s": round(t_end, 3), "outputs_done_at_kill": round(done, 3), "workers_left": survivors}
+    if caught:
+        rec["killed_writing"] = [Path(c).relative_to(work).as_posix() for c in caught]
     if ended:
         return rec | {"outcome": "ended before the kill", "ended_s": round(t_end, 3)}
     try:
@@ -323,23 +342,32 @@ def prepare_inputs(
     return {k: all_stages[k] for k in stages}
 
 
-def run_stage(stage: Stage, work: Path, n: int, rng: np.random.Generator, progress=print) -> StageResult:
-    """``n`` kill points of one stage, each resumed and compared with the uninterrupted run."""
+def run_stage(
+    stage: Stage, work: Path, n: int, rng: np.random.Generator, progress=print, mid_write: int = 0
+) -> StageResult:
+    """``n`` kill points of one stage, each resumed and compared with the uninterrupted run, and
+    ``mid_write`` more, each at the first temporary file after its drawn time (:func:`kill_and_resume`)."""
     before = hashes(stage.base) if stage.base.exists() else {}
     ref, wall, first = reference(stage, work)
     hi = first + 0.95 * max(wall - first, 0.0)
     res = StageResult(stage.name, wall, (first, hi))
     progress(f"{stage.name}: reference {wall:.1f} s, {len(ref)} files compared, kill window {first:.1f}-{hi:.1f} s")
-    tries = 0
-    while sum(k["outcome"] != "ended before the kill" for k in res.kills) < n and tries < 2 * n:
+    tries, total = 0, n + mid_write
+
+    def killed() -> int:
+        return sum(k["outcome"] != "ended before the kill" for k in res.kills)
+
+    while killed() < total and tries < 2 * total:
         t = float(rng.uniform(first, hi))  # a process that ended before its kill time: draw again
         tries += 1
-        k = kill_and_resume(stage, work, t, ref)
+        at_write = killed() >= n
+        k = kill_and_resume(stage, work, t, ref, mid_write=at_write)
         res.kills.append(k)
         if "ended_s" in k:  # this machine is faster now than in the reference: a narrower window
             hi = first + 0.95 * max(k["ended_s"] - first, 0.0)
         done = k["outputs_done_at_kill"]
-        progress(f"{stage.name}: kill at {t:.2f} s ({done:.0%} of the outputs done): {k['outcome']}")
+        at = f" writing {', '.join(k['killed_writing'])}" if "killed_writing" in k else ""
+        progress(f"{stage.name}: kill at {k['t_kill_s']:.2f} s{at} ({done:.0%} of the outputs done): {k['outcome']}")
     after = hashes(stage.base) if stage.base.exists() else {}
     if after != before:
         res.kills.append({"outcome": "input changed", "paths": differences(before, after)})
@@ -371,6 +399,10 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="a scratch folder (default: a temporary one)")
     ap.add_argument("--stages", default=",".join(STAGES))
     ap.add_argument("--json", type=Path, default=None, help="write every kill point here")
+    ap.add_argument(
+        "--mid-write", type=int, default=0, metavar="N",
+        help="N more points per stage, each killed at the first temporary file after its drawn time",
+    )  # fmt: skip
     a = ap.parse_args(argv)
     stages = tuple(s for s in a.stages.split(",") if s)
     bad = [s for s in stages if s not in STAGES]
@@ -379,7 +411,10 @@ def main(argv=None) -> int:
     top = a.work or Path(tempfile.mkdtemp(prefix="kill-points-"))
     rng = np.random.default_rng(a.seed)
     t0 = time.perf_counter()
-    results = [run_stage(st, top / "work" / st.name, a.per_stage, rng) for st in prepare_inputs(top, stages).values()]
+    results = [
+        run_stage(st, top / "work" / st.name, a.per_stage, rng, mid_write=a.mid_write)
+        for st in prepare_inputs(top, stages).values()
+    ]
     print(table(results))
     print(f"total {time.perf_counter() - t0:.0f} s, load average {os.getloadavg()[0]:.2f}")
     if a.json:
