@@ -20,6 +20,11 @@ from .objects import MeshPart
 from .terrain import FOREST, URBAN, WATER, TerrainSpec, landcover_points, road_distance, surface_height
 
 PX_PER_MODULE = 16
+# linear reflectance of a printed matte target's black and white (the lit world; the clean
+# look keeps the code values 0 and 255): matte white paint or PVC reflects 0.75-0.85 in the
+# visible, matte black 0.03-0.05 (e.g. the grey scales of photographic targets: white
+# 0.8-0.9, black ~0.03)
+MARKER_ALBEDO = (0.04, 0.80)
 
 
 @dataclass(frozen=True)
@@ -87,6 +92,17 @@ def marker_corners(spec: TerrainSpec, cx, cy, yaw, side_m, quiet_m):
     return square(side_m / 2), square(side_m / 2 + quiet_m)
 
 
+def texel_points(outer: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``(n, n, 3)`` in w of the texel centres of a marker's ``n x n`` texture (row 0
+    along the top edge TL-TR of the quiet-zone corners ``outer`` (4, 3), TL TR BR BL) and the
+    quad's upward unit normal (3,)."""
+    tl, tr, _, bl = np.asarray(outer, dtype=float)
+    t = (np.arange(n) + 0.5) / n
+    pts = tl + t[None, :, None] * (tr - tl) + t[:, None, None] * (bl - tl)
+    nrm = np.cross(tr - tl, tl - bl)  # right x up
+    return pts, nrm / np.linalg.norm(nrm)
+
+
 def _acceptable(spec, x, y, clear_m):
     cls = landcover_points(spec, np.array([x]), np.array([y]))[0]
     rd, _ = road_distance(spec, np.array([x]), np.array([y]))
@@ -142,8 +158,15 @@ def grid_candidates(x0, x1, y0, y1, spacing_m, seed: int) -> np.ndarray:
     return np.column_stack([(X + jx).ravel(), (Y + jy).ravel()])
 
 
-def marker_parts(spec: TerrainSpec, s: Survey) -> tuple[list[MeshPart], dict[str, np.ndarray]]:
-    """One textured quad per marker (its quiet zone included) and the marker textures."""
+def marker_parts(spec: TerrainSpec, s: Survey, shading_of=None) -> tuple[list[MeshPart], dict[str, np.ndarray]]:
+    """One textured quad per marker (its quiet zone included) and the marker textures.
+
+    ``shading_of(x, y)``: the shading function (``scenegen.scene.SceneModel.shading``:
+    points and normals to ``E / E_ref``) for the ground at (x, y); with it every texel is
+    the target's albedo (:data:`MARKER_ALBEDO`) under that light, shadows included, as an
+    sRGB code; without it, the code values 0 and 255 (the clean look)."""
+    from .colour import srgb_from_linear
+
     bits = marker_bits(s.dictionary)
     quiet = s.side_m / (bits + 2)
     parts, textures = [], {}
@@ -151,7 +174,14 @@ def marker_parts(spec: TerrainSpec, s: Survey) -> tuple[list[MeshPart], dict[str
         cx, cy = s.centres_w[k, :2]
         _, outer = marker_corners(spec, cx, cy, s.yaw[k], s.side_m, quiet)
         key = f"marker_{int(mid)}"
-        textures[key] = np.repeat(marker_image(s.dictionary, int(mid))[..., None], 3, axis=2)
+        grey = marker_image(s.dictionary, int(mid))
+        if shading_of is not None:
+            pts, nrm = texel_points(outer, grey.shape[0])
+            flat = pts.reshape(-1, 3)
+            ratio = shading_of(cx, cy)(flat, np.broadcast_to(nrm, flat.shape)).reshape(grey.shape)
+            albedo = np.where(grey > 127, MARKER_ALBEDO[1], MARKER_ALBEDO[0])
+            grey = srgb_from_linear(albedo * ratio)
+        textures[key] = np.repeat(grey[..., None], 3, axis=2)
         uv = np.array([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]])  # TL, TR, BR, BL
         parts.append(MeshPart(key, outer, np.array([[3, 2, 1], [3, 1, 0]]), uv, key))
     return parts, textures

@@ -37,8 +37,10 @@ Sources of the numbers (docs/realism.md has the table with the reasoning):
   sun-facing 37-degree tilt at AM1.5; on level ground with the sun 35-40 degrees up (a
   sunny mid-morning) the global irradiance is about 0.9 W/m^2/nm; an overcast or low-sun
   day about 0.15. Channel bandwidth 100 nm, lens transmission 0.9. At f/5.6 and 1 ms this
-  puts an 18 % grey at 23 % of the IMX264's full well; a perfect white (the markers' 255)
-  clips, as it would on that camera.
+  puts an 18 % grey at 23 % of the IMX264's full well; the markers' matte white (0.80 in
+  the lit world, :data:`scenegen.markers.MARKER_ALBEDO`) reaches the full well in full sun
+  and clips a little, as it would on that camera; a perfect white (the clean markers' 255
+  under the camera effects alone) clips more.
 - auto-exposure (:mod:`scenegen.exposure`): Basler's auto functions correct a fraction of
   the brightness error per frame ("gray value adjustment damping", 0.6836 by default, range
   0-0.78; docs.baslerweb.com); a survey camera triggered at 2 Hz updates once per frame, so

@@ -88,11 +88,11 @@ class SceneModel:
         self.marker_parts: list[MeshPart] = []
         self.textures: dict[str, np.ndarray] = {k: _material_texture(k, spec.seed) for k in ("roof", "wall", "foliage")}
         if markers is not None and len(markers.ids):
-            parts, tex = marker_parts(spec, markers)
-            self.marker_parts = parts
-            self.textures.update(tex)
             r = markers.side_m * 0.75 + 1.0
             self.exclusions = [(x, y, r) for x, y in markers.centres_w[:, :2]]
+            parts, tex = marker_parts(spec, markers, self._marker_shading() if lighting is not None else None)
+            self.marker_parts = parts
+            self.textures.update(tex)
 
     @property
     def z_range(self) -> tuple[float, float]:
@@ -192,6 +192,19 @@ class SceneModel:
             return irradiance_ratio(nrm, sun, lit.diffuse_fraction, blocked.astype(np.float32))
 
         return fn
+
+    def _marker_shading(self):
+        """``shading_of(x, y)``: the shading function of the tile under (x, y), one per tile."""
+        fns: dict = {}
+        S = self.spec.tile_m
+
+        def shading_of(x, y):
+            ij = (int(math.floor(x / S)), int(math.floor(y / S)))
+            if ij not in fns:
+                fns[ij] = self.shading(*ij)
+            return fns[ij]
+
+        return shading_of
 
     @staticmethod
     def _vertex_shading(fn):

@@ -65,3 +65,59 @@ def test_texture_shading_multiplies_linear_light():
     lin = lambda a: (a.astype(float) / 255) ** 2.2  # noqa: E731
     bright = base > 60
     assert np.median(lin(half)[bright] / lin(base)[bright]) == pytest.approx(0.25, rel=0.05)
+
+
+def _ci_nav_scene(preset: str):
+    from scenegen import scenario
+    from scenegen.generate import make_plan
+
+    return make_plan(scenario.with_overrides("ci-nav", {"realism": {"preset": preset}})).scene()
+
+
+def test_marker_texels_map_to_where_the_renderer_draws_them():
+    """A marker shaded dark in its north-west quadrant only (a synthetic light) shows dark
+    there in an orthophoto rendered by OpenGL: the texel-to-ground mapping is not flipped."""
+    from scenegen.markers import MARKER_ALBEDO, marker_parts
+    from scenegen.render import render_orthophoto
+
+    sc = _ci_nav_scene("clean")
+    cx, cy = sc.survey.centres_w[0, :2]
+
+    def shading_of(x, y):
+        return lambda p, n: np.where((p[:, 0] < cx) & (p[:, 1] > cy), 0.02, 1.0).astype(np.float32)
+
+    parts, tex = marker_parts(sc.spec, sc.survey, shading_of)
+    assert np.unique(tex["marker_0"]).size > 2 and MARKER_ALBEDO[1] > MARKER_ALBEDO[0]
+    sc.textures.update(tex)
+    side = sc.survey.side_m
+    h = 0.6 * side
+    gsd = side / 200
+    img = render_orthophoto(sc, cx - h, cx + h, cy - h, cy + h, gsd)[..., 0].astype(int)
+    n = img.shape[0]
+    dx = cx - h + (np.arange(n) + 0.5) * gsd - cx  # columns run east, rows south from the north edge
+    dy = (cy + h - (np.arange(n) + 0.5) * gsd - cy)[:, None]
+    inside = np.hypot(dx, dy) < 0.6 * side  # within the quiet zone's inscribed circle, whatever the yaw
+    away = (np.abs(dx) > 0.05 * side) & (np.abs(dy) > 0.05 * side)
+    quadrant = {(ex, no): inside & away & ((dx > 0) == ex) & ((dy > 0) == no) for ex in (0, 1) for no in (0, 1)}
+    assert img[quadrant[(0, 1)]].max() < 100  # north-west: its white quiet zone and modules took the dark light
+    for q in ((1, 1), (0, 0), (1, 0)):
+        assert img[quadrant[q]].max() > 200
+
+
+def test_lit_markers_are_their_albedo_under_the_sun_and_clean_ones_keep_0_and_255():
+    from scenegen.colour import srgb_from_linear
+    from scenegen.markers import MARKER_ALBEDO, texel_points
+
+    clean, lit = _ci_nav_scene("clean"), _ci_nav_scene("survey")
+    s, sun, k = lit.survey, lit.lighting.sun, lit.lighting.diffuse_fraction
+    assert set(np.unique(clean.textures["marker_0"])) == {0, 255}
+    for m in range(len(s.ids)):
+        grey = clean.textures[f"marker_{m}"][..., 0]
+        got = lit.textures[f"marker_{m}"][..., 0].astype(int)
+        _, nrm = texel_points(s.corners_w[m], 2)  # the quad's normal (the black-border corners share its plane)
+        ratio = float(light.irradiance_ratio(nrm[None], sun, k)[0])  # unshadowed
+        for code, albedo in ((255, MARKER_ALBEDO[1]), (0, MARKER_ALBEDO[0])):
+            want = int(srgb_from_linear(np.array([albedo * ratio]))[0])
+            # most of each colour is unshadowed; a shadowed part is darker, never brighter
+            assert np.median(got[grey == code]) == pytest.approx(want, abs=1)
+            assert got[grey == code].max() <= want + 1
