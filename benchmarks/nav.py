@@ -23,6 +23,7 @@ from estimators.nav import errormodel as em
 from estimators.nav import inputs
 from estimators.nav.filter import NavConfig, run
 from estimators.nav.strapdown import NavState
+from estimators.nav.vision import sigma_from_resections
 from matching.pipeline import checked_outputs
 from scenegen import dataset as ds
 from scenegen import parallel
@@ -201,6 +202,32 @@ def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
     )
 
 
+def landmark_sigma(d: ds.Dataset, cfg_over: dict | None) -> tuple[dict, dict]:
+    """``cfg_over`` with the landmark sigma resolved (``nav.sigma_landmark``: the estimate of
+    :func:`estimators.nav.vision.sigma_from_resections`, or the fixed value) and what was
+    found, for the summary: source, sigma (px), degrees of freedom, images, landmarks dropped."""
+    over = dict(cfg_over or {})
+    cfg = replace(inputs.setup(d)[1], **over)
+    if cfg.sigma_landmark == "fixed":
+        return over, {"source": "fixed", "sigma_px": cfg.sigma_landmark_px}
+    est = sigma_from_resections(inputs.images(d), cfg.marker_shape_px, cfg.outlier_px)
+    rec = {
+        "estimate_px": est.sigma_px if est.dof else None,
+        "dof": est.dof,
+        "images": est.images,
+        "landmarks_dropped": est.dropped,
+    }
+    over["sigma_landmark"] = "fixed"
+    if est.dof < cfg.min_sigma_dof:
+        return over, {
+            "source": f"fixed (redundancy {est.dof} < {cfg.min_sigma_dof})",
+            "sigma_px": cfg.sigma_landmark_px,
+            **rec,
+        }
+    over["sigma_landmark_px"] = est.sigma_px
+    return over, {"source": "estimated", "sigma_px": est.sigma_px, **rec}
+
+
 def run_nav(
     root, seeds: int = 1, cfg_over: dict | None = None, progress=None, executor=None, verify: bool = True
 ) -> dict:
@@ -220,6 +247,7 @@ def run_nav(
     (out / "seeds").mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
     inputs.imu(d), inputs.setup(d), ds.read_survey(d)  # damaged inputs are refused here, not in a worker
+    cfg_over, sigma = landmark_sigma(d, cfg_over)  # once per dataset: the same for every draw
     ikey = _inputs_key(d, cfg_over)
     runs: dict[int, dict] = {}
     todo = []
@@ -238,6 +266,7 @@ def run_nav(
             f"{r['with_dop']['position_rmse_m']:.3f} m, without DOP {r['without_dop']['position_rmse_m']:.3f} m"
         )
     summary = _summary(d, [runs[k] for k in range(seeds)], seeds)
+    summary["landmark_sigma"] = sigma
     summary["draws_run"] = len(todo)
     summary["wall_s"] = time.perf_counter() - t_start
     ds.atomic_write_text(out / "report.md", _report(summary))
@@ -345,6 +374,16 @@ def _summary(d, runs, seeds) -> dict:
     return out
 
 
+def _sigma_line(sig: dict | None) -> str:
+    if not sig:
+        return ""
+    line = f"Landmark sigma {sig['sigma_px']:.4f} px per axis ({sig['source']}"
+    if "dof" in sig:
+        est = "-" if sig["estimate_px"] is None else f"{sig['estimate_px']:.4f} px"
+        line += f"; resections: {est} over {sig['dof']} degrees of freedom in {sig['images']} images"
+    return line + ")."
+
+
 def _report(s: dict) -> str:
     lines = [
         f"# INS/vision navigation: {s['scenario']}",
@@ -373,6 +412,7 @@ def _report(s: dict) -> str:
         f"{b['mean_rmse_without_m']:.3f} m; with DOP better in {b['seeds']} of {b['of']}.",
         f"Images: {s['epochs']['images']}, with a vision fix {s['epochs']['with_fix']}, "
         f"without {s['epochs']['without_fix']}.",
+        _sigma_line(s.get("landmark_sigma")),
         "Cost per IMU sample (us): " + ", ".join(f"{k} {v:.1f}" for k, v in s["cost_per_imu_sample_us"].items()),
         "Speed over real time: " + ", ".join(f"{k} {v:.0f}x" for k, v in s["speed_over_real_time"].items()),
         "",

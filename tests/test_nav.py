@@ -18,6 +18,7 @@ from estimators.nav.vision import (
     observation_matrix,
     resect,
     robust_resect,
+    sigma_from_resections,
 )
 from scenegen import scenario
 from scenegen.earth import RATE, normal_gravity, radii
@@ -176,6 +177,33 @@ def test_robust_resection_drops_a_wrong_landmark(rng, n):
             assert np.linalg.norm(plain.pos_w - p) > 2 * np.linalg.norm(sol.pos_w - p)
         except VisionError:
             pass
+
+
+def test_sigma_from_resections_recovers_the_detection_noise_and_ignores_a_wrong_landmark(rng):
+    """Images of 3-8 landmarks with centre noise of a known sigma (px) and one wrong landmark
+    in every fifth image: the pooled sigma0 of the resections is that sigma (no truth used),
+    images of 3 landmarks add nothing, misshapen markers are left out."""
+    f = 3000.0
+    for sigma in (0.06, 0.4):
+        xy_n, X_w, shape = [], [], []
+        for j in range(150):
+            n = 3 + j % 6
+            C_wc, p, X, xy = _scene(rng, n)
+            xy = xy + rng.normal(0, sigma / f, xy.shape)
+            if j % 5 == 0 and n >= 5:
+                xy[0] += [25.0 / f, 0.0]  # a wrong detection, far outside 3 px
+            sh = np.zeros(n)
+            if j % 7 == 0:
+                xy[-1] += [0.0, 8.0 * sigma / f]  # misshapen: the shape check drops it
+                sh[-1] = 5.0 / f
+            xy_n.append(xy), X_w.append(X), shape.append(sh)
+        est = sigma_from_resections(Images(np.arange(150.0), xy_n, X_w, f, shape), 1.0, 3.0)
+        # images with >= 4 landmarks after the shape check and >= 4 right ones: 3 give no redundancy
+        kept = [(3 + j % 6 - (j % 7 == 0), j % 5 == 0 and 3 + j % 6 >= 5) for j in range(150)]
+        usable = sum(k >= 4 and k - w >= 4 for k, w in kept)
+        assert usable - 3 <= est.images <= usable  # a few more may fail to agree at 4.3 sigma
+        assert est.dropped <= sum(w for k, w in kept if k >= 4 and k - w >= 4)
+        assert est.sigma_px == pytest.approx(sigma, rel=0.06)  # ~1,000 degrees of freedom
 
 
 def test_robust_resection_refuses_three_landmarks_that_disagree(rng):
@@ -412,6 +440,8 @@ def test_uavbench_nav_on_a_rendered_flight(tiny_nav_dataset):
     assert m["with_dop"]["seed0"]["position_rmse_m"] < 0.1 * m["ins_only"]["seed0"]["position_rmse_m"]
     assert m["with_dop"]["seed0"]["position_rmse_m"] < 2.0
     assert len(m["with_dop"]["position_rmse_m_over_seeds"]) == 2
+    sig = s["landmark_sigma"]  # the rendered detections' own sigma0, near the truth-measured 0.06 px
+    assert sig["source"] == "estimated" and sig["dof"] >= 20 and 0.02 < sig["sigma_px"] < 0.2
     for f in ("summary.json", "report.md", "with_dop_tum.txt", "ins_only_tum.txt", "with_dop_epochs.csv"):
         assert (d.root / "nav" / f).is_file()
     from scenegen.interchange import read_tum

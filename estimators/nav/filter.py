@@ -38,6 +38,13 @@ class NavConfig:
     # 0.062 px (benchmarks/perf/landmark_shape.py). Over all detections: 0.16 and 0.11 px, a
     # heavy tail of markers cut by the image border that the shape check removes
     sigma_landmark_px: float = 0.06
+    # "estimated": benchmarks.nav sets sigma_landmark_px, once per dataset, to the sigma0 of the
+    # flight's own resections (vision.sigma_from_resections: the redundancy of images with >= 4
+    # landmarks, no truth, no INS), unless they have fewer than min_sigma_dof degrees of freedom
+    # (then sigma_landmark_px as given); "fixed": sigma_landmark_px as given. The filter itself
+    # always uses sigma_landmark_px.
+    sigma_landmark: str = "estimated"
+    min_sigma_dof: int = 20
     # a detection whose four corners are farther than this from the image of the surveyed square
     # (root sum of squares over the corners, px, at the best pose of that marker alone) is
     # dropped: 1.07 px is the 99.99 % quantile of chi-square(2) for independent corner errors of
@@ -83,6 +90,10 @@ class NavConfig:
                 raise ValueError(f"nav.{k}: expected a positive number, got {getattr(self, k)!r}")
         if self.min_landmarks < 3:
             raise ValueError(f"nav.min_landmarks: expected >= 3 (6 unknowns), got {self.min_landmarks}")
+        if self.sigma_landmark not in ("estimated", "fixed"):
+            raise ValueError(f"nav.sigma_landmark: expected 'estimated' or 'fixed', got {self.sigma_landmark!r}")
+        if self.min_sigma_dof < 1:
+            raise ValueError(f"nav.min_sigma_dof: expected >= 1, got {self.min_sigma_dof}")
         if self.r_model not in ("dop", "covariance"):
             raise ValueError(f"nav.r_model: expected 'dop' or 'covariance', got {self.r_model!r}")
         if not 0 < self.landmark_gate <= 1:

@@ -16,6 +16,7 @@ image of the surveyed square under some camera pose.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -183,6 +184,67 @@ def robust_resect(xy_n, X_w, C_wc0, pos0, threshold_rad: float) -> tuple[Resecti
             if best is None or cand[1] < best[1]:
                 best = (k, cand[1])
         keep[best[0]] = False
+
+
+@dataclass(frozen=True)
+class SigmaEstimate:
+    """The landmark-centre detection sigma estimated from the resections' redundancy."""
+
+    sigma_px: float  # per axis (px); nan without redundancy
+    dof: int  # sum over the images of 2 k - 6 (k landmarks kept in the image's resection)
+    images: int  # images with >= 4 kept landmarks
+    dropped: int  # landmarks the robust resections left out
+
+
+SIGMA_GATE = 4.29  # sqrt of chi-square(2) at 0.9999: a landmark residual beyond this many sigmas is an outlier
+
+
+def sigma_from_resections(images, shape_px_max: float, outlier_px: float) -> SigmaEstimate:
+    """Per-axis sigma of the landmark centres from the flight's own detections, as an
+    adjustment's sigma0: every image with >= 4 landmarks that pass the shape check is resected
+    from its detections alone (SQPnP start, :func:`robust_resect`), and the squared residuals
+    are pooled over the redundancy, ``sigma^2 = sum r^2 / sum (2 k - 6)``. The resections'
+    outlier threshold starts at ``outlier_px`` and is then :data:`SIGMA_GATE` times the
+    estimate, until it settles: four landmarks with one wrong detection fit within a few px
+    (the pose absorbs most of it) and would otherwise inflate the estimate. No truth and no INS
+    enter it, so it is the same for every Monte-Carlo draw of a dataset. ``images`` is an
+    :class:`estimators.nav.filter.Images`."""
+    f = images.f_px
+    views = []
+    for j, (xy, X) in enumerate(zip(images.xy_n, images.X_w)):
+        keep = np.ones(len(X), dtype=bool)
+        if images.shape_rad is not None:
+            keep = images.shape_rad[j] * f <= shape_px_max
+        if keep.sum() >= 4:
+            views.append((xy[keep], X[keep]))
+
+    def pooled(threshold_px: float) -> SigmaEstimate:
+        ssr, dof, used, dropped = 0.0, 0, 0, 0
+        for xy, X in views:
+            try:
+                sol, inl = robust_resect(xy, X, None, None, threshold_px / f)
+            except VisionError:
+                continue
+            if inl.sum() < 4:
+                continue
+            proj, _ = _project(sol.C_wc, sol.pos_w, X[inl])
+            ssr += float(np.sum((xy[inl] - proj) ** 2)) * f * f
+            dof += 2 * int(inl.sum()) - 6
+            used += 1
+            dropped += int((~inl).sum())
+        return SigmaEstimate(math.sqrt(ssr / dof) if dof else math.nan, dof, used, dropped)
+
+    threshold = float(outlier_px)
+    est = pooled(threshold)
+    for _ in range(8):
+        if not est.dof:
+            break
+        nxt = min(float(outlier_px), SIGMA_GATE * est.sigma_px)
+        if abs(nxt - threshold) <= 1e-3 * threshold:
+            break
+        threshold = nxt
+        est = pooled(threshold)
+    return est
 
 
 def observation_matrix(C_nb, C_bc, delta_n, f_m: float) -> np.ndarray:
