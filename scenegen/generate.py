@@ -45,8 +45,9 @@ from .sensors import (
     sensor_rng,
     true_imu,
 )
-from .terrain import TerrainSpec
+from .terrain import TerrainSpec, _salt
 from .trajectory import Wobble
+from .wind import Wind
 
 MARKER_PX = 45  # default marker side in pixels at the flight altitude
 POS_VEL_W = ["X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps"]  # CSV columns: position, velocity in w
@@ -86,8 +87,16 @@ class Plan:
                 )
         return Lighting(sun, li.diffuse_fraction, li.shadows)
 
+    @property
+    def wind(self) -> Wind | None:
+        """The wind of the scenario's [wind] table at the crowns (None: the crowns stand still)."""
+        w = self.scenario.wind
+        if not w.enabled or w.speed_mps <= 0:
+            return None
+        return Wind(w.speed_mps, np.radians((w.from_deg + 180.0) % 360.0), _salt(self.terrain, 401))
+
     def scene(self) -> SceneModel:
-        return SceneModel(self.terrain, self.survey, self.lighting)
+        return SceneModel(self.terrain, self.survey, self.lighting, self.wind)
 
 
 def make_plan(s: Scenario) -> Plan:

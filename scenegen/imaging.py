@@ -105,7 +105,8 @@ class FrameRenderer:
 
     def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The stored image of frame k (RGB uint8) and its z-depth (float32, m) in the sensor's pixels."""
-        rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k])
+        # the world as it is at mid-exposure (swaying crowns), the camera's pose then
+        rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k], float(self.plan.flight.exposure_t[k]))
         if not self.real.physical:
             return self._clean(k, rgb, depth)
         return self._physical(k, rgb, depth)

@@ -14,6 +14,7 @@ import numpy as np
 
 from .noise import hash_unit
 from .terrain import FOREST, MEADOW, URBAN, TerrainSpec, _salt, landcover_points, surface_height
+from .wind import SwayingPart, crown_sway, deflection_shape
 
 SUN_W = np.array([-0.5, -0.5, np.sqrt(0.5)])  # direction to the sun in w (unit)
 LOT_M = 24.0  # building lot lattice (m)
@@ -31,6 +32,8 @@ class MeshPart:
     texture: str  # key into the scene's texture table
     colors: np.ndarray | None = None  # (k, 3) per-vertex multiplier in [0, 1]
     repeat: bool = False  # texture wraps (True) or clamps to its edge (False)
+    # what moves between exposures (scenegen.wind.SwayingPart: vertices_at(rest, t)); None: static
+    motion: object | None = None
 
 
 def shade(normals) -> np.ndarray:
@@ -176,6 +179,7 @@ class Crowns:
     z: np.ndarray
     radius: np.ndarray  # horizontal semi-axis (m)
     rz: np.ndarray  # vertical semi-axis (m)
+    ground: np.ndarray  # terrain height under the centre (m)
 
     def __len__(self):
         return len(self.x)
@@ -195,12 +199,13 @@ def tree_crowns(spec: TerrainSpec, i: int, j: int, exclusions=()) -> Crowns:
     tall = 5 + 11 * hash_unit(A, B, s + 4)
     ground = surface_height(spec, px, py) if len(px) else np.zeros(0)
     rz = radius * (1.0 + 0.6 * hash_unit(A, B, s + 5))
-    return Crowns(A, B, px, py, ground + tall, radius, rz)
+    return Crowns(A, B, px, py, ground + tall, radius, rz, ground)
 
 
-def trees(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None) -> list[MeshPart]:
+def trees(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None, wind=None) -> list[MeshPart]:
     """The crown meshes of tile (i, j); ``shading`` as for :func:`buildings` (default: the
-    fixed sun, with crowns darkened towards their underside)."""
+    fixed sun, with crowns darkened towards their underside); ``wind`` (a
+    :class:`scenegen.wind.Wind`): the crowns sway (the part's ``motion``)."""
     global _TEMPLATE
     if _TEMPLATE is None:
         _TEMPLATE = _ellipsoid_template()
@@ -243,4 +248,11 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None) -> lis
         colors = shade(nrm) * occl
     else:
         colors = shading(Vf, nrm)
-    return [MeshPart(f"trees_{i}_{j}", Vf, np.arange(len(Vf)).reshape(-1, 3), uv, "foliage", colors, repeat=True)]
+    motion = None
+    if wind is not None and wind.speed_mps > 0:
+        L = cr.z - cr.ground
+        crown = np.repeat(np.arange(n), F.shape[1] * 3)
+        weight = deflection_shape((Vf[:, 2] - cr.ground[crown]) / L[crown])
+        motion = SwayingPart(crown, weight, crown_sway(wind, A, B, L, L + rz, radius, rz))
+    faces = np.arange(len(Vf)).reshape(-1, 3)
+    return [MeshPart(f"trees_{i}_{j}", Vf, faces, uv, "foliage", colors, repeat=True, motion=motion)]

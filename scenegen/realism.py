@@ -148,10 +148,28 @@ def resolve_light(realism_table: dict | None, light_table: dict | None) -> dict:
     return {**LIGHT_PRESETS.get(name, {}), **(light_table or {})}
 
 
+# The wind of each preset (the scenario's [wind] table; overrides win): survey, a light breeze
+# (Beaufort 2, 1.6-3.3 m/s: "leaves rustle"), the weather survey flights are planned for;
+# hard, a moderate to fresh breeze (Beaufort 4-5, 5.5-10.7 m/s: "small branches move, small
+# trees begin to sway"), near the limit small survey UAVs are flown in.
+WIND_PRESETS: dict[str, dict] = {
+    "clean": {},
+    "survey": {"enabled": True, "speed_mps": 3.0, "from_deg": 270.0},
+    "hard": {"enabled": True, "speed_mps": 8.0, "from_deg": 250.0},
+}
+
+
+def resolve_wind(realism_table: dict | None, wind_table: dict | None) -> dict:
+    """The ``[wind]`` table with the realism preset's wind filled in (overrides win)."""
+    name = (realism_table or {}).get("preset", "clean")
+    return {**WIND_PRESETS.get(name, {}), **(wind_table or {})}
+
+
 # Effects one by one, for the ablation (``uavbench ablate``): name -> the fields it switches on.
 EFFECTS: dict[str, tuple[str, ...]] = {
     "light": ("light",),  # world: sun and sky shading from the geometry, no cast shadows
     "shadows": ("light", "shadows"),  # world: the same with cast shadows
+    "wind": ("wind",),  # world: the crowns sway between exposures
     "optics": ("optics",),
     "vignetting": ("vignetting",),
     "distortion": ("distortion",),
@@ -192,19 +210,21 @@ EFFECT_PARAMS: dict[str, tuple[str, ...]] = {
 
 
 def effect_alone(preset: str, effect: str) -> dict:
-    """The scenario tables ``{"realism": ..., "light": ...}`` of the clean look with one
-    effect of ``preset`` switched on, with the preset's parameters for it
-    (:data:`EFFECT_PARAMS`; the sun comes with light and shadows)."""
+    """The scenario tables ``{"realism": ..., "light": ..., "wind": ...}`` of the clean look
+    with one effect of ``preset`` switched on, with the preset's parameters for it
+    (:data:`EFFECT_PARAMS`; the sun comes with light and shadows, the wind's speed with wind)."""
     defaults = asdict(RealismConfig())
     full = {**defaults, **resolve({"preset": preset})}
     out = {**defaults, **resolve({"preset": "clean"})}
-    light = {"enabled": False}
+    light, wind = {"enabled": False}, {"enabled": False}
     if effect in EFFECT_PARAMS:
         for f in EFFECTS[effect] + EFFECT_PARAMS[effect]:
             out[f] = full[f]
     elif effect in ("light", "shadows"):
         light = {**LIGHT_PRESETS[preset], "shadows": effect == "shadows"}
+    elif effect == "wind":
+        wind = dict(WIND_PRESETS[preset])
     else:
         raise KeyError(effect)
     out["preset"] = "clean"
-    return {"realism": out, "light": light}
+    return {"realism": out, "light": light, "wind": wind}

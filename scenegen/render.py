@@ -9,6 +9,7 @@ along the optical axis, m, float32; ``inf`` where no surface was hit).
 from __future__ import annotations
 
 import ctypes.util
+import dataclasses
 import os
 from collections import OrderedDict
 
@@ -115,6 +116,7 @@ class Renderer:
         self._cache: OrderedDict = OrderedDict()
         self._cache_tiles = cache_tiles
         self._in_scene: dict = {}
+        self._moving: dict = {}  # tile -> [(index in its meshes, part, texture)] of parts that move
         for part in scene.marker_parts:
             self._scene.add(self._mesh(part, scene.textures[part.texture]))
 
@@ -161,20 +163,36 @@ class Renderer:
             self._cache.move_to_end(ij)
             return self._cache[ij]
         parts, tex = self.model.tile_parts(*ij)
-        meshes = [
-            self._mesh(p, tex if p.texture.startswith("tile_") else self.model.textures[p.texture]) for p in parts
-        ]
+        images = [tex if p.texture.startswith("tile_") else self.model.textures[p.texture] for p in parts]
+        meshes = [self._mesh(p, im) for p, im in zip(parts, images)]
+        moving = [(k, p, im) for k, (p, im) in enumerate(zip(parts, images)) if p.motion is not None]
+        if moving:
+            self._moving[ij] = moving
         self._cache[ij] = meshes
         for old in [k for k in self._cache if k not in need][: max(0, len(self._cache) - self._cache_tiles)]:
             del self._cache[old]
+            self._moving.pop(old, None)
             for node in self._in_scene.pop(old, []):
                 self._scene.remove_node(node)
         return meshes
 
-    def render(self, C_wc, pos_w) -> tuple[np.ndarray, np.ndarray]:
+    def _move(self, ij, t_s: float | None) -> None:
+        """Put tile ij's moving parts (swaying crowns, :mod:`scenegen.wind`) where they are at
+        ``t_s`` (None: at rest): new vertex buffers, the same materials."""
+        for k, part, image in self._moving.get(ij, ()):
+            v = part.vertices if t_s is None else part.motion.vertices_at(part.vertices, t_s)
+            moved = dataclasses.replace(part, vertices=v)
+            mesh = self._mesh(moved, image)
+            self._cache[ij][k] = mesh
+            if ij in self._in_scene:
+                self._scene.remove_node(self._in_scene[ij][k])
+                self._in_scene[ij][k] = self._scene.add(mesh)
+
+    def render(self, C_wc, pos_w, t_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """RGB uint8 (h, w, 3) and z-depth float32 (h, w) (m, inf = nothing) of a view.
 
-        ``C_wc`` (3, 3): OpenCV camera to w; ``pos_w`` (3,): projection centre (m).
+        ``C_wc`` (3, 3): OpenCV camera to w; ``pos_w`` (3,): projection centre (m); ``t_s``: the
+        exposure's time, where the world moves (None: every part at rest).
         """
         need = self.model.tiles_in_view(self.cam, C_wc, pos_w, self.max_range_m)
         for ij in list(self._in_scene):
@@ -186,6 +204,8 @@ class Renderer:
             meshes = self._tile_meshes(ij, need)
             if ij not in self._in_scene:
                 self._in_scene[ij] = [self._scene.add(m) for m in meshes]
+            if ij in self._moving:
+                self._move(ij, t_s)
         self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
         color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
         depth = np.where(depth > 0, depth, np.inf).astype(np.float32)

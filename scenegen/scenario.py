@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import ScenarioError
-from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_light
+from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_light, resolve_wind
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,13 @@ class LightConfig:
 
 
 @dataclass(frozen=True)
+class WindConfig:
+    enabled: bool = False  # the tree crowns sway between exposures (scenegen.wind)
+    speed_mps: float = 3.0  # wind speed at the crowns (m/s)
+    from_deg: float = 270.0  # the direction the wind comes from (deg clockwise from north, as weather reports give it)
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     seed: int = 1  # one seed for everything; sensors get child generators
@@ -129,6 +136,7 @@ class Scenario:
     render: RenderConfig = field(default_factory=RenderConfig)
     realism: RealismConfig = field(default_factory=RealismConfig)  # the physical camera (scenegen.realism)
     light: LightConfig = field(default_factory=LightConfig)  # sun, sky and shadows (scenegen.light)
+    wind: WindConfig = field(default_factory=WindConfig)  # crowns swaying (scenegen.wind)
 
 
 CHOICES = {
@@ -288,6 +296,8 @@ def validate(s: Scenario) -> Scenario:
     _check_range("light.elevation_deg", li.elevation_deg, 1.0, 90.0)
     _check_range("light.diffuse_fraction", li.diffuse_fraction, 0.0, 1.0)
     _check_range("light.utc_offset_h", li.utc_offset_h, -14.0, 14.0)
+    _check_range("wind.speed_mps", s.wind.speed_mps, 0.0, 25.0)  # beyond a gale no survey flies
+    _check_range("wind.from_deg", s.wind.from_deg, 0.0, 360.0)
     try:
         local_datetime(li)
     except ValueError:
@@ -425,8 +435,11 @@ def from_dict(data: dict) -> Scenario:
     light = data.get("light")
     if light is not None and not isinstance(light, dict):
         raise ScenarioError(f"light: expected a table, got {light!r}")
+    wind = data.get("wind")
+    if wind is not None and not isinstance(wind, dict):
+        raise ScenarioError(f"wind: expected a table, got {wind!r}")
     # the preset's values, the file's overrides on top
-    data = {**data, "realism": resolve(real), "light": resolve_light(real, light)}
+    data = {**data, "realism": resolve(real), "light": resolve_light(real, light), "wind": resolve_wind(real, wind)}
     return validate(_build(Scenario, data, ""))
 
 

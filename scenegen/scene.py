@@ -77,9 +77,10 @@ class SceneModel:
     clean look; with it, every texel and vertex is shaded from its normal under the sun
     and the sky, with cast shadows from crowns, buildings and relief."""
 
-    def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None, lighting: Lighting | None = None):
+    def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None, lighting: Lighting | None = None, wind=None):
         self.spec = spec
         self.lighting = lighting
+        self.wind = wind  # a scenegen.wind.Wind: the crowns sway between exposures; None: still
         self.tile_cache = None  # a scenegen.tile_cache.TileCache shared by the render workers, or None
         self._ready: dict = {}  # textures fetched ahead by prefetch_textures
         self._casters: dict = {}
@@ -107,7 +108,9 @@ class SceneModel:
         parts = [MeshPart(f"terrain_{i}_{j}", v, f, uv, f"tile_{i}_{j}")]
         shading = self.shading(i, j) if self.lighting is not None else None
         parts += objects.buildings(self.spec, i, j, self.exclusions, shading=shading and self._vertex_shading(shading))
-        parts += objects.trees(self.spec, i, j, self.exclusions, shading=shading and self._vertex_shading(shading))
+        parts += objects.trees(
+            self.spec, i, j, self.exclusions, shading=shading and self._vertex_shading(shading), wind=self.wind
+        )
         spec = self.spec
         if texels is not None and texels < spec.tile_texels:
             spec = dataclasses.replace(spec, tile_texels=int(texels), texel_m=spec.tile_m / int(texels))

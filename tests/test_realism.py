@@ -4,6 +4,7 @@ import pytest
 
 from scenegen import realism, scenario
 from scenegen.errors import ScenarioError
+from scenegen.generate import make_plan
 
 
 def test_presets_resolve_and_overrides_win():
@@ -12,6 +13,19 @@ def test_presets_resolve_and_overrides_win():
     assert realism.resolve(None) == {"preset": "clean"}
     with pytest.raises(ScenarioError, match="realism.preset"):
         realism.resolve({"preset": "nice"})
+
+
+def test_the_wind_comes_with_the_preset_and_a_wrong_one_is_named():
+    assert not scenario.load("ci-at").wind.enabled
+    w = scenario.with_overrides("ci-at", {"realism": {"preset": "hard"}}).wind
+    assert w.enabled and w.speed_mps == 8.0
+    w = scenario.with_overrides("ci-at", {"realism": {"preset": "survey"}, "wind": {"speed_mps": 5.0}}).wind
+    assert w.enabled and w.speed_mps == 5.0  # overrides win
+    assert scenario.load("ci-at").wind == scenario.with_overrides("ci-at", {"wind": {}}).wind
+    for bad in ({"speed_mps": -1.0}, {"from_deg": 400.0}):
+        with pytest.raises(ScenarioError, match="wind." + next(iter(bad))):
+            scenario.with_overrides("ci-at", {"wind": bad})
+    assert make_plan(scenario.load("ci-at")).wind is None
 
 
 def test_scenario_round_trip_and_validation():
@@ -34,6 +48,8 @@ def test_effect_alone_switches_only_that_effect(effect):
         switched.add("light")
         if tables["light"]["shadows"]:
             switched.add("shadows")
+    if tables["wind"]["enabled"]:
+        switched.add("wind")
     assert switched == {f for f in realism.EFFECTS[effect] if f != "image_format"}
     assert (one["image_format"] == "jpeg") == (effect == "jpeg")
     s = scenario.with_overrides("ci-at", tables)  # valid tables
