@@ -11,7 +11,8 @@ world's tiles and datasets (or ablation rows) of the same world share one folder
 Concurrent workers: the first to need a tile takes its ``.lock`` (``O_CREAT | O_EXCL``, the
 holder's PID inside) and makes it; the others wait for the file (a lock whose holder is gone,
 killed mid-write, is taken over). Files are written to a temporary name and renamed, so a
-reader sees a whole tile or none; a file that does not load (damaged) is made again.
+reader sees a whole tile or none; a file that does not load (damaged) is made again; the
+temporaries of makers that were killed are removed by the next process that uses the folder.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import process_alive
+from .dataset import process_alive, remove_stale_temporaries
 
 FORMAT = 1  # bump when tile textures change for the same inputs
 WAIT_S = 600.0  # longest wait for a tile another live worker is making
@@ -51,10 +52,14 @@ class TileCache:
         self._key_text = text
         self.made = 0  # tiles this process generated
         self.read = 0  # tiles this process loaded from disk
+        self._swept = False
 
     def _ensure_dir(self) -> None:
         if not self.dir.is_dir():
             self.dir.mkdir(parents=True, exist_ok=True)
+        if not self._swept:  # a shared folder outlives the runs: clear what killed makers left
+            remove_stale_temporaries(self.dir)
+            self._swept = True
         k = self.dir / "key.json"
         if not k.is_file():
             tmp = self.dir / f".key.{os.getpid()}.tmp"

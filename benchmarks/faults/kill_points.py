@@ -33,7 +33,8 @@ point where the process had already ended (the machine ran faster than in the re
 reported as such and another time drawn in a window narrowed to that run's end, up to twice
 the kill points asked for. ``--mid-write N`` adds N points that each wait from the drawn time for the
 first temporary file of an atomic writer to appear and kills then: the moment a uniform draw
-rarely hits (a frame's PNG or EXR, a tile texture, a CSV between its write and its rename),
+rarely hits (a frame's PNG or EXR, a CSV, a plot between its write and its rename; the tile
+cache under ``cache/`` is left to the uniform draws),
 and the one the resume's clean-up exists for.
 Each point starts from a copy of the stage's input folder whose files are hard links to the
 reference input: the reference is hashed again at the end, so a stage that writes a file in
@@ -256,9 +257,13 @@ def reference(stage: Stage, work: Path) -> tuple[dict, float, float]:
 
 
 def temporaries(root: Path) -> list[str]:
-    """The atomic writers' temporary files under ``root`` now (``.NAME.PID.tmp*``)."""
+    """The atomic writers' temporary files under ``root`` now (``.NAME.PID.tmp*``), outside
+    ``cache/`` (a render's tile textures: made first, disposable, and they would take every
+    mid-write kill of a small render away from its frames)."""
     found = []
-    for dirpath, _, filenames in os.walk(root):
+    for dirpath, dirnames, filenames in os.walk(root):
+        if dirpath == str(root) and "cache" in dirnames:
+            dirnames.remove("cache")
         found += [os.path.join(dirpath, n) for n in filenames if n.startswith(".") and ".tmp" in n]
     return found
 
