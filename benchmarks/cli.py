@@ -211,6 +211,8 @@ def _cmd_gate(args) -> int:
 def _cmd_peer(args) -> int:
     if args.pipeline == "gtsam-at":
         return _peer_gtsam_at(args)
+    if args.pipeline == "evo":
+        return _peer_evo(args)
     from .peers.colmap_run import run_colmap
 
     s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr))
@@ -247,6 +249,19 @@ def _peer_gtsam_at(args) -> int:
     print(f"  same cost as our last round: GTSAM's optimum within {d['eo_position_m'] * 1e3:.3f} mm, "
           f"{d['eo_angle_deg'] * 3600:.3f} arcsec (EO) and {d['ground_m'] * 1e3:.3f} mm (ground) of ours")  # fmt: skip
     print(f"results: {args.dir}/peers/gtsam-at/report.md, summary.json")
+    return 0
+
+
+def _peer_evo(args) -> int:
+    from .peers.evo_score import run_evo
+
+    s = run_evo(args.dir)
+    for r in s["rows"]:
+        e, o = r["evo"], r["ours"]
+        print(f"  {r['estimate']:18s} translation RMSE evo {e['translation_m']['rmse']:.6f} m, ours "
+              f"{o['translation_rmse_m']:.6f} m ({r['translation_relative_difference']:+.1e}); rotation evo "
+              f"{e['rotation_deg']['rmse']:.5f} deg, ours {o['rotation_rmse_deg']:.5f} deg")  # fmt: skip
+    print(f"results: {args.dir}/peers/evo/report.md, summary.json")
     return 0
 
 
@@ -379,8 +394,9 @@ def main(argv=None) -> int:
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
-        "pipeline", choices=["colmap", "gtsam-at"],
-        help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's block",
+        "pipeline", choices=["colmap", "gtsam-at", "evo"],
+        help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's "
+        "block; evo: our navigation and AT scores recomputed by evo from the TUM files",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)

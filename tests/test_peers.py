@@ -290,3 +290,30 @@ def test_peer_gtsam_at_minimises_the_cost_our_last_round_minimised(matched_tiny,
     assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
     assert s["peer"]["iterations"] > 0 and s["peer"]["solve_s"] > 0
     assert "same cost as our last round" in (root / "peers" / "gtsam-at" / "report.md").read_text().lower()
+
+
+def test_evo_recomputes_our_trajectory_and_eo_scores(matched_tiny, tiny_nav_dataset, tmp_path):
+    """evo (its own TUM reader, association and statistics) gets the RMSEs we print: AT's EO
+    positions, the navigation's body positions; the rotation angle is another metric than our
+    per-axis root-sum-square, close for these small errors."""
+    import shutil
+
+    from benchmarks.at import run_at
+    from benchmarks.nav import run_nav
+    from benchmarks.peers.evo_score import run_evo
+
+    at_root, nav_root = tmp_path / "at", tmp_path / "nav"
+    shutil.copytree(matched_tiny[0], at_root, ignore=shutil.ignore_patterns("features"))
+    shutil.copytree(tiny_nav_dataset[0].root, nav_root)
+    run_at(at_root, seeds=1)
+    run_nav(nav_root, 1)
+    rows = {r["estimate"]: r for root in (at_root, nav_root) for r in run_evo(root)["rows"]}
+    assert set(rows) == {"at mode a", "nav ins_only", "nav with_dop", "nav without_dop"}
+    for name, r in rows.items():
+        assert r["evo"]["poses"] == r["evo"]["of"] > 3, name  # every estimate associated with its truth
+        # AT: the same numbers in the same frame; navigation: ours from latitude and longitude
+        # on the local radii (second-order terms of the tens of metres INS-only drifts)
+        tol = 1e-9 if name == "at mode a" else (1e-4 if name == "nav ins_only" else 1e-6)
+        assert abs(r["translation_relative_difference"]) < tol, (name, r)
+        assert r["evo"]["rotation_deg"]["rmse"] == pytest.approx(r["ours"]["rotation_rmse_deg"], rel=0.05), name
+    assert (at_root / "peers" / "evo" / "report.md").is_file()
