@@ -46,6 +46,7 @@ from .sensors import (
     true_imu,
 )
 from .terrain import TerrainSpec, _salt
+from .traffic import Traffic, traffic
 from .trajectory import Wobble
 from .wind import Wind
 
@@ -95,8 +96,16 @@ class Plan:
             return None
         return Wind(w.speed_mps, np.radians((w.from_deg + 180.0) % 360.0), _salt(self.terrain, 401))
 
+    @property
+    def traffic(self) -> Traffic | None:
+        """The cars of the scenario's [traffic] table (None: empty roads)."""
+        tr = self.scenario.traffic
+        if not tr.enabled:
+            return None
+        return traffic(self.terrain, tr.flow_veh_h, tr.speed_mps, sensor_rng(self.scenario.seed, "traffic"))
+
     def scene(self) -> SceneModel:
-        return SceneModel(self.terrain, self.survey, self.lighting, self.wind)
+        return SceneModel(self.terrain, self.survey, self.lighting, self.wind, self.traffic)
 
 
 def make_plan(s: Scenario) -> Plan:

@@ -159,10 +159,21 @@ WIND_PRESETS: dict[str, dict] = {
 }
 
 
-def resolve_wind(realism_table: dict | None, wind_table: dict | None) -> dict:
-    """The ``[wind]`` table with the realism preset's wind filled in (overrides win)."""
+# The traffic of each preset (the scenario's [traffic] table; overrides win): ordinary daytime
+# traffic on the roads, 400 vehicles per hour per lane at 50 km/h (scenegen.traffic).
+TRAFFIC_PRESETS: dict[str, dict] = {
+    "clean": {},
+    "survey": {"enabled": True, "flow_veh_h": 400.0, "speed_mps": 13.9},
+    "hard": {"enabled": True, "flow_veh_h": 400.0, "speed_mps": 13.9},
+}
+WORLD_PRESETS = {"wind": WIND_PRESETS, "traffic": TRAFFIC_PRESETS}
+
+
+def resolve_world(table: str, realism_table: dict | None, given: dict | None) -> dict:
+    """The world table ``table`` (``"wind"``, ``"traffic"``) with the realism preset's values
+    filled in (overrides win)."""
     name = (realism_table or {}).get("preset", "clean")
-    return {**WIND_PRESETS.get(name, {}), **(wind_table or {})}
+    return {**WORLD_PRESETS[table].get(name, {}), **(given or {})}
 
 
 # Effects one by one, for the ablation (``uavbench ablate``): name -> the fields it switches on.
@@ -170,6 +181,7 @@ EFFECTS: dict[str, tuple[str, ...]] = {
     "light": ("light",),  # world: sun and sky shading from the geometry, no cast shadows
     "shadows": ("light", "shadows"),  # world: the same with cast shadows
     "wind": ("wind",),  # world: the crowns sway between exposures
+    "traffic": ("traffic",),  # world: cars drive along the roads
     "optics": ("optics",),
     "vignetting": ("vignetting",),
     "distortion": ("distortion",),
@@ -210,21 +222,22 @@ EFFECT_PARAMS: dict[str, tuple[str, ...]] = {
 
 
 def effect_alone(preset: str, effect: str) -> dict:
-    """The scenario tables ``{"realism": ..., "light": ..., "wind": ...}`` of the clean look
+    """The scenario tables ``{"realism": ..., "light": ..., "wind": ..., "traffic": ...}`` of the clean look
     with one effect of ``preset`` switched on, with the preset's parameters for it
     (:data:`EFFECT_PARAMS`; the sun comes with light and shadows, the wind's speed with wind)."""
     defaults = asdict(RealismConfig())
     full = {**defaults, **resolve({"preset": preset})}
     out = {**defaults, **resolve({"preset": "clean"})}
-    light, wind = {"enabled": False}, {"enabled": False}
+    light = {"enabled": False}
+    world = {k: {"enabled": False} for k in WORLD_PRESETS}
     if effect in EFFECT_PARAMS:
         for f in EFFECTS[effect] + EFFECT_PARAMS[effect]:
             out[f] = full[f]
     elif effect in ("light", "shadows"):
         light = {**LIGHT_PRESETS[preset], "shadows": effect == "shadows"}
-    elif effect == "wind":
-        wind = dict(WIND_PRESETS[preset])
+    elif effect in WORLD_PRESETS:
+        world[effect] = dict(WORLD_PRESETS[effect][preset])
     else:
         raise KeyError(effect)
     out["preset"] = "clean"
-    return {"realism": out, "light": light, "wind": wind}
+    return {"realism": out, "light": light, **world}

@@ -117,6 +117,7 @@ class Renderer:
         self._cache_tiles = cache_tiles
         self._in_scene: dict = {}
         self._moving: dict = {}  # tile -> [(index in its meshes, part, texture)] of parts that move
+        self._dynamic: list = []  # nodes of this exposure's cars
         for part in scene.marker_parts:
             self._scene.add(self._mesh(part, scene.textures[part.texture]))
 
@@ -192,7 +193,7 @@ class Renderer:
         """RGB uint8 (h, w, 3) and z-depth float32 (h, w) (m, inf = nothing) of a view.
 
         ``C_wc`` (3, 3): OpenCV camera to w; ``pos_w`` (3,): projection centre (m); ``t_s``: the
-        exposure's time, where the world moves (None: every part at rest).
+        exposure's time, where the world moves (None: the crowns at rest and no cars).
         """
         need = self.model.tiles_in_view(self.cam, C_wc, pos_w, self.max_range_m)
         for ij in list(self._in_scene):
@@ -206,6 +207,12 @@ class Renderer:
                 self._in_scene[ij] = [self._scene.add(m) for m in meshes]
             if ij in self._moving:
                 self._move(ij, t_s)
+        for node in self._dynamic:  # the cars of the previous exposure
+            self._scene.remove_node(node)
+        self._dynamic = []
+        if t_s is not None:
+            for part in self.model.moving_parts(float(t_s), need):
+                self._dynamic.append(self._scene.add(self._mesh(part, self.model.textures[part.texture])))
         self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
         color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
         depth = np.where(depth > 0, depth, np.inf).astype(np.float32)

@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import ScenarioError
-from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_light, resolve_wind
+from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_light, resolve_world
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,13 @@ class WindConfig:
 
 
 @dataclass(frozen=True)
+class TrafficConfig:
+    enabled: bool = False  # cars drive along the roads between exposures (scenegen.traffic)
+    flow_veh_h: float = 400.0  # vehicles per hour per lane (ordinary daytime traffic on a two-lane road)
+    speed_mps: float = 13.9  # the lanes' mean speed (m/s; 50 km/h)
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     seed: int = 1  # one seed for everything; sensors get child generators
@@ -137,6 +144,7 @@ class Scenario:
     realism: RealismConfig = field(default_factory=RealismConfig)  # the physical camera (scenegen.realism)
     light: LightConfig = field(default_factory=LightConfig)  # sun, sky and shadows (scenegen.light)
     wind: WindConfig = field(default_factory=WindConfig)  # crowns swaying (scenegen.wind)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)  # cars on the roads (scenegen.traffic)
 
 
 CHOICES = {
@@ -298,6 +306,8 @@ def validate(s: Scenario) -> Scenario:
     _check_range("light.utc_offset_h", li.utc_offset_h, -14.0, 14.0)
     _check_range("wind.speed_mps", s.wind.speed_mps, 0.0, 25.0)  # beyond a gale no survey flies
     _check_range("wind.from_deg", s.wind.from_deg, 0.0, 360.0)
+    _check_range("traffic.flow_veh_h", s.traffic.flow_veh_h, 0.0, 2400.0, lo_open=True)  # above a lane's capacity
+    _check_range("traffic.speed_mps", s.traffic.speed_mps, 0.5, 40.0)
     try:
         local_datetime(li)
     except ValueError:
@@ -435,11 +445,17 @@ def from_dict(data: dict) -> Scenario:
     light = data.get("light")
     if light is not None and not isinstance(light, dict):
         raise ScenarioError(f"light: expected a table, got {light!r}")
-    wind = data.get("wind")
-    if wind is not None and not isinstance(wind, dict):
-        raise ScenarioError(f"wind: expected a table, got {wind!r}")
+    for name in ("wind", "traffic"):
+        if data.get(name) is not None and not isinstance(data[name], dict):
+            raise ScenarioError(f"{name}: expected a table, got {data[name]!r}")
     # the preset's values, the file's overrides on top
-    data = {**data, "realism": resolve(real), "light": resolve_light(real, light), "wind": resolve_wind(real, wind)}
+    data = {
+        **data,
+        "realism": resolve(real),
+        "light": resolve_light(real, light),
+        "wind": resolve_world("wind", real, data.get("wind")),
+        "traffic": resolve_world("traffic", real, data.get("traffic")),
+    }
     return validate(_build(Scenario, data, ""))
 
 

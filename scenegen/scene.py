@@ -19,6 +19,7 @@ from .markers import Survey, marker_parts
 from .noise import fbm_grid
 from .objects import MeshPart
 from .shadows import Bins, Horizon, buildings_block, crowns_block
+from .traffic import car_parts
 
 OBJECT_MARGIN_M = 12.0  # objects may overhang their tile by this much (m)
 MAX_OBJECT_HEIGHT_M = 30.0  # tallest object above the terrain (m)
@@ -77,10 +78,14 @@ class SceneModel:
     clean look; with it, every texel and vertex is shaded from its normal under the sun
     and the sky, with cast shadows from crowns, buildings and relief."""
 
-    def __init__(self, spec: terrain.TerrainSpec, markers: Survey | None, lighting: Lighting | None = None, wind=None):
+    def __init__(
+        self, spec: terrain.TerrainSpec, markers: Survey | None, lighting: Lighting | None = None, wind=None,
+        traffic=None,
+    ):  # fmt: skip
         self.spec = spec
         self.lighting = lighting
         self.wind = wind  # a scenegen.wind.Wind: the crowns sway between exposures; None: still
+        self.traffic = traffic  # a scenegen.traffic.Traffic: cars drive along the roads; None: no cars
         self.tile_cache = None  # a scenegen.tile_cache.TileCache shared by the render workers, or None
         self._ready: dict = {}  # textures fetched ahead by prefetch_textures
         self._casters: dict = {}
@@ -88,6 +93,7 @@ class SceneModel:
         self.exclusions = []
         self.marker_parts: list[MeshPart] = []
         self.textures: dict[str, np.ndarray] = {k: _material_texture(k, spec.seed) for k in ("roof", "wall", "foliage")}
+        self.textures["paint"] = np.full((4, 4, 3), 255, np.uint8)  # plain: vehicles carry vertex colours
         if markers is not None and len(markers.ids):
             r = markers.side_m * 0.75 + 1.0
             self.exclusions = [(x, y, r) for x, y in markers.centres_w[:, :2]]
@@ -218,6 +224,26 @@ class SceneModel:
             return np.repeat(m[:, None], 3, axis=1)
 
         return colors
+
+    def moving_parts(self, t_s: float, tiles) -> list[MeshPart]:
+        """What is somewhere else at every exposure (the cars, :mod:`scenegen.traffic`) over
+        ``tiles`` at time ``t_s``: Lambert under the sun and sky when lit (no cast shadows on
+        them: they move), else the clean look's fixed shading."""
+        if self.traffic is None or not tiles:
+            return []
+        S = self.spec.tile_m
+        ii, jj = [t[0] for t in tiles], [t[1] for t in tiles]
+        box = (min(ii) * S, (max(ii) + 1) * S, min(jj) * S, (max(jj) + 1) * S)
+        lit = self.lighting
+        if lit is None:
+            shading = objects.shade
+        else:
+
+            def shading(n):
+                m = display_multiplier(irradiance_ratio(n, lit.sun, lit.diffuse_fraction))
+                return np.repeat(m[:, None], 3, axis=1)
+
+        return car_parts(self.spec, self.traffic, t_s, box, shading)
 
     def tiles_in_view(self, cam: Camera, C_wc, pos_w, max_range_m: float) -> list[tuple[int, int]]:
         """Tiles whose (margin-grown) extent meets the view frustum, sorted.

@@ -26,6 +26,7 @@ SENSOR_KEYS = {
     "image-noise": 7,
     "sensor": 8,
     "sensor-fpn": 9,
+    "traffic": 10,  # not a sensor: the cars on the roads (scenegen.traffic), from the same seed
 }
 
 

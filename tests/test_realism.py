@@ -48,8 +48,9 @@ def test_effect_alone_switches_only_that_effect(effect):
         switched.add("light")
         if tables["light"]["shadows"]:
             switched.add("shadows")
-    if tables["wind"]["enabled"]:
-        switched.add("wind")
+    for world in ("wind", "traffic"):
+        if tables[world]["enabled"]:
+            switched.add(world)
     assert switched == {f for f in realism.EFFECTS[effect] if f != "image_format"}
     assert (one["image_format"] == "jpeg") == (effect == "jpeg")
     s = scenario.with_overrides("ci-at", tables)  # valid tables
