@@ -2,7 +2,8 @@
 
     python -m benchmarks.perf.render_realism [SCENARIO] [--frames 6]
 
-Renders the same frames with ``clean``, ``survey`` and ``hard`` (fresh renderer per preset,
+Renders the same frames with ``clean``, ``survey`` without and with its moving world (wind in
+the crowns, traffic) and ``hard`` (fresh renderer per row,
 the first frame excluded as warm-up: tile generation), and prints the median seconds per
 frame and the ratio to clean, with the machine's load average.
 """
@@ -27,8 +28,15 @@ def main(argv=None) -> int:
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     print(f"load average before: {os.getloadavg()}")
     base = None
-    for preset in ("clean", "survey", "hard"):
-        plan = make_plan(scenario.with_overrides(a.scenario, {"realism": {"preset": preset}}))
+    still = {"wind": {"enabled": False}, "traffic": {"enabled": False}}
+    rows = (
+        ("clean", {"realism": {"preset": "clean"}}),
+        ("survey, world still", {"realism": {"preset": "survey"}, **still}),
+        ("survey", {"realism": {"preset": "survey"}}),
+        ("hard", {"realism": {"preset": "hard"}}),
+    )
+    for preset, tables in rows:
+        plan = make_plan(scenario.with_overrides(a.scenario, tables))
         fr = FrameRenderer(plan)
         k0 = plan.frames // 2
         fr.render(k0)  # warm-up: the tiles of this part of the flight
@@ -40,7 +48,7 @@ def main(argv=None) -> int:
         fr.close()
         med = statistics.median(times)
         base = base or med
-        print(f"{preset:7s} median {med:.2f} s/frame over {a.frames} frames ({med / base:.2f}x clean)", flush=True)
+        print(f"{preset:20s} median {med:.2f} s/frame over {a.frames} frames ({med / base:.2f}x clean)", flush=True)
     print(f"load average after: {os.getloadavg()}")
     return 0
 
