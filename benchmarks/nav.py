@@ -117,11 +117,14 @@ def stats(e) -> dict:
     }
 
 
-def _seed_task(root: str, k: int, cfg_over: dict | None) -> dict:
+def _seed_task(root: str, k: int, cfg_over: dict | None, imgs=None) -> dict:
     """Monte-Carlo draw ``k`` (one task): the three modes, scored; draw 0 also writes the
-    trajectories and per-epoch files. Returns ``{mode: scored run}`` (JSON-ready)."""
+    trajectories and per-epoch files. ``imgs``: the landmark detections with their shape
+    check (:func:`estimators.nav.inputs.images`), made once per dataset (None: read here).
+    Returns ``{mode: scored run}`` (JSON-ready)."""
     d = ds.Dataset(root)
-    imgs = inputs.images(d)
+    if imgs is None:
+        imgs = inputs.images(d)
     truth = truth_of(d)
     t, f, w, rpy0 = _imu_draw(d, k)
     setup, cfg = inputs.setup(d, rpy0)
@@ -202,7 +205,7 @@ def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
     )
 
 
-def landmark_sigma(d: ds.Dataset, cfg_over: dict | None) -> tuple[dict, dict]:
+def landmark_sigma(d: ds.Dataset, cfg_over: dict | None, imgs=None) -> tuple[dict, dict]:
     """``cfg_over`` with the landmark sigma resolved (``nav.sigma_landmark``: the estimate of
     :func:`estimators.nav.vision.sigma_from_resections`, or the fixed value) and what was
     found, for the summary: source, sigma (px), degrees of freedom, images, landmarks dropped."""
@@ -210,7 +213,7 @@ def landmark_sigma(d: ds.Dataset, cfg_over: dict | None) -> tuple[dict, dict]:
     cfg = replace(inputs.setup(d)[1], **over)
     if cfg.sigma_landmark == "fixed":
         return over, {"source": "fixed", "sigma_px": cfg.sigma_landmark_px}
-    est = sigma_from_resections(inputs.images(d), cfg.marker_shape_px, cfg.outlier_px)
+    est = sigma_from_resections(inputs.images(d) if imgs is None else imgs, cfg.marker_shape_px, cfg.outlier_px)
     rec = {
         "estimate_px": est.sigma_px if est.dof else None,
         "dof": est.dof,
@@ -247,7 +250,8 @@ def run_nav(
     (out / "seeds").mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
     inputs.imu(d), inputs.setup(d), ds.read_survey(d)  # damaged inputs are refused here, not in a worker
-    cfg_over, sigma = landmark_sigma(d, cfg_over)  # once per dataset: the same for every draw
+    imgs = inputs.images(d)  # the detections and their shape check, once for every draw
+    cfg_over, sigma = landmark_sigma(d, cfg_over, imgs)  # once per dataset: the same for every draw
     ikey = _inputs_key(d, cfg_over)
     runs: dict[int, dict] = {}
     todo = []
@@ -257,8 +261,8 @@ def run_nav(
         if cached is not None and files_ok:
             runs[k] = cached
         else:
-            todo.append((str(d.root), k, cfg_over))
-    for (_, k, _), r in parallel.each(_seed_task, todo, executor):
+            todo.append((str(d.root), k, cfg_over, imgs))
+    for (_, k, _, _), r in parallel.each(_seed_task, todo, executor):
         ds.atomic_write_text(out / "seeds" / f"{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
         runs[k] = r
         say(
