@@ -113,7 +113,9 @@ def _mode_a_block(d: ds.Dataset, cfg: ATConfig):
     pos = np.searchsorted(tid, block.point_ids)
     if np.any(pos >= len(tid)) or np.any(tid[np.minimum(pos, len(tid) - 1)] != block.point_ids):
         raise DatasetError(f"{root}/tracks_truth.csv: does not hold every track of tiepoints.csv")
-    X_true = tv[pos, :3]
+    X_true = tv[pos, :3].copy()
+    if tr.has("moving"):  # a point on a swaying crown or a car has no true position: not scored
+        X_true[tr.col("moving")[pos] == 1] = np.nan
     tt = read_table(root / "tiepoints_truth.csv", finite=False)
     if len(tt.names) != len(full.image):
         raise DatasetError(f"{root}/tiepoints_truth.csv: {len(tt.names)} rows, tiepoints.csv has {len(full.image)}")

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from scenegen import dataset as ds
-from scenegen import parallel
+from scenegen import masks, parallel, storage
 from scenegen.axes import C_wc_from_opk
 from scenegen.camera import camera_from_dict, photo_mm_from_px
 from scenegen.errors import UavBenchError
@@ -57,6 +57,9 @@ class Block:
     pos_true: np.ndarray
     dictionary: str | None
     survey: dict[int, np.ndarray]
+    # the cause masks (scenegen.masks): mask file per image (None: the dataset has none) and the codes that move
+    masks: list[str] | None = None
+    moving: tuple[int, ...] = ()
 
 
 def load_block(d: ds.Dataset) -> Block:
@@ -78,7 +81,32 @@ def load_block(d: ds.Dataset) -> Block:
         true[:, :3],
         dictionary,
         survey,
+        *_masks_of(d, len(names)),
     )
+
+
+def _masks_of(d: ds.Dataset, n: int) -> tuple[list[str] | None, tuple[int, ...]]:
+    rels = [f"masks/{k:06d}.png" for k in range(n)]
+    if not all(r in d.manifest["files"] for r in rels):
+        return None, ()
+    sc = d.json("scenario.json")
+    wind, traffic = sc.get("wind", {}).get("enabled", False), sc.get("traffic", {}).get("enabled", False)
+    return rels, masks.moving_codes(bool(wind), bool(traffic))
+
+
+def observation_causes(b: Block, img_idx: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """The cause code (:mod:`scenegen.masks`) under every observation's pixel (nearest), or
+    -1 for all when the dataset has no masks."""
+    cause = np.full(len(img_idx), -1, dtype=int)
+    if b.masks is None:
+        return cause
+    for k in np.unique(img_idx):
+        m = storage.decode_grey((b.root / b.masks[k]).read_bytes())
+        sel = img_idx == k
+        u = np.clip(np.rint(uv[sel, 0]).astype(int), 0, m.shape[1] - 1)
+        v = np.clip(np.rint(uv[sel, 1]).astype(int), 0, m.shape[0] - 1)
+        cause[sel] = m[v, u]
+    return cause
 
 
 # ----------------------------------------------------------------------------- worker tasks
@@ -317,6 +345,11 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
         proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]])
     err = obs[:, 1:3] - proj
     bad = ~np.all(np.isfinite(err), axis=1) | (np.linalg.norm(np.nan_to_num(err, nan=1e9), axis=1) > cfg.outlier_px)
+    cause = observation_causes(b, img_idx, obs[:, 1:3])
+    on_moving = np.isin(cause, b.moving)
+    track_moving = np.zeros(len(tracks), dtype=bool)
+    np.logical_or.at(track_moving, tid, on_moving)
+    track_flag = track_moving.astype(int) if b.masks is not None else np.full(len(tracks), -1)
     ds.atomic_write_text(
         out / "tiepoints.csv",
         ds.csv_text(["image", "track", "u_px", "v_px", "x_mm", "y_mm"], obs, names, int_cols=(0,)),
@@ -324,19 +357,19 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     ds.atomic_write_text(
         out / "tiepoints_truth.csv",
         ds.csv_text(
-            ["image", "track", "err_u_px", "err_v_px", "outlier"],
-            np.column_stack([tid, err, bad]),
+            ["image", "track", "err_u_px", "err_v_px", "outlier", "cause"],
+            np.column_stack([tid, err, bad, cause]),
             names,
-            int_cols=(0, 3),
+            int_cols=(0, 3, 4),
         ),
     )
     ds.atomic_write_text(
         out / "tracks_truth.csv",
         ds.csv_text(
-            ["track", "X_m", "Y_m", "Z_m", "best_image"],
-            np.column_stack([X, best[:, 0]]),
+            ["track", "X_m", "Y_m", "Z_m", "best_image", "moving"],
+            np.column_stack([X, best[:, 0], track_flag]),
             [str(i) for i in range(len(tracks))],
-            int_cols=(3,),
+            int_cols=(3, 4),
         ),
     )
     pair_lines = ["image_a,image_b,overlap,putative,verified"] + [
@@ -345,12 +378,13 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     ds.atomic_write_text(out / "pairs.csv", "\n".join(pair_lines) + "\n")
     lm_truth = _write_landmarks(out, b, marks)
     _write_colmap(out / "colmap", b, feats, tracks)
-    e = np.linalg.norm(err[np.all(np.isfinite(err), axis=1)], axis=1)
+    fin = np.all(np.isfinite(err), axis=1)
+    e = np.linalg.norm(err[fin], axis=1)
     lens = np.array([len(t) for t in tracks])
     strips_of = [set(b.strip[t[:, 0]].tolist()) for t in tracks]
     per_image = np.bincount(img_idx, minlength=len(b.names))
-    tpr = true_pose_residuals(cam, b.C_wc_true, b.pos_true, img_idx, tid, obs[:, 1:3], len(tracks))
-    tpr = tpr[np.isfinite(tpr)]
+    tpr_all = true_pose_residuals(cam, b.C_wc_true, b.pos_true, img_idx, tid, obs[:, 1:3], len(tracks))
+    tpr = tpr_all[np.isfinite(tpr_all)]
     tpr_in = tpr[tpr <= cfg.outlier_px]
     summary = {
         "config": cfg.to_dict(),
@@ -391,10 +425,39 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
         },
         "true_outlier_fraction": float(bad.mean()),
         "true_outlier_threshold_px": cfg.outlier_px,
+        **_by_cause(b, cause, bad, err, tid, track_moving, tpr_all, cfg.outlier_px),
         "landmark_detections": len(lm_truth) // 4,
         **landmark_error_stats(lm_truth),
     }
     return summary
+
+
+def _by_cause(b: Block, cause, bad, err, tid, track_moving, tpr, outlier_px: float) -> dict:
+    """Observations and true outliers per cause, and the static tracks' error statistics
+    (tracks with no observation on a moving thing); {} when the dataset has no masks."""
+    if b.masks is None:
+        return {}
+    per = {}
+    for code, name in enumerate(masks.NAMES):
+        sel = cause == code
+        if sel.any():
+            per[name] = {"observations": int(sel.sum()), "true_outliers": int(bad[sel].sum()),
+                         "moving": code in b.moving}  # fmt: skip
+    static = ~track_moving[tid]
+    e = np.linalg.norm(err[static & np.all(np.isfinite(err), axis=1)], axis=1)
+    r = tpr[static & np.isfinite(tpr)]
+    return {
+        "by_cause": per,
+        "moving_tracks": int(track_moving.sum()),
+        "static": {
+            "observations": int(static.sum()),
+            "true_outlier_fraction": float(bad[static].mean()) if static.any() else None,
+            "true_error_px": {"median": float(np.median(e)), "p95": float(np.percentile(e, 95))} if len(e) else None,
+            "true_pose_residual_px": (
+                {"median": float(np.median(r)), "mean_inliers": float(r[r <= outlier_px].mean())} if len(r) else None
+            ),
+        },
+    }
 
 
 def landmark_error_stats(truth: np.ndarray) -> dict:

@@ -24,6 +24,7 @@ import numpy as np
 from . import __version__, flights, interchange, markers, parallel, storage
 from . import camera as camera_mod
 from . import dataset as ds
+from . import masks as masks_mod
 from .axes import MOUNTS, opk_from_C_wc
 from .camera import Camera
 from .earth import Anchor
@@ -409,23 +410,31 @@ def frame_record_path(root: Path, k: int) -> Path:
     return root / "frames" / f"{frame_name(k)}.json"
 
 
-def frame_done(root: Path, k: int) -> dict | None:
-    """The completion record of frame k if it exists and its files match it, else None."""
+def frame_done(root: Path, k: int, needs: tuple[str, ...] = ()) -> dict | None:
+    """The completion record of frame k if it exists, its files match it and it has the
+    files ``needs`` (relative paths: a mask the scenario now asks for), else None."""
     rec = frame_record_path(root, k)
     if not rec.is_file():
         return None
     try:
         r = json.loads(rec.read_text())
         ok = all((root / rel).is_file() and ds.sha256_file(root / rel) == h for rel, h in r["files"].items())
+        ok = ok and all(rel in r["files"] for rel in needs)
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
         return None
     return r if ok else None
 
 
+def frame_needs(s: Scenario, k: int) -> tuple[str, ...]:
+    """Files frame k's record must hold besides its image: the cause mask when the world moves."""
+    return (f"masks/{frame_name(k)}.png",) if masks_mod.wanted(s) else ()
+
+
 def write_frame(
-    root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None, camera: dict | None = None
-) -> dict:
-    """The frame's image and (unless ``depth`` is None) depth, then its completion record
+    root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None, camera: dict | None = None,
+    mask: np.ndarray | None = None,
+) -> dict:  # fmt: skip
+    """The frame's image, (unless None) depth and cause mask, then its completion record
     (with ``camera``: the frame's exposure time and gain, when the sensor is simulated)."""
     img_rel, dep_rel = f"images/{image_name(s, k)}", f"depth/{frame_name(k)}.exr"
     r = s.realism
@@ -434,6 +443,10 @@ def write_frame(
     if depth is not None:
         ds.write_depth_exr(root / dep_rel, depth)
         files[dep_rel] = ds.sha256_file(root / dep_rel)
+    if mask is not None:
+        mask_rel = f"masks/{frame_name(k)}.png"
+        ds.atomic_write_bytes(root / mask_rel, storage.encode_grey_png(mask))
+        files[mask_rel] = ds.sha256_file(root / mask_rel)
     rec = {"frame": k, "files": files, **({"camera": camera} if camera else {})}
     ds.atomic_write_text(frame_record_path(root, k), ds.json_text(rec))
     return rec
@@ -465,7 +478,8 @@ def _render_task(
         if parent_pid is not None and os.getppid() != parent_pid:  # the parent was killed: stop writing
             os._exit(1)
         rgb, depth = fr.render(k)
-        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None, fr.record(k)))
+        mask = fr.mask(k) if fr.masks else None
+        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None, fr.record(k), mask))
     return out
 
 
@@ -547,7 +561,7 @@ def render_dataset(
             ds.atomic_write_bytes(p, data)
     records: dict[int, dict] = {}
     for k in want:
-        r = frame_done(root, k)
+        r = frame_done(root, k, frame_needs(s, k))
         if r is not None:
             records[k] = r
     todo = [k for k in want if k not in records]
@@ -571,7 +585,7 @@ def render_dataset(
                     prog.update()
     for k in range(plan.frames):
         if k not in records:
-            r = frame_done(root, k)
+            r = frame_done(root, k, frame_needs(s, k))
             if r is not None:
                 records[k] = r
     complete = len(records) == plan.frames

@@ -28,6 +28,7 @@ import numpy as np
 
 from . import camera as camera_mod
 from . import colour, exposure, image_sensor, motion_blur, optics
+from . import masks as masks_mod
 from .camera import Camera
 from .sensors import sensor_rng
 from .tile_cache import TileCache, world_key
@@ -73,6 +74,7 @@ class FrameRenderer:
             scene.tile_cache = TileCache(tile_cache_dir, world_key(scene.spec, scene.lighting, scene.exclusions))
         self.scene = scene
         self._schedule = None  # auto-exposure of every frame, on first use
+        self._last = None  # the frame rendered last (its scene is still set up, for mask())
         zr = scene.z_range
         far = 4.0 * (alt - zr[0]) + 100.0
         near = max(0.5, 0.25 * (alt - zr[1]))
@@ -103,10 +105,27 @@ class FrameRenderer:
         if r is not None:
             r.close()
 
+    @property
+    def masks(self) -> bool:
+        """True when the world moves (wind or traffic): every frame gets a cause mask."""
+        return masks_mod.wanted(self.plan.scenario)
+
+    def mask(self, k: int) -> np.ndarray:
+        """The cause mask of frame k (:mod:`scenegen.masks`, uint8, the sensor's pixels), of the
+        world as :meth:`render` drew it for k (call it right after)."""
+        if self._last != k:
+            raise RuntimeError(f"mask({k}): render({k}) must come first (last rendered: {self._last})")
+        lab = self.renderer.labels()
+        if self.maps is not None:
+            mx, my = self.maps
+            lab = cv2.remap(lab, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        return lab
+
     def render(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The stored image of frame k (RGB uint8) and its z-depth (float32, m) in the sensor's pixels."""
         # the world as it is at mid-exposure (swaying crowns), the camera's pose then
         rgb, depth = self.renderer.render(self.plan.C_wc[k], self.plan.pos_w[k], float(self.plan.flight.exposure_t[k]))
+        self._last = k
         if not self.real.physical:
             return self._clean(k, rgb, depth)
         return self._physical(k, rgb, depth)

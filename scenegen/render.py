@@ -18,6 +18,7 @@ import numpy as np
 from .axes import gl_pose_from_cv
 from .camera import Camera
 from .errors import RenderError
+from .masks import code_of
 from .objects import MeshPart
 from .scene import SceneModel
 
@@ -217,6 +218,13 @@ class Renderer:
         color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
         depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
         return np.ascontiguousarray(color[..., :3]), depth
+
+    def labels(self) -> np.ndarray:
+        """The cause code (:mod:`scenegen.masks`) of every pixel of the view :meth:`render`
+        drew last, uint8 (h, w): the same scene in flat colours, one per cause."""
+        seg = {n: np.full(3, code_of(n.mesh.name or "")) for n in self._scene.mesh_nodes}
+        color, _ = self._r.render(self._scene, flags=self._pr.RenderFlags.SEG, seg_node_map=seg)
+        return np.ascontiguousarray(color[..., 0])
 
     def close(self):
         self._r.delete()

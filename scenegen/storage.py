@@ -34,3 +34,19 @@ def decode(data: bytes) -> np.ndarray:
     if im is None:
         raise DatasetError("not a PNG or JPEG image")
     return im[..., ::-1].copy()
+
+
+def encode_grey_png(grey: np.ndarray) -> bytes:
+    """PNG bytes of a single-channel uint8 image (the cause masks)."""
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(grey, dtype=np.uint8))
+    if not ok:  # pragma: no cover
+        raise DatasetError("png encoding failed")
+    return buf.tobytes()
+
+
+def decode_grey(data: bytes) -> np.ndarray:
+    """uint8 (h, w) of a single-channel PNG's bytes."""
+    im = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if im is None or im.ndim != 2:
+        raise DatasetError("not a single-channel PNG")
+    return im

@@ -4,7 +4,7 @@ rendered car where and when the model puts it."""
 import numpy as np
 import pytest
 
-from scenegen import terrain, traffic
+from scenegen import masks, terrain, traffic
 from scenegen.traffic import LANE_M
 
 SPEC = terrain.TerrainSpec(3, 0.05)
@@ -79,7 +79,14 @@ def test_a_rendered_car_is_where_and_when_the_model_puts_it():
         if abs(dn[v, u] - H) > 0.3 or abs(dn[later] - H) > 0.3:
             continue  # a crown overhangs the road there: the car is hidden
         _, d0 = r.render(C_nadir, pos, 0.0)
+        m0 = r.labels()
         _, d1 = r.render(C_nadir, pos, 1.0)
+        m1 = r.labels()
+        # the cause mask covers the car where it is, and only there
+        assert m0[v, u] == masks.VEHICLE and m1[later] == masks.VEHICLE
+        assert m1[v, u] == masks.GROUND and m0[later] == masks.GROUND
+        car = m0 == masks.VEHICLE
+        assert np.all(d0[car] < H - traffic.CLEARANCE_M + 0.3)  # every vehicle pixel is above the road
         assert d0[v, u] == pytest.approx(H - roof, abs=0.3)  # the cabin roof under the camera
         assert d1[v, u] == pytest.approx(H, abs=0.3)  # one second later: the road
         assert d1[later] == pytest.approx(H - roof, abs=0.3)  # and the car its speed further on
