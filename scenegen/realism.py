@@ -159,12 +159,13 @@ WIND_PRESETS: dict[str, dict] = {
 }
 
 
-# The traffic of each preset (the scenario's [traffic] table; overrides win): ordinary daytime
-# traffic on the roads, 400 vehicles per hour per lane at 50 km/h (scenegen.traffic).
+# The traffic of each preset (the scenario's [traffic] table; overrides win): survey, ordinary
+# daytime traffic, 400 vehicles per hour per lane at 50 km/h (scenegen.traffic); hard, a busy
+# road, 800 (still free-flowing, half a lane's capacity).
 TRAFFIC_PRESETS: dict[str, dict] = {
     "clean": {},
     "survey": {"enabled": True, "flow_veh_h": 400.0, "speed_mps": 13.9},
-    "hard": {"enabled": True, "flow_veh_h": 400.0, "speed_mps": 13.9},
+    "hard": {"enabled": True, "flow_veh_h": 800.0, "speed_mps": 13.9},
 }
 WORLD_PRESETS = {"wind": WIND_PRESETS, "traffic": TRAFFIC_PRESETS}
 
