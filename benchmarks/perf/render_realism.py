@@ -40,15 +40,21 @@ def main(argv=None) -> int:
         fr = FrameRenderer(plan)
         k0 = plan.frames // 2
         fr.render(k0)  # warm-up: the tiles of this part of the flight
-        times = []
+        times, mask_times = [], []
         for k in range(k0 + 1, k0 + 1 + a.frames):
             t = time.perf_counter()
             fr.render(k)
             times.append(time.perf_counter() - t)
+            if fr.masks:  # the cause mask a moving world's frame also gets (a flat-colour pass)
+                t = time.perf_counter()
+                fr.mask(k)
+                mask_times.append(time.perf_counter() - t)
         fr.close()
         med = statistics.median(times)
         base = base or med
-        print(f"{preset:20s} median {med:.2f} s/frame over {a.frames} frames ({med / base:.2f}x clean)", flush=True)
+        extra = f", + {statistics.median(mask_times):.2f} s for the mask" if mask_times else ""
+        print(f"{preset:20s} median {med:.2f} s/frame over {a.frames} frames ({med / base:.2f}x clean){extra}",
+              flush=True)  # fmt: skip
     print(f"load average after: {os.getloadavg()}")
     return 0
 
