@@ -117,14 +117,12 @@ def stats(e) -> dict:
     }
 
 
-def _seed_task(root: str, k: int, cfg_over: dict | None, imgs=None) -> dict:
+def _seed_task(root: str, k: int, cfg_over: dict | None, imgs: inputs.Images) -> dict:
     """Monte-Carlo draw ``k`` (one task): the three modes, scored; draw 0 also writes the
     trajectories and per-epoch files. ``imgs``: the landmark detections with their shape
-    check (:func:`estimators.nav.inputs.images`), made once per dataset (None: read here).
+    check (:func:`estimators.nav.inputs.images`), made once per dataset.
     Returns ``{mode: scored run}`` (JSON-ready)."""
     d = ds.Dataset(root)
-    if imgs is None:
-        imgs = inputs.images(d)
     truth = truth_of(d)
     t, f, w, rpy0 = _imu_draw(d, k)
     setup, cfg = inputs.setup(d, rpy0)
@@ -205,7 +203,7 @@ def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
     )
 
 
-def landmark_sigma(d: ds.Dataset, cfg_over: dict | None, imgs=None) -> tuple[dict, dict]:
+def landmark_sigma(d: ds.Dataset, cfg_over: dict | None, imgs: inputs.Images) -> tuple[dict, dict]:
     """``cfg_over`` with the landmark sigma resolved (``nav.sigma_landmark``: the estimate of
     :func:`estimators.nav.vision.sigma_from_resections`, or the fixed value) and what was
     found, for the summary: source, sigma (px), degrees of freedom, images, landmarks dropped."""
@@ -213,7 +211,7 @@ def landmark_sigma(d: ds.Dataset, cfg_over: dict | None, imgs=None) -> tuple[dic
     cfg = replace(inputs.setup(d)[1], **over)
     if cfg.sigma_landmark == "fixed":
         return over, {"source": "fixed", "sigma_px": cfg.sigma_landmark_px}
-    est = sigma_from_resections(inputs.images(d) if imgs is None else imgs, cfg.marker_shape_px, cfg.outlier_px)
+    est = sigma_from_resections(imgs, cfg.marker_shape_px, cfg.outlier_px)
     rec = {
         "estimate_px": est.sigma_px if est.dof else None,
         "dof": est.dof,

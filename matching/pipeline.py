@@ -24,6 +24,7 @@ from scenegen.axes import C_wc_from_opk
 from scenegen.camera import camera_from_dict, photo_mm_from_px
 from scenegen.errors import UavBenchError
 from scenegen.progress import Progress
+from scenegen.scenario import from_dict as scenario_from_dict
 
 from . import features as feat
 from .config import MatchConfig
@@ -89,9 +90,8 @@ def _masks_of(d: ds.Dataset, n: int) -> tuple[list[str] | None, tuple[int, ...]]
     rels = [f"masks/{k:06d}.png" for k in range(n)]
     if not all(r in d.manifest["files"] for r in rels):
         return None, ()
-    sc = d.json("scenario.json")
-    wind, traffic = sc.get("wind", {}).get("enabled", False), sc.get("traffic", {}).get("enabled", False)
-    return rels, masks.moving_codes(bool(wind), bool(traffic))
+    sc = scenario_from_dict(d.json("scenario.json"))
+    return rels, masks.moving_codes(sc.wind.enabled, sc.traffic.enabled)
 
 
 def observation_causes(b: Block, img_idx: np.ndarray, uv: np.ndarray) -> np.ndarray:

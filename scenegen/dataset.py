@@ -63,6 +63,13 @@ def process_alive(pid: int) -> bool:
     return stat[stat.rindex(")") + 2] not in "ZX"  # the state field follows the command's ")"
 
 
+def temporary_pid(name: str) -> int | None:
+    """The writer's PID in an atomic writer's temporary file name (``.NAME.PID.tmp``,
+    ``.NAME.PID.tmp.exr``, ``.NAME.PID.tmp.npy``), or None if ``name`` is not one."""
+    m = _TEMPORARY.match(name)
+    return int(m.group(1)) if m else None
+
+
 def remove_stale_temporaries(folder: Path) -> int:
     """Remove the temporary files the atomic writers leave under ``folder`` when their process
     is killed between write and rename (``.NAME.PID.tmp``, ``.NAME.PID.tmp.exr``, ``.tmp.npy``) if that PID is
@@ -72,8 +79,8 @@ def remove_stale_temporaries(folder: Path) -> int:
     if not Path(folder).is_dir():
         return 0
     for p in Path(folder).rglob(".*.tmp*"):
-        m = _TEMPORARY.match(p.name)
-        if not m or int(m.group(1)) == os.getpid() or process_alive(int(m.group(1))):
+        pid = temporary_pid(p.name)
+        if pid is None or pid == os.getpid() or process_alive(pid):
             continue
         p.unlink(missing_ok=True)
         n += 1

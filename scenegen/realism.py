@@ -142,12 +142,6 @@ LIGHT_PRESETS: dict[str, dict] = {
 }
 
 
-def resolve_light(realism_table: dict | None, light_table: dict | None) -> dict:
-    """The ``[light]`` table with the realism preset's light filled in (overrides win)."""
-    name = (realism_table or {}).get("preset", "clean")
-    return {**LIGHT_PRESETS.get(name, {}), **(light_table or {})}
-
-
 # The wind of each preset (the scenario's [wind] table; overrides win): survey, a light breeze
 # (Beaufort 2, 1.6-3.3 m/s: "leaves rustle"), the weather survey flights are planned for;
 # hard, a moderate to fresh breeze (Beaufort 4-5, 5.5-10.7 m/s: "small branches move, small
@@ -167,11 +161,11 @@ TRAFFIC_PRESETS: dict[str, dict] = {
     "survey": {"enabled": True, "flow_veh_h": 400.0, "speed_mps": 13.9},
     "hard": {"enabled": True, "flow_veh_h": 800.0, "speed_mps": 13.9},
 }
-WORLD_PRESETS = {"wind": WIND_PRESETS, "traffic": TRAFFIC_PRESETS}
+WORLD_PRESETS = {"light": LIGHT_PRESETS, "wind": WIND_PRESETS, "traffic": TRAFFIC_PRESETS}
 
 
 def resolve_world(table: str, realism_table: dict | None, given: dict | None) -> dict:
-    """The world table ``table`` (``"wind"``, ``"traffic"``) with the realism preset's values
+    """The world table ``table`` (``"light"``, ``"wind"``, ``"traffic"``) with the realism preset's values
     filled in (overrides win)."""
     name = (realism_table or {}).get("preset", "clean")
     return {**WORLD_PRESETS[table].get(name, {}), **(given or {})}
@@ -229,16 +223,15 @@ def effect_alone(preset: str, effect: str) -> dict:
     defaults = asdict(RealismConfig())
     full = {**defaults, **resolve({"preset": preset})}
     out = {**defaults, **resolve({"preset": "clean"})}
-    light = {"enabled": False}
     world = {k: {"enabled": False} for k in WORLD_PRESETS}
     if effect in EFFECT_PARAMS:
         for f in EFFECTS[effect] + EFFECT_PARAMS[effect]:
             out[f] = full[f]
     elif effect in ("light", "shadows"):
-        light = {**LIGHT_PRESETS[preset], "shadows": effect == "shadows"}
+        world["light"] = {**LIGHT_PRESETS[preset], "shadows": effect == "shadows"}
     elif effect in WORLD_PRESETS:
         world[effect] = dict(WORLD_PRESETS[effect][preset])
     else:
         raise KeyError(effect)
     out["preset"] = "clean"
-    return {"realism": out, "light": light, **world}
+    return {"realism": out, **world}

@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import ScenarioError
-from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_light, resolve_world
+from .realism import PRESET_NAMES, RealismConfig, resolve, resolve_world
 
 
 @dataclass(frozen=True)
@@ -452,7 +452,7 @@ def from_dict(data: dict) -> Scenario:
     data = {
         **data,
         "realism": resolve(real),
-        "light": resolve_light(real, light),
+        "light": resolve_world("light", real, light),
         "wind": resolve_world("wind", real, data.get("wind")),
         "traffic": resolve_world("traffic", real, data.get("traffic")),
     }

@@ -94,26 +94,41 @@ def traffic(spec: TerrainSpec, flow_veh_h: float, speed_mps: float, rng: np.rand
     return Traffic(tuple(lanes), half)
 
 
-def _box(center, heading, size, z0):
-    """Faces of a box (12 triangles, outward), its unshared vertices (36, 3) and normals."""
-    ln, wd, ht = size
-    f = np.array([heading[0], heading[1], 0.0])
-    r = np.array([heading[1], -heading[0], 0.0])  # to the right of the heading
-    u = np.array([0.0, 0.0, 1.0])
-    c = np.array([center[0], center[1], z0 + ht / 2])
-    corners = np.array([c + a * ln / 2 * f + b * wd / 2 * r + e * ht / 2 * u
-                        for a in (-1, 1) for b in (-1, 1) for e in (-1, 1)])  # fmt: skip
-    # corner index = 4 a' + 2 b' + e' with a', b', e' in {0, 1}
-    quads = [(0, 2, 6, 4, -u), (1, 5, 7, 3, u), (0, 4, 5, 1, -r), (2, 3, 7, 6, r), (0, 1, 3, 2, -f), (4, 6, 7, 5, f)]
+def _unit_box() -> tuple[np.ndarray, np.ndarray]:
+    """A box's 12 triangles as unshared vertices (36, 3) and their normals, both in the car's
+    (forward, right, up) coefficients with half-extents 1, wound outward in the world (the
+    (forward, right, up) frame is left-handed: its triangles are wound against the check in
+    that frame)."""
+    corners = np.array([(a, b, e) for a in (-1, 1) for b in (-1, 1) for e in (-1, 1)], float)
+    # corner index = 4 a' + 2 b' + e' with a', b', e' in {0, 1}; the normal in (f, r, u)
+    quads = [(0, 2, 6, 4, (0, 0, -1)), (1, 5, 7, 3, (0, 0, 1)), (0, 4, 5, 1, (0, -1, 0)),
+             (2, 3, 7, 6, (0, 1, 0)), (0, 1, 3, 2, (-1, 0, 0)), (4, 6, 7, 5, (1, 0, 0))]  # fmt: skip
     V, N = [], []
-    for a, b, cc, d, n in quads:
-        for tri in ((a, b, cc), (a, cc, d)):
+    for a, b, c, d, n in quads:
+        for tri in ((a, b, c), (a, c, d)):
             p = corners[list(tri)]
-            if np.dot(np.cross(p[1] - p[0], p[2] - p[0]), n) < 0:
+            if np.dot(np.cross(p[1] - p[0], p[2] - p[0]), n) > 0:  # outward in the world
                 p = p[::-1]
             V.append(p)
-            N.append(np.repeat(n[None], 3, axis=0))
+            N.append(np.repeat(np.array(n, float)[None], 3, axis=0))
     return np.concatenate(V), np.concatenate(N)
+
+
+_UNIT_V, _UNIT_N = _unit_box()
+
+
+def _boxes(centers: np.ndarray, headings: np.ndarray, size, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes of ``size`` = (length, width, height) standing at heights ``z0`` (k,) on
+    ``centers`` (k, 2), long side along ``headings`` (k, 2, unit): vertices and normals
+    (k, 36, 3) each."""
+    k = len(centers)
+    f = np.column_stack([headings, np.zeros(k)])
+    r = np.column_stack([headings[:, 1], -headings[:, 0], np.zeros(k)])  # to the right of the heading
+    u = np.tile([0.0, 0.0, 1.0], (k, 1))
+    basis = np.stack([f, r, u], axis=1)  # (k, 3 axes, 3 xyz)
+    c = np.column_stack([centers, z0 + size[2] / 2])
+    V = c[:, None, :] + np.einsum("va,kax->kvx", _UNIT_V * np.asarray(size) / 2, basis)
+    return V, np.einsum("va,kax->kvx", _UNIT_N, basis)
 
 
 def car_parts(spec: TerrainSpec, tr: Traffic, t_s: float, box_xy, shading) -> list[MeshPart]:
@@ -127,15 +142,12 @@ def car_parts(spec: TerrainSpec, tr: Traffic, t_s: float, box_xy, shading) -> li
         return []
     xy, head, paint = xy[keep], head[keep], paint[keep]
     ground = surface_height(spec, xy[:, 0], xy[:, 1])
-    V, N, C = [], [], []
-    for k in range(len(xy)):
-        for size, z0, back, col in (
-            (BODY, ground[k] + CLEARANCE_M, 0.0, paint[k]),
-            (CABIN, ground[k] + CLEARANCE_M + BODY[2], CABIN_BACK_M, GLASS),
-        ):
-            v, n = _box(xy[k] - back * head[k], head[k], size, z0)
-            V.append(v), N.append(n), C.append(np.repeat(col[None] / 255.0, len(v), axis=0))
-    V, N, C = np.concatenate(V), np.concatenate(N), np.concatenate(C)
+    body = _boxes(xy, head, BODY, ground + CLEARANCE_M)
+    cabin = _boxes(xy - CABIN_BACK_M * head, head, CABIN, ground + CLEARANCE_M + BODY[2])
+    V, N = (np.stack([b, c], axis=1).reshape(-1, 3) for b, c in zip(body, cabin))  # car by car: body, cabin
+    n = len(_UNIT_V)
+    C = np.stack([np.repeat(paint[:, None, :], n, axis=1), np.broadcast_to(GLASS, (len(xy), n, 3))], axis=1)
+    C = C.reshape(-1, 3) / 255.0
     colors = np.clip(C * shading(N), 0.0, 1.0)
     faces = np.arange(len(V)).reshape(-1, 3)
     return [MeshPart("vehicles", V, faces, np.zeros((len(V), 2)), "paint", colors)]

@@ -1,5 +1,10 @@
 """Shared fixtures: one small rendered dataset per test session."""
 
+import os
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 
@@ -17,6 +22,21 @@ TINY = {
 def tiny_scenario(**over) -> scenario.Scenario:
     base = {k: v for k, v in TINY.items() if k != "extends"}
     return scenario.with_overrides("ci-at", base, over)
+
+
+@pytest.fixture
+def zombie():
+    """A child process that has exited and is not yet reaped (a killed pool worker before init
+    reaps it): its PID answers ``os.kill(pid, 0)``. Skips where there is no Linux /proc."""
+    if not os.path.isfile("/proc/self/stat"):
+        pytest.skip("needs Linux /proc to make a zombie")
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.monotonic() + 30
+    while open(f"/proc/{p.pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z":
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    yield p
+    p.wait()
 
 
 @pytest.fixture(scope="session")

@@ -171,32 +171,14 @@ def test_dataset_of_an_older_version_without_a_defaulted_field_is_reused(tiny_da
         render_dataset(s, out)
 
 
-def _zombie():
-    """A child that has exited and is not yet reaped (a killed worker before init reaps it)."""
-    import subprocess
-    import time
-
-    p = subprocess.Popen([sys.executable, "-c", "pass"])
-    deadline = time.monotonic() + 30
-    while Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
-    return p
-
-
-@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs Linux /proc to make a zombie")
-def test_a_zombie_writers_temporaries_are_removed(tmp_path):
+def test_a_zombie_writers_temporaries_are_removed(tmp_path, zombie):
     from scenegen.dataset import process_alive, remove_stale_temporaries
 
-    z = _zombie()
-    try:
-        os.kill(z.pid, 0)  # the signal check alone sees it as alive
-        stale = tmp_path / f".000003.png.{z.pid}.tmp"
-        stale.write_text("x")
-        assert not process_alive(z.pid) and process_alive(os.getpid())
-        assert remove_stale_temporaries(tmp_path) == 1 and not stale.exists()
-    finally:
-        z.wait()
+    os.kill(zombie.pid, 0)  # the signal check alone sees it as alive
+    stale = tmp_path / f".000003.png.{zombie.pid}.tmp"
+    stale.write_text("x")
+    assert not process_alive(zombie.pid) and process_alive(os.getpid())
+    assert remove_stale_temporaries(tmp_path) == 1 and not stale.exists()
 
 
 def test_temporaries_of_killed_writers_are_removed_and_live_ones_kept(tmp_path):

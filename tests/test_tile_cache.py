@@ -68,24 +68,15 @@ def test_a_damaged_tile_and_a_dead_makers_lock_are_recovered(tmp_path):
     assert TileCache(tmp_path, {"world": 3}).dir != c.dir
 
 
-@pytest.mark.skipif(not os.path.isfile("/proc/self/stat"), reason="needs Linux /proc to make a zombie")
-def test_a_lock_held_by_a_killed_unreaped_worker_is_taken_over_at_once(tmp_path):
-    import subprocess
-    import sys
+def test_a_lock_held_by_a_killed_unreaped_worker_is_taken_over_at_once(tmp_path, zombie):
     import time
 
-    z = subprocess.Popen([sys.executable, "-c", "pass"])  # not waited for: a zombie, as a killed worker
-    try:
-        while open(f"/proc/{z.pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z":
-            time.sleep(0.01)
-        c = TileCache(tmp_path, {"world": 4})
-        c._ensure_dir()
-        (c.dir / "5_5_4.lock").write_text(str(z.pid))
-        t0 = time.monotonic()
-        assert c.get("5_5_4", lambda: np.ones((4, 4, 3), np.uint8), wait=False).sum() == 48
-        assert time.monotonic() - t0 < 5.0 and c.made == 1
-    finally:
-        z.wait()
+    c = TileCache(tmp_path, {"world": 4})
+    c._ensure_dir()
+    (c.dir / "5_5_4.lock").write_text(str(zombie.pid))
+    t0 = time.monotonic()
+    assert c.get("5_5_4", lambda: np.ones((4, 4, 3), np.uint8), wait=False).sum() == 48
+    assert time.monotonic() - t0 < 5.0 and c.made == 1
 
 
 @pytest.mark.parametrize("look", ["clean", "survey"])

@@ -58,6 +58,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scenegen import dataset as ds
+
 REPO = Path(__file__).resolve().parents[2]
 # what depends on how long and where a run took, and how much of it this invocation computed
 # rather than reused (draws_run, the stage records' "reused"): not part of the result
@@ -264,7 +266,7 @@ def temporaries(root: Path) -> list[str]:
     for dirpath, dirnames, filenames in os.walk(root):
         if dirpath == str(root) and "cache" in dirnames:
             dirnames.remove("cache")
-        found += [os.path.join(dirpath, n) for n in filenames if n.startswith(".") and ".tmp" in n]
+        found += [os.path.join(dirpath, n) for n in filenames if ds.temporary_pid(n) is not None]
     return found
 
 
