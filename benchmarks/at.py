@@ -41,7 +41,8 @@ from .spec import check_seeds
 OUT = "at"
 
 
-def _true_eo(d: ds.Dataset) -> np.ndarray:
+def true_eo(d: ds.Dataset) -> np.ndarray:
+    """The true EO of every image ``(m, 6)`` (m, rad; ``eo/true.csv``)."""
     return d.eo("eo/true.csv")[2]
 
 
@@ -100,7 +101,11 @@ def score(res, block: Block, eo_true: np.ndarray, X_true: np.ndarray) -> dict:
     }
 
 
-def _mode_a_block(d: ds.Dataset, cfg: ATConfig):
+def mode_a_block(d: ds.Dataset, cfg: ATConfig):
+    """Mode a's block: ``(full, thinned, obs, X_true, truth)`` — every tie point of
+    ``matching/``, the block our AT adjusts (thinned by ``cfg``), the mask of its observations in
+    the full block, the true ground point of each track (NaN on moving things) and the thinned
+    observations' true errors ``(err_u_px, err_v_px, outlier)``."""
     full = tiepoint_block(d)
     block, obs = thin(full, cfg.thin_cells, cfg.thin_per_cell)
     root = d.root / "matching"
@@ -240,10 +245,10 @@ def _seed_task(root: str, mode: str, k: int, cfg: ATConfig) -> dict:
     """One Monte-Carlo draw ``k`` of ``mode`` (one task): adjust and score; draw 0 also writes
     the per-image and per-point files. Returns the scored run (JSON-ready)."""
     d = ds.Dataset(root)
-    eo_true = _true_eo(d)
+    eo_true = true_eo(d)
     prior, sig = _prior(d, eo_true, k)
     if mode == "a":
-        full, block, obs, X_true, tp_truth = _mode_a_block(d, cfg)
+        full, block, obs, X_true, tp_truth = mode_a_block(d, cfg)
         block = replace(block, eo_prior=prior)
     else:
         block, X_true = _mode_b_block(d, eo_true, prior, sig, int(d.json("scenario.json")["seed"]), k, cfg)
@@ -330,7 +335,7 @@ def run_at(
     (out / "summary.json").unlink(missing_ok=True)  # written last: marks a complete stage
     runs: dict[tuple[str, int], dict] = {}
     todo, ikeys = [], {}
-    eo_prior(d), _true_eo(d), camera_from_dict(d.json("camera.json")["model"])  # refused here, not in a worker
+    eo_prior(d), true_eo(d), camera_from_dict(d.json("camera.json")["model"])  # refused here, not in a worker
     for mode in modes:
         ikey = ikeys[mode] = _inputs_key(d, mode, cfg)
         for k in range(seeds):

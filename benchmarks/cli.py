@@ -211,6 +211,8 @@ def _cmd_gate(args) -> int:
 def _cmd_peer(args) -> int:
     if args.pipeline == "gtsam-at":
         return _peer_gtsam_at(args)
+    if args.pipeline == "colmap-ba":
+        return _peer_colmap_ba(args)
     if args.pipeline == "evo":
         return _peer_evo(args)
     from .peers.colmap_run import run_colmap
@@ -249,6 +251,31 @@ def _peer_gtsam_at(args) -> int:
     print(f"  same cost as our last round: GTSAM's optimum within {d['eo_position_m'] * 1e3:.3f} mm, "
           f"{d['eo_angle_deg'] * 3600:.3f} arcsec (EO) and {d['ground_m'] * 1e3:.3f} mm (ground) of ours")  # fmt: skip
     print(f"results: {args.dir}/peers/gtsam-at/report.md, summary.json")
+    return 0
+
+
+def _peer_colmap_ba(args) -> int:
+    from .peers.colmap_ba import run_colmap_ba
+
+    s = run_colmap_ba(args.dir, progress=lambda m: print(m, file=sys.stderr))
+    cols = [("COLMAP", s["peer"]), ("ours", s["ours"])]
+    if "failed" not in s["ours_positions_only"]:
+        cols.insert(1, ("ours, positions only", s["ours_positions_only"]))
+    for label, keys, part in (
+        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
+        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
+        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
+    ):
+        print(f"  {label:26s}" + "   ".join(f" {n} " + " ".join(f"{r[part][k]['rmse']:8.3f}" for k in keys)
+                                           for n, r in cols))  # fmt: skip
+    if s["same_cost"] is not None:
+        d = s["same_cost"]["largest_difference_to_ours"]
+        print(f"  same cost as our positions-only last round: COLMAP's optimum within "
+              f"{d['eo_position_m'] * 1e3:.4f} mm, {d['eo_angle_deg'] * 3600:.5f} arcsec (EO) and "
+              f"{d['ground_m'] * 1e3:.4f} mm (ground) of ours")  # fmt: skip
+    else:
+        print(f"  no same-cost comparison: {s['ours_positions_only']['failed']}")
+    print(f"results: {args.dir}/peers/colmap-ba/report.md, summary.json")
     return 0
 
 
@@ -394,9 +421,10 @@ def main(argv=None) -> int:
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
-        "pipeline", choices=["colmap", "gtsam-at", "evo"],
+        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "evo"],
         help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's "
-        "block; evo: our navigation and AT scores recomputed by evo from the TUM files",
+        "block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS positions only); evo: our "
+        "navigation and AT scores recomputed by evo from the TUM files",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)

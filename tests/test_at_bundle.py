@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from estimators.at import normal
-from estimators.at.bundle import _initial_points, _Problem, adjust
+from estimators.at.bundle import _Problem, adjust, initial_points
 from estimators.at.problem import ATConfig, ATError, Block
 from estimators.at.synthetic import injected_block
 
@@ -21,7 +21,7 @@ def _height(x, y):
     return 3.0 * np.sin(x / 17.0) * np.cos(y / 23.0)
 
 
-def _true_eo(strips=1, n=14, base=5.0, H=100.0, gap=35.0, offset=0.0):
+def true_eo(strips=1, n=14, base=5.0, H=100.0, gap=35.0, offset=0.0):
     rows = []
     for s in range(strips):
         for k in range(n):
@@ -46,10 +46,10 @@ def _rmse(a):
 
 
 def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
-    eo_true = _true_eo(strips=2, n=10)
+    eo_true = true_eo(strips=2, n=10)
     block, X_true = _block(rng, eo_true)
     cfg = ATConfig(robust="none")
-    X0, ok, _ = _initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
+    X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
     pb = _Problem(block, ok[block.point])
     ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
     N, b = normal.full_matrix(ne)
@@ -64,7 +64,7 @@ def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
 
 
 def test_noise_free_block_returns_the_truth(rng):
-    eo_true = _true_eo(strips=2, n=10)
+    eo_true = true_eo(strips=2, n=10)
     # exact image points; the GPS/IMU positions carry a common shift and the attitudes are
     # wrong by up to 2 deg with (almost) no weight: the exact solution is the truth shifted
     t = np.array([1.5, -0.7, 0.9])
@@ -86,7 +86,7 @@ def test_noise_free_block_returns_the_truth(rng):
 
 
 def test_gross_errors_are_found_and_the_solution_stays_close(rng):
-    eo_true = _true_eo(strips=2, n=14)
+    eo_true = true_eo(strips=2, n=14)
     pix = 3.45e-6  # the full-size GD155000C
     clean, X_true = _block(rng, eo_true, pix=pix, size=(2456, 2058))
     bad = rng.random(len(clean.image)) < 0.05
@@ -114,7 +114,7 @@ def test_gross_errors_are_found_and_the_solution_stays_close(rng):
 
 
 def test_posterior_sigmas_match_the_errors_over_seeds():
-    eo_true = _true_eo(strips=2, n=12)
+    eo_true = true_eo(strips=2, n=12)
     emp, post = [], []
     for seed in range(12):
         rng = np.random.default_rng(seed)
@@ -129,7 +129,7 @@ def test_posterior_sigmas_match_the_errors_over_seeds():
 
 
 def test_degenerate_blocks_are_reported_or_refused(rng):
-    eo_true = _true_eo(strips=1, n=10)
+    eo_true = true_eo(strips=1, n=10)
     block, _ = _block(rng, eo_true)
     # an image without observations keeps its GPS/IMU EO and is named
     keep = block.image != 4
@@ -138,7 +138,7 @@ def test_degenerate_blocks_are_reported_or_refused(rng):
     assert r1.dropped["images_without_observations"] == ["0004"]
     np.testing.assert_allclose(r1.eo[4], block.eo_prior[4], atol=1e-9)
     # two unconnected parts are adjusted, and reported
-    far = _true_eo(strips=1, n=10, offset=5000.0)
+    far = true_eo(strips=1, n=10, offset=5000.0)
     bf, _ = _block(rng, far)
     both = Block(
         block.names + tuple(f"f{n}" for n in bf.names),
@@ -188,7 +188,7 @@ def test_a_point_that_leaves_every_time_it_is_readmitted_does_not_hold_the_stop_
     ``max_rounds``."""
     from estimators.at import bundle
 
-    block, _ = _block(rng, _true_eo(strips=2, n=10))
+    block, _ = _block(rng, true_eo(strips=2, n=10))
     base = adjust(block)
     cursed = int(np.argmax(np.bincount(block.point)))  # the longest track
     real = bundle._iterate

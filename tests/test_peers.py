@@ -317,3 +317,100 @@ def test_evo_recomputes_our_trajectory_and_eo_scores(matched_tiny, tiny_nav_data
         assert abs(r["translation_relative_difference"]) < tol, (name, r)
         assert r["evo"]["rotation_deg"]["rmse"] == pytest.approx(r["ours"]["rotation_rmse_deg"], rel=0.05), name
     assert (at_root / "peers" / "evo" / "report.md").is_file()
+
+
+def _two_strip_block(rng, outliers: float = 0.0):
+    """A synthetic two-strip block (10 + 10 images at 100 m, GD155000C scaled 1/4), 0.5 px
+    image noise, a fraction ``outliers`` of the observations off by 3-6 px."""
+    from dataclasses import replace
+
+    from estimators.at.synthetic import injected_block
+
+    c, pix = 0.017, 13.8e-6
+    eo = np.array([[k * 5.0 if s == 0 else (9 - k) * 5.0, s * 35.0, 100.0, 0.01 * np.sin(k), -0.01 * np.cos(k),
+                    (0.0 if s == 0 else np.pi) + 0.005 * k] for s in range(2) for k in range(10)])  # fmt: skip
+    sig = np.tile([0.05, 0.05, 0.1, *np.radians([0.05, 0.05, 0.1])], (len(eo), 1))
+    prior = eo + rng.standard_normal(eo.shape) * sig
+    names = [f"{i:04d}" for i in range(len(eo))]
+    strip = np.repeat([0, 1], 10)
+    height = lambda x, y: 3.0 * np.sin(x / 17.0) * np.cos(y / 23.0)  # noqa: E731
+    block, _ = injected_block(names, strip, eo, prior, sig, c, pix, (614, 514), height, rng, 0.5)
+    bad = rng.random(len(block.image)) < outliers
+    xy = block.xy_m.copy()
+    xy[bad] += rng.uniform(3, 6, (bad.sum(), 1)) * pix * rng.choice([-1, 1], (bad.sum(), 2))
+    return replace(block, xy_m=xy)
+
+
+def test_colmap_projects_our_eo_as_our_collinearity_does(rng):
+    """pycolmap's camera at the pose the peer hands it (OPK -> cam_from_world, photo
+    coordinates -> pixels about the principal point, y down) projects ground points where our
+    collinearity equation does: the geometry both share only through scenegen.axes."""
+    import pycolmap
+
+    from estimators.at.collinearity import project
+
+    c, pix = 0.017, 3.45e-6
+    cam = pycolmap.Camera(camera_id=1, model="PINHOLE", width=2456, height=2058,
+                          params=[c / pix, c / pix, 1228.0, 1029.0])  # fmt: skip
+    for e in np.array([[10.0, -20.0, 210.0, 0.03, -0.02, 1.2], [60.0, 5.0, 190.0, -0.04, 0.05, -2.9]]):
+        X = np.column_stack([rng.uniform(-60, 60, (20, 2)) + e[:2], rng.uniform(-5, 5, 20)])
+        xy = project(np.tile(e, (20, 1)), X, c)
+        R = C_wc_from_opk(e[None, 3:])[0].T
+        pose = pycolmap.Rigid3d(pycolmap.Rotation3d(R), -R @ e[:3])
+        uv = np.array([cam.img_from_cam(pose * x) for x in X])
+        np.testing.assert_allclose(uv, np.column_stack([xy[:, 0], -xy[:, 1]]) / pix + [1228.0, 1029.0], atol=1e-6)
+
+
+def test_colmap_ba_reaches_the_optimum_of_our_positions_only_cost(rng):
+    """COLMAP's pose-prior bundle adjuster (Ceres) and our AT minimise the same cost when our
+    attitude priors weigh nothing and COLMAP's position covariance is ours / sigma^2: least
+    squares to 1e-6 m, Huber (k = 3) with 4 % gross errors to our stop tolerance, COLMAP's
+    cost no higher than ours."""
+    from benchmarks.peers.colmap_ba import _whitened_cost, largest_difference, positions_only, solve
+    from estimators.at.bundle import adjust, initial_points
+    from estimators.at.problem import ATConfig
+
+    clean = positions_only(_two_strip_block(rng))
+    ls = ATConfig(sigma_image_px=0.5, robust="none", reject_k=0.0, estimate_image_sigma=False, max_rounds=1,
+                  tol_position_m=1e-7, tol_angle_rad=1e-10)  # fmt: skip
+    ours = adjust(clean, ls)
+    obs = ours.used & ~ours.rejected
+    X0, _, _ = initial_points(clean, clean.eo_prior, obs, ls)
+    sol = solve(clean, obs, ours.point_used, X0, 0.5, ls.huber_k, robust=False)
+    d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
+    assert d["eo_position_m"] < 1e-6 and np.radians(d["eo_angle_deg"]) < 1e-8 and d["ground_m"] < 1e-5, d
+    assert sol["termination"] == "CONVERGENCE"
+
+    dirty = positions_only(_two_strip_block(rng, outliers=0.04))
+    hub = ATConfig(sigma_image_px=0.5, reject_k=0.0, estimate_image_sigma=False, max_rounds=2)  # round 2: Huber
+    ours = adjust(dirty, hub)
+    assert ours.rounds == 2
+    obs = ours.used & ~ours.rejected
+    X0, _, _ = initial_points(dirty, dirty.eo_prior, obs, hub)
+    sol = solve(dirty, obs, ours.point_used, X0, 0.5, hub.huber_k, robust=True)
+    d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
+    # our IRLS stops when the EO corrections fall below 1 mm and 1e-5 rad
+    assert d["eo_position_m"] < 2e-3 and np.radians(d["eo_angle_deg"]) < 2e-5, d
+    assert sol["error"] <= _whitened_cost(dirty, obs, ours.eo, ours.X_w, 0.5, hub.huber_k) * (1 + 1e-9)
+    # and the cost is ours: at our solution without Huber it is half our least-squares vTPv
+    assert _whitened_cost(dirty, obs, ours.eo, ours.X_w, 0.5, None) > sol["error"]
+
+
+def test_peer_colmap_ba_on_the_tiny_dataset(matched_tiny, tmp_path):
+    """On a single strip COLMAP (no attitude prior) has nothing to hold the roll about the strip
+    axis: the report says so, and that our AT without attitudes is singular there."""
+    import shutil
+
+    from benchmarks.peers.colmap_ba import run_colmap_ba
+
+    root = tmp_path / "ds"
+    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    s = run_colmap_ba(root)
+    assert s["peer"]["observations"] > 0 and s["peer"]["solve_s"] > 0
+    assert set(s["peer"]["eo"]) >= {"X", "Y", "Z", "omega", "phi", "kappa"}
+    assert s["same_cost"] is None and "singular" in s["ours_positions_only"]["failed"]
+    text = (root / "peers" / "colmap-ba" / "report.md").read_text()
+    assert "no attitude prior" in text.lower() and "no same-cost comparison" in text.lower()
+    assert (
+        json.loads((root / "peers" / "colmap-ba" / "summary.json").read_text())["format"] == "uavbench-peer-colmap-ba"
+    )

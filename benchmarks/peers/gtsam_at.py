@@ -2,10 +2,10 @@
 scored by our metrics and reported beside it.
 
 Same inputs as our AT (mode a, draw 0): the thinned tie-point tracks of ``matching/``
-(:func:`benchmarks.at._mode_a_block`), the GPS/IMU EO with its sigmas (``eo/measured.csv``),
+(:func:`benchmarks.at.mode_a_block`), the GPS/IMU EO with its sigmas (``eo/measured.csv``),
 the known camera (photo coordinates as pixels about the principal point, held fixed), no
 ground control; the same start (the GPS/IMU EO and the ground points intersected from it,
-the points our AT admits at the start, :func:`estimators.at.bundle._initial_points`); the
+the points our AT admits at the start, :func:`estimators.at.bundle.initial_points`); the
 same weights: the image sigma of ``[at]`` with GTSAM's Huber at ``at.huber_k`` on each
 observation's 2-D whitened error (as ours), the GPS positions as ``GPSFactor`` (world frame:
 ``PriorFactorPose3``'s translation would be in the body frame) and the attitudes as a
@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from estimators.at.bundle import _initial_points, adjust
+from estimators.at.bundle import adjust, initial_points
 from estimators.at.problem import ATConfig, Block
 from scenegen import dataset as ds
 from scenegen.axes import C_wc_from_opk, opk_from_C_wc
@@ -191,17 +191,17 @@ def _scores(sol: dict, block: Block, eo_true, X_true, points) -> dict:
 
 def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     """Both solves (module docstring) on a matched dataset; writes and returns the summary."""
-    from benchmarks.at import _mode_a_block, _true_eo
+    from benchmarks.at import mode_a_block, true_eo
 
     say = progress or (lambda m: None)
     t_start = time.perf_counter()
     d = ds.Dataset(root)
     if not (d.root / "matching" / "summary.json").is_file():
         raise UavBenchError(f"{d.root}: not matched; run 'uavbench match {d.root}' first")
-    _, block, _, X_true, _ = _mode_a_block(d, cfg)
-    eo_true = _true_eo(d)
+    _, block, _, X_true, _ = mode_a_block(d, cfg)
+    eo_true = true_eo(d)
     all_obs = np.ones(len(block.image), bool)
-    X0, start_points, _ = _initial_points(block, block.eo_prior, all_obs, cfg)
+    X0, start_points, _ = initial_points(block, block.eo_prior, all_obs, cfg)
     sig = cfg.sigma_image_px
     robust = cfg.robust == "huber"
     say(f"gtsam-at: {block.images} images, {int(start_points.sum())} points, solving")
@@ -213,7 +213,7 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     # the same start; a point our AT deferred at the start and readmitted later starts, as in
     # ours, from its intersection with the adjusted EO
     final = ours.used & ~ours.rejected
-    X1, _, _ = _initial_points(block, ours.eo, final, cfg)
+    X1, _, _ = initial_points(block, ours.eo, final, cfg)
     Xs = np.where(start_points[:, None], X0, X1)
     same = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust)
     # and started at our solution: an independent evaluation of our optimum (GTSAM's own

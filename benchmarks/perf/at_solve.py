@@ -32,7 +32,7 @@ def main(argv=None) -> int:
     ap.add_argument("--images", type=int, default=2000)
     args = ap.parse_args(argv)
 
-    from benchmarks.at import _mode_a_block
+    from benchmarks.at import mode_a_block
     from estimators.at.bundle import adjust
     from estimators.at.problem import ATConfig
     from estimators.at.synthetic import injected_block
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     d = Dataset(args.dir, verify=False)
     cfg = ATConfig()
     t0 = time.perf_counter()
-    full, block, _, _, _ = _mode_a_block(d, cfg)
+    full, block, _, _, _ = mode_a_block(d, cfg)
     out["mode_a_load_and_thin_s"] = time.perf_counter() - t0
     times, res = [], None
     for _ in range(args.repeat):

@@ -225,7 +225,7 @@ def _outside_depth_band(eo, image, X_obs, m: int, band: float) -> np.ndarray:
     return ~(z > 0) | ~(z < band * zm) | ~(z > zm / band)
 
 
-def _initial_points(block: Block, eo: np.ndarray, usable: np.ndarray, cfg: ATConfig):
+def initial_points(block: Block, eo: np.ndarray, usable: np.ndarray, cfg: ATConfig):
     """Intersect every point from its ``usable`` observations with ``eo`` (section 3.3).
 
     Returns ``X (p, 3)``, a mask of points fit to enter the adjustment and the counts
@@ -272,14 +272,20 @@ def adjust(block: Block, cfg: ATConfig = ATConfig(), progress=None) -> ATResult:
     threads spinning on them made a 13 s adjustment take minutes on 2 cores.
     """
     with threadpool_limits(limits=1, user_api="blas"):
-        return _adjust(block, cfg, progress)
+        try:
+            return _adjust(block, cfg, progress)
+        except np.linalg.LinAlgError as e:
+            raise ATError(
+                f"block: singular normal equations ({e}): the observations and priors do not determine it "
+                "(a single straight strip without attitude priors rolls freely about its axis)"
+            ) from None
 
 
 def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     all_obs = np.ones(len(block.image), bool)
-    X0, in_adj, counts = _initial_points(block, block.eo_prior, all_obs, cfg)
+    X0, in_adj, counts = initial_points(block, block.eo_prior, all_obs, cfg)
     active = in_adj[block.point]
     _check_enough(block, in_adj, active, cfg, "with the GPS/IMU EO")
     per_image = np.bincount(block.image[active], minlength=block.images)
@@ -361,7 +367,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
             new_rej[pb.obs[out]] = True
             dropped["tracks_dropped_as_merged"] += int(merged.sum())
         # deferred points, intersected again with the adjusted EO
-        Xn, okn, _ = _initial_points(block, eo, ~rejected & ~new_rej & ~in_adj[block.point], cfg)
+        Xn, okn, _ = initial_points(block, eo, ~rejected & ~new_rej & ~in_adj[block.point], cfg)
         # a point comes back once: one that left again (it fell below two observations or ran
         # away) would otherwise come back every round and hold the stop criterion off (seen on
         # paper-a-200m-2x500: rounds 7-10 each readmitted the same point, nothing else changed)
