@@ -213,6 +213,8 @@ def _cmd_peer(args) -> int:
         return _peer_gtsam_at(args)
     if args.pipeline == "colmap-ba":
         return _peer_colmap_ba(args)
+    if args.pipeline == "theia-at":
+        return _peer_theia_at(args)
     if args.pipeline == "evo":
         return _peer_evo(args)
     from .peers.colmap_run import run_colmap
@@ -276,6 +278,24 @@ def _peer_colmap_ba(args) -> int:
     else:
         print(f"  no same-cost comparison: {s['ours_positions_only']['failed']}")
     print(f"results: {args.dir}/peers/colmap-ba/report.md, summary.json")
+    return 0
+
+
+def _peer_theia_at(args) -> int:
+    from .peers.theia_at import run_theia_at
+
+    s = run_theia_at(args.dir, progress=lambda m: print(m, file=sys.stderr))
+    for label, keys, part in (
+        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
+        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
+        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
+    ):
+        print(f"  {label:26s} Theia " + " ".join(f"{s['peer'][part][k]['rmse']:8.3f}" for k in keys)
+              + "   ours " + " ".join(f"{s['ours'][part][k]['rmse']:8.3f}" for k in keys))  # fmt: skip
+    d = s["same_cost"]["largest_difference_to_ours"]
+    print(f"  same cost as our last round: Theia's optimum within {d['eo_position_m'] * 1e3:.4f} mm, "
+          f"{d['eo_angle_deg'] * 3600:.5f} arcsec (EO) and {d['ground_m'] * 1e3:.4f} mm (ground) of ours")  # fmt: skip
+    print(f"results: {args.dir}/peers/theia-at/report.md, summary.json")
     return 0
 
 
@@ -421,10 +441,11 @@ def main(argv=None) -> int:
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
-        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "evo"],
+        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "theia-at", "evo"],
         help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's "
-        "block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS positions only); evo: our "
-        "navigation and AT scores recomputed by evo from the TUM files",
+        "block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS positions only); theia-at: "
+        "TheiaSfM's bundle adjuster on it (positions and attitudes); evo: our navigation and AT scores recomputed "
+        "by evo from the TUM files",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)

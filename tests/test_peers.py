@@ -366,7 +366,8 @@ def test_colmap_ba_reaches_the_optimum_of_our_positions_only_cost(rng):
     attitude priors weigh nothing and COLMAP's position covariance is ours / sigma^2: least
     squares to 1e-6 m, Huber (k = 3) with 4 % gross errors to our stop tolerance, COLMAP's
     cost no higher than ours."""
-    from benchmarks.peers.colmap_ba import _whitened_cost, largest_difference, positions_only, solve
+    from benchmarks.peers.at_peers import largest_difference, our_cost
+    from benchmarks.peers.colmap_ba import positions_only, solve
     from estimators.at.bundle import adjust, initial_points
     from estimators.at.problem import ATConfig
 
@@ -391,9 +392,9 @@ def test_colmap_ba_reaches_the_optimum_of_our_positions_only_cost(rng):
     d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
     # our IRLS stops when the EO corrections fall below 1 mm and 1e-5 rad
     assert d["eo_position_m"] < 2e-3 and np.radians(d["eo_angle_deg"]) < 2e-5, d
-    assert sol["error"] <= _whitened_cost(dirty, obs, ours.eo, ours.X_w, 0.5, hub.huber_k) * (1 + 1e-9)
+    assert sol["error"] <= our_cost(dirty, obs, ours.eo, ours.X_w, 0.5, hub.huber_k) * (1 + 1e-9)
     # and the cost is ours: at our solution without Huber it is half our least-squares vTPv
-    assert _whitened_cost(dirty, obs, ours.eo, ours.X_w, 0.5, None) > sol["error"]
+    assert our_cost(dirty, obs, ours.eo, ours.X_w, 0.5, None) > sol["error"]
 
 
 def test_peer_colmap_ba_on_the_tiny_dataset(matched_tiny, tmp_path):
@@ -414,3 +415,95 @@ def test_peer_colmap_ba_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert (
         json.loads((root / "peers" / "colmap-ba" / "summary.json").read_text())["format"] == "uavbench-peer-colmap-ba"
     )
+
+
+def test_theia_projects_our_eo_as_our_collinearity_does(rng):
+    """pytheia's camera at the pose the peer hands it (OPK -> world-to-camera rotation, the
+    centre) projects ground points where our collinearity equation does."""
+    import pytheia as pt
+
+    from estimators.at.collinearity import project
+
+    c, pix = 0.017, 3.45e-6
+    r = pt.sfm.Reconstruction()
+    cam = r.MutableView(r.AddView("a", 0.0)).MutableCamera()
+    cam.SetImageSize(2456, 2058)
+    cam.SetFocalLength(c / pix)
+    cam.SetPrincipalPoint(1228.0, 1029.0)
+    for e in np.array([[10.0, -20.0, 210.0, 0.03, -0.02, 1.2], [60.0, 5.0, 190.0, -0.04, 0.05, -2.9]]):
+        X = np.column_stack([rng.uniform(-60, 60, (20, 2)) + e[:2], rng.uniform(-5, 5, 20)])
+        xy = project(np.tile(e, (20, 1)), X, c)
+        cam.SetPosition(e[:3])
+        cam.SetOrientationFromRotationMatrix(C_wc_from_opk(e[None, 3:])[0].T)
+        uv = np.array([cam.ProjectPoint(np.append(x, 1.0))[1] for x in X])
+        np.testing.assert_allclose(uv, np.column_stack([xy[:, 0], -xy[:, 1]]) / pix + [1228.0, 1029.0], atol=1e-6)
+
+
+def test_theia_orientation_prior_is_our_attitude_prior_to_first_order(rng):
+    """The square-root information handed to Theia maps its rotation-vector error to our
+    whitened omega-phi-kappa residual (checked against the exact OPK difference)."""
+    from benchmarks.peers.at_peers import wrap
+    from benchmarks.peers.theia_at import opk_by_rotation_vector
+    from scenegen.axes import opk_from_C_wc
+    from scenegen.rotations import rotvec_exp
+
+    opk0 = np.array([0.02, -0.03, 2.5])
+    R0 = C_wc_from_opk(opk0[None])[0].T
+    J = opk_by_rotation_vector(R0)
+    for _ in range(5):
+        theta = rng.normal(0, 1e-4, 3)
+        exact = wrap(opk_from_C_wc((rotvec_exp(theta) @ R0).T[None])[0] - opk0)
+        # first order: what is left is of the order of the angle squared
+        np.testing.assert_allclose(J @ theta, exact, atol=np.dot(theta, theta))
+        assert np.abs(J @ theta - exact).max() < 1e-3 * np.abs(exact).max()
+
+
+def test_theia_at_reaches_the_optimum_of_our_cost(rng):
+    """Theia (positions and attitudes as priors) and our AT minimise the same cost: least
+    squares to 1e-4 m (measured 8e-6 m: Theia's rotation-vector prior equals ours to first
+    order), Huber with 4 % gross errors to our stop tolerance at no higher cost."""
+    from benchmarks.peers.at_peers import largest_difference, our_cost
+    from benchmarks.peers.theia_at import solve
+    from estimators.at.bundle import adjust, initial_points
+    from estimators.at.problem import ATConfig
+
+    clean = _two_strip_block(rng)
+    ls = ATConfig(sigma_image_px=0.5, robust="none", reject_k=0.0, estimate_image_sigma=False, max_rounds=1,
+                  tol_position_m=1e-7, tol_angle_rad=1e-10)  # fmt: skip
+    ours = adjust(clean, ls)
+    obs = ours.used & ~ours.rejected
+    X0, _, _ = initial_points(clean, clean.eo_prior, obs, ls)
+    sol = solve(clean, obs, ours.point_used, X0, 0.5, ls.huber_k, robust=False)
+    d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
+    assert d["eo_position_m"] < 1e-4 and d["eo_angle_deg"] < 1e-4 and d["ground_m"] < 1e-3, d
+    assert sol["success"]
+    assert sol["error"] == pytest.approx(our_cost(clean, obs, ours.eo, ours.X_w, 0.5, None), rel=1e-8)
+    # Theia's own cost is ours times sigma^2 (pixels of unit weight)
+    assert sol["theia_final_cost"] == pytest.approx(sol["error"] * 0.25, rel=1e-6)
+
+    dirty = _two_strip_block(rng, outliers=0.04)
+    hub = ATConfig(sigma_image_px=0.5, reject_k=0.0, estimate_image_sigma=False, max_rounds=2)
+    ours = adjust(dirty, hub)
+    obs = ours.used & ~ours.rejected
+    X0, _, _ = initial_points(dirty, dirty.eo_prior, obs, hub)
+    sol = solve(dirty, obs, ours.point_used, X0, 0.5, hub.huber_k, robust=True)
+    d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
+    assert d["eo_position_m"] < 2e-3 and np.radians(d["eo_angle_deg"]) < 2e-5, d
+    assert sol["error"] <= our_cost(dirty, obs, ours.eo, ours.X_w, 0.5, hub.huber_k) * (1 + 1e-8)
+
+
+def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
+    import shutil
+
+    from benchmarks.peers.theia_at import run_theia_at
+
+    root = tmp_path / "ds"
+    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    s = run_theia_at(root)
+    # the attitude priors (2 deg here) hold the single strip: Theia finds no lower cost than
+    # ours but by the little our stop criterion leaves in its flat roll valley (measured 3e-6)
+    same = s["same_cost"]
+    assert same["error_at_ours"] * (1 - 1e-5) <= same["error"] <= same["error_at_ours"] * (1 + 1e-6)
+    assert same["largest_difference_to_ours"]["eo_position_m"] < 2e-3
+    assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
+    assert "same cost as our last round" in (root / "peers" / "theia-at" / "report.md").read_text().lower()

@@ -25,7 +25,8 @@ What COLMAP's model is (``create_pose_prior_bundle_adjuster``, COLMAP 3.11+):
 
 Written to ``DIR/peers/colmap-ba/summary.json`` and ``report.md``:
 
-- ``peer``: COLMAP on the block as above (all thinned observations, the a-priori sigma);
+- ``peer``: COLMAP on the block as above (all thinned observations, the a-priori sigma,
+  COLMAP's default solver settings: what a user of COLMAP gets);
 - ``same_cost``: COLMAP given our positions-only AT's final observation set and image sigma,
   from the same start: it minimises the cost our last round minimised (the optima agree to the
   tolerances the summary states).
@@ -46,6 +47,7 @@ from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
 
 from .. import metrics
+from .at_peers import largest_difference, our_cost
 
 OUT = "peers/colmap-ba"
 NO_WEIGHT_RAD = 1e6  # the attitude sigma of a prior that weighs nothing (rad)
@@ -68,16 +70,13 @@ def positions_only(block: Block) -> Block:
     return replace(block, eo_sigma=sig)
 
 
-def _wrap(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
 def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sigma_px: float, huber_k: float,
-          robust: bool = True, eo_start=None, max_iterations: int = 500) -> dict:  # fmt: skip
+          robust: bool = True, eo_start=None, tight: bool = True) -> dict:  # fmt: skip
     """COLMAP's pose-prior bundle adjustment of the observations ``obs`` (bool ``(n,)``) of
     ``block`` whose points are in ``points`` (bool ``(n_points,)``), started from the GPS/IMU EO
-    (or ``eo_start``) and ``X0``. Returns the EO ``(m, 6)``, the points ``(n_points, 3)`` (NaN
-    where not solved), the cost in our units (whitened: COLMAP's final cost / sigma^2), sigma0,
+    (or ``eo_start``) and ``X0``; ``tight``: Ceres run to the optimum (500 iterations, tolerances
+    1e-14), else with COLMAP's defaults. Returns the EO ``(m, 6)``, the points ``(n_points, 3)`` (NaN
+    where not solved), our cost at the solution (:func:`.at_peers.our_cost`), sigma0,
     the iterations, the termination and the solve time (the adjuster only)."""
     pycolmap = _pycolmap()
     pix = block.pixel_m
@@ -141,11 +140,11 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
         opts.ceres.loss_function_type = pycolmap.LossFunctionType.HUBER
         opts.ceres.loss_function_scale = float(huber_k * sigma_px)
     so = opts.ceres.solver_options
-    so.max_num_iterations = int(max_iterations)
-    so.function_tolerance = 1e-14
-    so.gradient_tolerance = 1e-14
-    so.parameter_tolerance = 1e-12
-    so.num_threads = 1
+    if tight:  # to the optimum; else COLMAP's defaults (100 iterations, gradient tolerance 1e-4, all threads)
+        so.max_num_iterations = 500
+        so.function_tolerance = 1e-14
+        so.gradient_tolerance = 1e-14
+        so.parameter_tolerance = 1e-12
     prior_opts = pycolmap.PosePriorBundleAdjustmentOptions()
     prior_opts.alignment_ransac.random_seed = 0  # deterministic (its similarity fit)
     t0 = time.perf_counter()
@@ -163,7 +162,7 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     for j, pid in point_id.items():
         Xw[j] = rec.point3D(pid).xyz
     redundancy = 2 * int(use.sum()) - 3 * len(point_id)
-    cost = _whitened_cost(block, use, eo, Xw, sigma_px, huber_k if robust else None)
+    cost = our_cost(block, use, eo, Xw, sigma_px, huber_k if robust else None)
     return {
         "eo": eo,
         "X_w": Xw,
@@ -184,39 +183,11 @@ def _iterations(report: str) -> int:
     return int(m.group(1)) if m else -1
 
 
-def _whitened_cost(block: Block, use, eo, Xw, sigma_px: float, huber_k: float | None) -> float:
-    """Our cost at (``eo``, ``Xw``) on the positions-only block: half the sum of squared
-    whitened image residuals (Huber at ``huber_k``) and position-prior residuals; computed
-    with our collinearity, independently of COLMAP's (its own cost is in its normalised frame)."""
-    from estimators.at.collinearity import project
-
-    o = np.flatnonzero(use)
-    r = (project(eo[block.image[o]], Xw[block.point[o]], block.c_m) - block.xy_m[o]) / (sigma_px * block.pixel_m)
-    e = np.linalg.norm(r, axis=1)
-    if huber_k is None:
-        img = 0.5 * e**2
-    else:
-        img = np.where(e <= huber_k, 0.5 * e**2, huber_k * e - 0.5 * huber_k**2)
-    pos = 0.5 * np.sum(((eo[:, :3] - block.eo_prior[:, :3]) / block.eo_sigma[:, :3]) ** 2)
-    return float(img.sum() + pos)
-
-
 def _scores(sol: dict, eo_true, X_true, points) -> dict:
     gm = points & np.isfinite(X_true[:, 0]) & np.isfinite(sol["X_w"][:, 0])
     return {
         "eo": metrics.eo_table(metrics.eo_errors(sol["eo"], eo_true)),
         "gp": metrics.gp_table((sol["X_w"] - X_true)[gm]),
-    }
-
-
-def largest_difference(a: dict, b_eo: np.ndarray, b_X: np.ndarray, points: np.ndarray) -> dict:
-    """The largest differences between the solution ``a`` and (``b_eo``, ``b_X``): EO
-    positions (m), EO angles (deg) and the ground points in ``points`` solved by both (m)."""
-    both = points & np.isfinite(a["X_w"][:, 0]) & np.isfinite(b_X[:, 0])
-    return {
-        "eo_position_m": float(np.max(np.abs(a["eo"][:, :3] - b_eo[:, :3]))),
-        "eo_angle_deg": float(np.degrees(np.max(np.abs(_wrap(a["eo"][:, 3:] - b_eo[:, 3:]))))),
-        "ground_m": float(np.max(np.abs(a["X_w"][both] - b_X[both]))) if both.any() else float("nan"),
     }
 
 
@@ -238,7 +209,7 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     sig = cfg.sigma_image_px
     robust = cfg.robust == "huber"
     say(f"colmap-ba: {block.images} images, {int(start_points.sum())} points, solving")
-    peer = solve(pos_block, all_obs, start_points, X0, sig, cfg.huber_k, robust)
+    peer = solve(pos_block, all_obs, start_points, X0, sig, cfg.huber_k, robust, tight=False)
     say(f"colmap-ba: {peer['iterations']} iterations, {peer['solve_s']:.1f} s; our AT with and without attitude priors")
     t0 = time.perf_counter()
     ours = adjust(block, cfg)
@@ -255,7 +226,7 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         X1, _, _ = initial_points(pos_block, ours_pos.eo, final, cfg)
         Xs = np.where(start_points[:, None], X0, X1)
         same = solve(pos_block, final, ours_pos.point_used, Xs, ours_pos.sigma_image_px, cfg.huber_k, robust)
-        ours_cost = _whitened_cost(pos_block, final, ours_pos.eo, ours_pos.X_w, ours_pos.sigma_image_px,
+        ours_cost = our_cost(pos_block, final, ours_pos.eo, ours_pos.X_w, ours_pos.sigma_image_px,
                                    cfg.huber_k if robust else None)  # fmt: skip
         diff = largest_difference(same, ours_pos.eo, ours_pos.X_w, ours_pos.point_used)
         say(

@@ -37,6 +37,7 @@ from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
 
 from .. import metrics
+from .at_peers import largest_difference, wrap
 
 OUT = "peers/gtsam-at"
 
@@ -55,10 +56,6 @@ def _opk(pose) -> np.ndarray:
     return opk_from_C_wc(pose.rotation().matrix()[None])[0]
 
 
-def _wrap(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
 def _opk_jacobian(gtsam, R) -> np.ndarray:
     """d(omega, phi, kappa) / d(body rotation vector) at the ``gtsam.Rot3`` R, ``(3, 3)``:
     central differences of 1e-6 rad."""
@@ -68,7 +65,7 @@ def _opk_jacobian(gtsam, R) -> np.ndarray:
         d[c] = 1e-6
         plus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(d)).matrix()[None])[0]
         minus = opk_from_C_wc(R.compose(gtsam.Rot3.Expmap(-d)).matrix()[None])[0]
-        J[:, c] = _wrap(plus - minus) / 2e-6
+        J[:, c] = wrap(plus - minus) / 2e-6
     return J
 
 
@@ -80,7 +77,7 @@ def _attitude_factor(gtsam, key, opk_prior, sigma_rad):
 
     def error(this, values, H):
         pose = values.atPose3(this.keys()[0])
-        e = _wrap(_opk(pose) - prior)
+        e = wrap(_opk(pose) - prior)
         if H is not None:
             H[0] = np.column_stack([_opk_jacobian(gtsam, pose.rotation()), np.zeros((3, 3))])
         return e
@@ -220,17 +217,8 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     # projection and Jacobians): it should not move, nor find a lower cost
     X_ours = np.where(np.isfinite(ours.X_w), ours.X_w, 0.0)
     at_ours = solve(block, final, ours.point_used, X_ours, ours.sigma_image_px, cfg.huber_k, robust, eo_start=ours.eo)
-    both = ours.point_used & np.isfinite(same["X_w"][:, 0])
-
-    def difference(sol):
-        return {
-            "eo_position_m": float(np.max(np.abs(sol["eo"][:, :3] - ours.eo[:, :3]))),
-            "eo_angle_deg": float(np.degrees(np.max(np.abs(_wrap(sol["eo"][:, 3:] - ours.eo[:, 3:]))))),
-            "ground_m": float(np.max(np.abs(sol["X_w"][both] - ours.X_w[both]))),
-        }
-
-    diff = difference(same)
-    moved = difference(at_ours) | {
+    diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
+    moved = largest_difference(at_ours, ours.eo, ours.X_w, ours.point_used) | {
         "error_at_ours": at_ours["error_start"],
         "error_after": at_ours["error"],
         "iterations": at_ours["iterations"],
