@@ -507,3 +507,49 @@ def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert same["largest_difference_to_ours"]["eo_position_m"] < 2e-3
     assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
     assert "same cost as our last round" in (root / "peers" / "theia-at" / "report.md").read_text().lower()
+
+
+def test_pyins_conventions_are_ours(rng):
+    """pyins's roll-pitch-heading matrix is our C_nb (Z-Y-X, NED to FRD), and the attitude
+    Jacobian the vision-fix measurement uses maps pyins's own attitude correction to the
+    change of its Euler angles (checked through pyins's correct_pva, not the formula)."""
+    import pandas as pd
+    from pyins import error_model, transform, util
+
+    from scenegen.rotations import C_nb_from_rpy
+
+    em = error_model.InsErrorModel()
+    for _ in range(4):
+        rpy = np.radians([rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-180, 180)])
+        np.testing.assert_allclose(transform.mat_from_rph(np.degrees(rpy)), C_nb_from_rpy(rpy), atol=1e-12)
+        pva = pd.Series(np.r_[45.0, 7.0, 300.0, rng.normal(0, 10, 3), np.degrees(rpy)],
+                        index=util.LLA_COLS + util.VEL_COLS + util.RPH_COLS)  # fmt: skip
+        x = np.zeros(em.n_states)
+        x[em.PHI] = rng.normal(0, 1e-4, 3)
+        x[em.DR] = rng.normal(0, 0.5, 3)
+        true = em.correct_pva(pva, x)  # pva is wrong by x: correcting it gives the truth
+        dz = util.to_180_range(pva[util.RPH_COLS].to_numpy() - true[util.RPH_COLS].to_numpy())
+        # first order (phi ~ 1e-4 rad = 0.006 deg; the rest is of the order of phi squared)
+        np.testing.assert_allclose(dz, error_model._phi_to_delta_rph(pva[util.RPH_COLS].to_numpy()) @ x[em.PHI],
+                                   atol=1e-5)  # fmt: skip
+        dr = transform.compute_lla_difference(pva[util.LLA_COLS], true[util.LLA_COLS])
+        np.testing.assert_allclose(dr, em.position_error_jacobian(pva) @ x, atol=1e-6)
+
+
+def test_peer_pyins_on_the_tiny_flight(tiny_nav_dataset, tmp_path):
+    """pyins's mechanisation of our IMU follows ours (INS only, to a centimetre over the
+    flight), and its filter with our fixes lands where ours does."""
+    import shutil
+
+    from benchmarks.peers.pyins_nav import run_pyins
+
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_nav_dataset[0].root, root)
+    s = run_pyins(root, time_step_s=0.5)  # a coarser covariance step than ours: the test's time
+    g = s["ins_only_difference_max"]
+    assert g["horizontal_m"] < 0.01 and g["down_m"] < 0.01 and g["attitude_deg"] < 1e-3, g
+    r = s["rows"]
+    assert s["fixes"] > 10
+    assert r["ours_ins_only"]["position_rmse_m"] > 10 * r["ours_with_dop"]["position_rmse_m"]
+    assert r["pyins_with_our_fixes"]["position_rmse_m"] < 1.5 * r["ours_with_dop"]["position_rmse_m"] + 0.05
+    assert (root / "peers" / "pyins" / "report.md").is_file()

@@ -369,6 +369,7 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
             "innovation": nu.tolist(),
             "nis": float(nu @ np.linalg.solve(S, nu)),
             "R_diag": np.diag(R).tolist(),
+            "R": R.tolist(),  # the fix's covariance as used (m^2, rad^2; NED position, roll pitch yaw)
         }
     )
     return st, P, ba, bg
