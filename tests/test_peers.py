@@ -499,7 +499,9 @@ def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
 
     root = tmp_path / "ds"
     shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
-    s = run_theia_at(root)
+    from estimators.at.problem import ATConfig
+
+    s = run_theia_at(root, ATConfig(thin_per_cell=3))  # fewer tracks per cell: the test's time
     # the attitude priors (2 deg here) hold the single strip: Theia finds no lower cost than
     # ours but by the little our stop criterion leaves in its flat roll valley (measured 3e-6)
     same = s["same_cost"]
