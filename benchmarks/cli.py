@@ -217,6 +217,8 @@ def _cmd_peer(args) -> int:
         return _peer_theia_at(args)
     if args.pipeline == "pyins":
         return _peer_pyins(args)
+    if args.pipeline == "gtsam-nav":
+        return _peer_gtsam_nav(args)
     if args.pipeline == "evo":
         return _peer_evo(args)
     from .peers.colmap_run import run_colmap
@@ -305,13 +307,26 @@ def _peer_pyins(args) -> int:
     from .peers.pyins_nav import LABELS, run_pyins
 
     s = run_pyins(args.dir, progress=lambda m: print(m, file=sys.stderr))
-    for key, label in LABELS.items():
-        r = s["rows"][key]
-        print(f"  {label:18s} position RMSE {r['position_rmse_m']:9.4f} m, attitude RMSE "
-              + " ".join(f"{r['stats'][a]['rmse']:.4f}" for a in ("roll", "pitch", "yaw"))
-              + f" deg, {r['us_per_imu_sample']:8.1f} us per IMU sample")  # fmt: skip
+    _nav_rows(s, LABELS)
     print(f"results: {args.dir}/peers/pyins/report.md, summary.json")
     return 0
+
+
+def _peer_gtsam_nav(args) -> int:
+    from .peers.gtsam_nav import LABELS, run_gtsam_nav
+
+    s = run_gtsam_nav(args.dir, progress=lambda m: print(m, file=sys.stderr))
+    _nav_rows(s, LABELS)
+    print(f"results: {args.dir}/peers/gtsam-nav/report.md, summary.json")
+    return 0
+
+
+def _nav_rows(s: dict, labels: dict) -> None:
+    for key, label in labels.items():
+        r = s["rows"][key]
+        print(f"  {label:36s} position RMSE {r['position_rmse_m']:9.4f} m, attitude RMSE "
+              + " ".join(f"{r['stats'][a]['rmse']:.4f}" for a in ("roll", "pitch", "yaw"))
+              + f" deg, {r['us_per_imu_sample']:8.1f} us per IMU sample")  # fmt: skip
 
 
 def _peer_evo(args) -> int:
@@ -456,11 +471,12 @@ def main(argv=None) -> int:
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
-        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "theia-at", "pyins", "evo"],
+        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo"],
         help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's "
         "block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS positions only); theia-at: "
-        "TheiaSfM's bundle adjuster on it (positions and attitudes); pyins: python-ins's filter on our IMU and our "
-        "vision fixes; evo: our navigation and AT scores recomputed by evo from the TUM files",
+        "TheiaSfM's bundle adjuster on it (positions and attitudes); gtsam-nav: GTSAM's IMU preintegration with our "
+        "vision fixes (iSAM2 and smoother); pyins: python-ins's filter on our IMU and our vision fixes; evo: "
+        "our navigation and AT scores recomputed by evo from the TUM files",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)

@@ -555,3 +555,42 @@ def test_peer_pyins_on_the_tiny_flight(tiny_nav_dataset, tmp_path):
     assert r["ours_ins_only"]["position_rmse_m"] > 10 * r["ours_with_dop"]["position_rmse_m"]
     assert r["pyins_with_our_fixes"]["position_rmse_m"] < 1.5 * r["ours_with_dop"]["position_rmse_m"] + 0.05
     assert (root / "peers" / "pyins" / "report.md").is_file()
+
+
+def test_gtsam_nav_carries_the_fix_covariance_into_gtsams_tangent_space(rng):
+    """GTSAM's own Euler angles (Rot3.Ypr) give our C_nb, and the Jacobian the peer uses maps a
+    change of roll, pitch, yaw to GTSAM's own local coordinates of the rotation."""
+    import gtsam
+
+    from benchmarks.peers.gtsam_nav import body_rotation_by_rpy
+    from scenegen.rotations import C_nb_from_rpy
+
+    for _ in range(4):
+        rpy = np.radians([rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-180, 180)])
+        R = gtsam.Rot3.Ypr(rpy[2], rpy[1], rpy[0])
+        np.testing.assert_allclose(R.matrix(), C_nb_from_rpy(rpy), atol=1e-12)
+        d = rng.normal(0, 1e-5, 3)
+        local = R.localCoordinates(gtsam.Rot3.Ypr(*(rpy + d)[::-1]))
+        np.testing.assert_allclose(body_rotation_by_rpy(rpy) @ d, local, atol=1e-9)
+
+
+def test_peer_gtsam_nav_on_the_tiny_flight(tiny_nav_dataset, tmp_path):
+    """GTSAM's causal iSAM2 on our IMU and fixes lands near our filter; its smoother, with the
+    future fixes too, does better; its flat-frame INS stays within a metre of ours over the
+    flight (what the flat frame costs)."""
+    import shutil
+
+    from benchmarks.peers.gtsam_nav import run_gtsam_nav
+
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_nav_dataset[0].root, root)
+    s = run_gtsam_nav(root)
+    r = s["rows"]
+    ours = r["ours_with_dop"]["position_rmse_m"]
+    assert s["fixes"] > 10
+    assert r["gtsam_causal"]["position_rmse_m"] < 1.5 * ours + 0.05
+    assert r["gtsam_smoother"]["position_rmse_m"] < r["gtsam_causal"]["position_rmse_m"]
+    g = s["ins_only_difference_max"]
+    assert max(g["north_m"], g["east_m"], g["down_m"]) < 1.0 and g["attitude_deg"] < 0.01, g
+    assert r["ours_ins_only"]["position_rmse_m"] > 10 * ours
+    assert "not a filter" in (root / "peers" / "gtsam-nav" / "report.md").read_text()

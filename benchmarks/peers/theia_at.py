@@ -45,7 +45,7 @@ from estimators.at.problem import ATConfig, Block
 from scenegen import dataset as ds
 from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
-from scenegen.rotations import rotvec_exp
+from scenegen.rotations import rotvec_exp, rotvec_log
 
 from .. import metrics
 from .at_peers import largest_difference, our_cost, wrap
@@ -61,13 +61,6 @@ def _theia():
             "uavbench peer theia-at: needs pytheia (pip install 'uavbench[theia]', or pip install pytheia)"
         ) from None
     return pytheia
-
-
-def _angle_axis(R: np.ndarray) -> np.ndarray:
-    """The rotation vector of the rotation matrix ``R`` (Rodrigues; angles below pi)."""
-    import cv2
-
-    return cv2.Rodrigues(np.asarray(R, dtype=float))[0][:, 0]
 
 
 def opk_by_rotation_vector(R_cw: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -116,7 +109,7 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
         view.SetIsEstimated(True)
         view.SetPositionPrior(block.eo_prior[i, :3], sigma_px * np.diag(1.0 / block.eo_sigma[i, :3]))
         S = sigma_px * np.diag(1.0 / block.eo_sigma[i, 3:]) @ opk_by_rotation_vector(R_prior[i])
-        view.SetOrientationPrior(_angle_axis(R_prior[i]), S)
+        view.SetOrientationPrior(rotvec_log(R_prior[i]), S)
     track_of = {}
     for o in np.flatnonzero(use):
         j = int(block.point[o])
