@@ -209,6 +209,15 @@ def _cmd_gate(args) -> int:
 
 
 def _cmd_peer(args) -> int:
+    from .peers.table import write_table
+
+    rc = 0 if args.pipeline == "table" else _run_peer(args)
+    write_table(args.dir)
+    print(f"every peer run on this dataset in one table: {args.dir}/peers/report.md, summary.json")
+    return rc
+
+
+def _run_peer(args) -> int:
     if args.pipeline == "gtsam-at":
         return _peer_gtsam_at(args)
     if args.pipeline == "colmap-ba":
@@ -471,12 +480,13 @@ def main(argv=None) -> int:
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
-        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo"],
+        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo", "table"],
         help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's "
         "block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS positions only); theia-at: "
         "TheiaSfM's bundle adjuster on it (positions and attitudes); gtsam-nav: GTSAM's IMU preintegration with our "
         "vision fixes (iSAM2 and smoother); pyins: python-ins's filter on our IMU and our vision fixes; evo: "
-        "our navigation and AT scores recomputed by evo from the TUM files",
+        "our navigation and AT scores recomputed by evo from the TUM files; table: only rewrite DIR/peers/report.md, "
+        "the table of every peer run on the dataset (each peer run rewrites it too)",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)

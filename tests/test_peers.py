@@ -415,6 +415,13 @@ def test_peer_colmap_ba_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert (
         json.loads((root / "peers" / "colmap-ba" / "summary.json").read_text())["format"] == "uavbench-peer-colmap-ba"
     )
+    # the table of every peer run on the dataset: ours and COLMAP's run (no same-cost row here)
+    from benchmarks.peers.table import write_table
+
+    t = write_table(root)
+    assert [r["solver"] for r in t["at"]] == ["ours", "COLMAP bundle adjuster, a-priori sigma"] and not t["navigation"]
+    assert t["at"][1]["eo_rmse"]["X"] == s["peer"]["eo"]["X"]["rmse"]
+    assert "| ours |" in (root / "peers" / "report.md").read_text()
 
 
 def test_theia_projects_our_eo_as_our_collinearity_does(rng):
@@ -555,6 +562,10 @@ def test_peer_pyins_on_the_tiny_flight(tiny_nav_dataset, tmp_path):
     assert r["ours_ins_only"]["position_rmse_m"] > 10 * r["ours_with_dop"]["position_rmse_m"]
     assert r["pyins_with_our_fixes"]["position_rmse_m"] < 1.5 * r["ours_with_dop"]["position_rmse_m"] + 0.05
     assert (root / "peers" / "pyins" / "report.md").is_file()
+    from benchmarks.peers.table import write_table
+
+    nav = write_table(root)["navigation"]
+    assert [x["solver"] for x in nav] == ["ours, with DOP", "ours, INS only", "pyins (our fixes)", "pyins INS only"]
 
 
 def test_gtsam_nav_carries_the_fix_covariance_into_gtsams_tangent_space(rng):

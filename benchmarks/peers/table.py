@@ -1,0 +1,135 @@
+"""Every peer run on a dataset in one table: ``DIR/peers/report.md`` and ``DIR/peers/summary.json``,
+rewritten by each ``uavbench peer`` run (and by ``uavbench peer table DIR``).
+
+AT: ours and each AT peer on our AT's block (``gtsam-at``, ``theia-at``, ``colmap-ba``: the
+peer as a user gets it, and given our final observations and sigma) and COLMAP end to end
+(``colmap``, its own features and mapping: its registered images only). Navigation: ours and
+each peer on our IMU and our fixes (``gtsam-nav``, ``pyins``). The same metrics as ours
+(absolute RMSE against the truth); the model each solver solves is named in its row.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from scenegen import dataset as ds
+
+OUT = "peers"
+EO = ("X", "Y", "Z", "omega", "phi", "kappa")
+GP = ("GP_X", "GP_Y", "GP_Z")
+NAV = ("N", "E", "D", "roll", "pitch", "yaw")
+
+
+def _read(root: Path, name: str) -> dict | None:
+    p = root / OUT / name / "summary.json"
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def _at_row(label: str, model: str, r: dict, solve_key: str = "solve_s") -> dict:
+    return {
+        "solver": label,
+        "model": model,
+        "eo_rmse": {a: r["eo"][a]["rmse"] for a in EO},
+        "gp_rmse": {a: r["gp"][a]["rmse"] for a in GP if a in r.get("gp", {})},
+        "sigma0": r.get("sigma0"),
+        "solve_s": r.get(solve_key),
+    }
+
+
+def collect(root) -> dict:
+    """The rows of every peer summary found under ``root/peers/``."""
+    root = Path(root)
+    at, nav = [], []
+    ours_done = False
+    full = "GPS/IMU positions and attitudes"
+    for name, label, model in (
+        ("gtsam-at", "GTSAM", full),
+        ("theia-at", "TheiaSfM", full + " (attitude on the rotation vector)"),
+        ("colmap-ba", "COLMAP bundle adjuster", "GPS positions only (no attitude prior)"),
+    ):
+        s = _read(root, name)
+        if s is None:
+            continue
+        if not ours_done:
+            at.append(_at_row("ours", full + "; rejection and image sigma re-estimated", s["ours"]))
+            ours_done = True
+        if name == "colmap-ba" and "failed" not in s["ours_positions_only"]:
+            at.append(_at_row("ours, positions only", "GPS positions only", s["ours_positions_only"]))
+        at.append(_at_row(f"{label}, a-priori sigma", model + "; a-priori sigma, no rejection", s["peer"]))
+        if s.get("same_cost"):
+            at.append(_at_row(f"{label}, our final observations and sigma", model + "; the cost of our last round",
+                              s["same_cost"]))  # fmt: skip
+    s = _read(root, "colmap")
+    if s is not None and "eo" in s["scores"].get("none", {}):
+        a = s["scores"]["none"]
+        row = _at_row("COLMAP end to end", f"its own features and mapping; {a['images_registered']} of "
+                      f"{a['images_total']} images registered", a)  # fmt: skip
+        row["solve_s"] = s["wall_s"]["total"]
+        at.append(row)
+    for name, keys in (
+        ("gtsam-nav", {"gtsam_causal": "GTSAM iSAM2 (causal)", "gtsam_smoother": "GTSAM smoother (not a filter)",
+                       "gtsam_ins_only": "GTSAM INS only (flat frame)"}),
+        ("pyins", {"pyins_with_our_fixes": "pyins (our fixes)", "pyins_ins_only": "pyins INS only"}),
+    ):  # fmt: skip
+        s = _read(root, name)
+        if s is None:
+            continue
+        if not any(r["solver"] == "ours, with DOP" for r in nav):
+            for k, label in (("ours_with_dop", "ours, with DOP"), ("ours_ins_only", "ours, INS only")):
+                if k in s["rows"]:
+                    nav.append(_nav_row(label, s["rows"][k]))
+        for k, label in keys.items():
+            nav.append(_nav_row(label, s["rows"][k]))
+    return {"format": "uavbench-peers", "dataset": str(root), "at": at, "navigation": nav}
+
+
+def _nav_row(label: str, r: dict) -> dict:
+    return {
+        "solver": label,
+        "rmse": {a: r["stats"][a]["rmse"] for a in NAV},
+        "position_rmse_m": r["position_rmse_m"],
+        "us_per_imu_sample": r["us_per_imu_sample"],
+    }
+
+
+def report(t: dict) -> str:
+    lines = [f"# Peers on `{t['dataset']}`", ""]
+    if t["at"]:
+        lines += [
+            "## Aerial triangulation (mode a, draw 0): RMSE against the truth",
+            "",
+            "| solver | model | " + " | ".join(EO) + " | " + " | ".join(GP) + " | sigma0 | solve (s) |",
+            "| --- | --- |" + " --- |" * (len(EO) + len(GP) + 2),
+        ]
+        for r in t["at"]:
+            eo = " | ".join(f"{r['eo_rmse'][a]:.4f}" for a in EO)
+            gp = " | ".join(f"{r['gp_rmse'][a]:.4f}" if a in r["gp_rmse"] else "" for a in GP)
+            s0 = "" if r["sigma0"] is None else f"{r['sigma0']:.3f}"
+            sv = "" if r["solve_s"] is None else f"{r['solve_s']:.2f}"
+            lines.append(f"| {r['solver']} | {r['model']} | {eo} | {gp} | {s0} | {sv} |")
+        lines += ["", "EO positions and ground points in m, angles in deg.", ""]
+    if t["navigation"]:
+        lines += [
+            "## Navigation (draw 0): RMSE at the image times against the truth",
+            "",
+            "| solver | " + " | ".join(NAV) + " | position (m) | µs per IMU sample |",
+            "| --- |" + " --- |" * (len(NAV) + 2),
+        ]
+        for r in t["navigation"]:
+            lines.append(f"| {r['solver']} | " + " | ".join(f"{r['rmse'][a]:.4f}" for a in NAV)
+                         + f" | {r['position_rmse_m']:.4f} | {r['us_per_imu_sample']:.1f} |")  # fmt: skip
+        lines += ["", "N E D in m, angles in deg.", ""]
+    if not (t["at"] or t["navigation"]):
+        lines += ["No peer has been run on this dataset (`uavbench peer SOLVER DIR`).", ""]
+    return "\n".join(lines)
+
+
+def write_table(root) -> dict:
+    """Collect and write ``DIR/peers/report.md`` and ``summary.json``; returns the table."""
+    root = Path(root)
+    t = collect(root)
+    (root / OUT).mkdir(parents=True, exist_ok=True)
+    ds.atomic_write_text(root / OUT / "report.md", report(t))
+    ds.atomic_write_text(root / OUT / "summary.json", ds.json_text(t))
+    return t
