@@ -509,11 +509,12 @@ def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
     from estimators.at.problem import ATConfig
 
     s = run_theia_at(root, ATConfig(thin_per_cell=3))  # fewer tracks per cell: the test's time
-    # the attitude priors (2 deg here) hold the single strip: Theia finds no lower cost than
-    # ours but by the little our stop criterion leaves in its flat roll valley (measured 3e-6)
+    # the attitude priors (2 deg here) hold the single strip, loosely: Theia finds no lower cost
+    # than ours but by the little our stop criterion leaves in its flat roll valley (measured
+    # 3e-6), where the positions move by a centimetre at no cost (measured 11 mm)
     same = s["same_cost"]
     assert same["error_at_ours"] * (1 - 1e-5) <= same["error"] <= same["error_at_ours"] * (1 + 1e-6)
-    assert same["largest_difference_to_ours"]["eo_position_m"] < 2e-3
+    assert same["largest_difference_to_ours"]["eo_position_m"] < 0.05
     assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
     assert "same cost as our last round" in (root / "peers" / "theia-at" / "report.md").read_text().lower()
 

@@ -28,7 +28,8 @@ and ``use_orientation_priors``; Ceres):
 Written to ``DIR/peers/theia-at/summary.json`` and ``report.md``:
 
 - ``peer``: Theia on the block as above (all thinned observations, the a-priori sigma, Theia's
-  default solver settings: what a user of Theia gets);
+  default solver settings but for inner iterations and homogeneous points, which diverged on
+  the paper-A block: what a user of Theia gets);
 - ``same_cost``: Theia given our AT's final observation set and image sigma, from the same
   start: it minimises the cost our last round minimised (the optima agree to the tolerances
   the summary states), both solutions scored by our cost (:func:`.at_peers.our_cost`).
@@ -124,6 +125,11 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     opts.use_position_priors = True
     opts.use_orientation_priors = True
     opts.intrinsics_to_optimize = pt.sfm.OptimizeIntrinsicsType.NONE
+    # Theia's defaults use inner iterations and homogeneous points: on paper-a-200m-2x500 (162
+    # images) that diverged (our cost 3.4e6 at Theia's end against 75,235 at ours; either one
+    # alone off: 3.5e5 and 1.1e9, Ceres "consecutive invalid steps"); both off, it converges
+    opts.use_inner_iterations = False
+    opts.use_homogeneous_point_parametrization = False
     if tight:  # to the optimum; else Theia's defaults (100 iterations, function tolerance 1e-6, 2 threads)
         opts.max_num_iterations = 500
         opts.function_tolerance = 1e-14
