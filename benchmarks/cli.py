@@ -251,20 +251,23 @@ def _run_peer(args) -> int:
     return 0
 
 
-def _peer_gtsam_at(args) -> int:
-    from .peers.gtsam_at import run_gtsam_at
-
-    s = run_gtsam_at(args.dir, progress=lambda m: print(m, file=sys.stderr))
-    for label, keys, part in (
+def _at_peer_lines(s: dict, label: str) -> None:
+    for name, keys, part in (
         ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
         ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
         ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
     ):
-        print(f"  {label:26s} GTSAM " + " ".join(f"{s['peer'][part][k]['rmse']:8.3f}" for k in keys)
+        print(f"  {name:26s} {label} " + " ".join(f"{s['peer'][part][k]['rmse']:8.3f}" for k in keys)
               + "   ours " + " ".join(f"{s['ours'][part][k]['rmse']:8.3f}" for k in keys))  # fmt: skip
     d = s["same_cost"]["largest_difference_to_ours"]
-    print(f"  same cost as our last round: GTSAM's optimum within {d['eo_position_m'] * 1e3:.3f} mm, "
-          f"{d['eo_angle_deg'] * 3600:.3f} arcsec (EO) and {d['ground_m'] * 1e3:.3f} mm (ground) of ours")  # fmt: skip
+    print(f"  same cost as our last round: {label}'s optimum within {d['eo_position_m'] * 1e3:.4f} mm, "
+          f"{d['eo_angle_deg'] * 3600:.5f} arcsec (EO) and {d['ground_m'] * 1e3:.4f} mm (ground) of ours")  # fmt: skip
+
+
+def _peer_gtsam_at(args) -> int:
+    from .peers.gtsam_at import run_gtsam_at
+
+    _at_peer_lines(run_gtsam_at(args.dir, progress=lambda m: print(m, file=sys.stderr)), "GTSAM")
     print(f"results: {args.dir}/peers/gtsam-at/report.md, summary.json")
     return 0
 
@@ -297,17 +300,7 @@ def _peer_colmap_ba(args) -> int:
 def _peer_theia_at(args) -> int:
     from .peers.theia_at import run_theia_at
 
-    s = run_theia_at(args.dir, progress=lambda m: print(m, file=sys.stderr))
-    for label, keys, part in (
-        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
-        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
-        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
-    ):
-        print(f"  {label:26s} Theia " + " ".join(f"{s['peer'][part][k]['rmse']:8.3f}" for k in keys)
-              + "   ours " + " ".join(f"{s['ours'][part][k]['rmse']:8.3f}" for k in keys))  # fmt: skip
-    d = s["same_cost"]["largest_difference_to_ours"]
-    print(f"  same cost as our last round: Theia's optimum within {d['eo_position_m'] * 1e3:.4f} mm, "
-          f"{d['eo_angle_deg'] * 3600:.5f} arcsec (EO) and {d['ground_m'] * 1e3:.4f} mm (ground) of ours")  # fmt: skip
+    _at_peer_lines(run_theia_at(args.dir, progress=lambda m: print(m, file=sys.stderr)), "Theia")
     print(f"results: {args.dir}/peers/theia-at/report.md, summary.json")
     return 0
 

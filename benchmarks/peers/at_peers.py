@@ -1,13 +1,21 @@
-"""What the AT peers (``uavbench peer gtsam-at``, ``colmap-ba``, ``theia-at``) share: our cost
-of a solution, evaluated with our collinearity whatever solver found it, and the largest
-differences between two solutions."""
+"""What the AT peers (``uavbench peer gtsam-at``, ``colmap-ba``, ``theia-at``) share: the block
+they read and its start (:func:`at_case`), our cost of a solution evaluated with our
+collinearity whatever solver found it, the largest differences between two solutions, our
+metrics and the summary rows."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from estimators.at.bundle import initial_points
 from estimators.at.collinearity import project
-from estimators.at.problem import Block
+from estimators.at.problem import ATConfig, Block
+from scenegen import dataset as ds
+from scenegen.errors import UavBenchError
+
+from .. import metrics
 
 
 def wrap(a):
@@ -43,3 +51,110 @@ def largest_difference(a: dict, b_eo: np.ndarray, b_X: np.ndarray, points: np.nd
         "eo_angle_deg": float(np.degrees(np.max(np.abs(wrap(a["eo"][:, 3:] - b_eo[:, 3:]))))),
         "ground_m": float(np.max(np.abs(a["X_w"][both] - b_X[both]))) if both.any() else float("nan"),
     }
+
+
+@dataclass(frozen=True)
+class ATCase:
+    """What every AT peer reads: our AT's block of a matched dataset (mode a, draw 0), its
+    truth, and the common start (the points our AT admits, intersected from the GPS/IMU EO)."""
+
+    d: ds.Dataset
+    cfg: ATConfig
+    block: Block
+    X_true: np.ndarray  # (n_points, 3), NaN on moving things
+    eo_true: np.ndarray  # (m, 6)
+    X0: np.ndarray  # (n_points, 3) the start
+    start_points: np.ndarray  # (n_points,) bool: the points in the start
+
+
+def at_case(root, cfg: ATConfig) -> ATCase:
+    from benchmarks.at import mode_a_block, true_eo
+
+    d = ds.Dataset(root)
+    if not (d.root / "matching" / "summary.json").is_file():
+        raise UavBenchError(f"{d.root}: not matched; run 'uavbench match {d.root}' first")
+    _, block, _, X_true, _ = mode_a_block(d, cfg)
+    X0, start_points, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
+    return ATCase(d, cfg, block, X_true, true_eo(d), X0, start_points)
+
+
+def same_start(case: ATCase, block: Block, res) -> np.ndarray:
+    """The start of a same-cost solve on our result ``res``'s final observations: the common
+    start, and a point our AT deferred and readmitted intersected (as in ours) from its EO."""
+    X1, _, _ = initial_points(block, res.eo, res.used & ~res.rejected, case.cfg)
+    return np.where(case.start_points[:, None], case.X0, X1)
+
+
+def scores(case: ATCase, eo: np.ndarray, X_w: np.ndarray, points: np.ndarray) -> dict:
+    """Our metrics of a solution: EO and ground-point RMSE tables against the truth."""
+    gm = points & np.isfinite(case.X_true[:, 0]) & np.isfinite(X_w[:, 0])
+    return {
+        "eo": metrics.eo_table(metrics.eo_errors(eo, case.eo_true)),
+        "gp": metrics.gp_table((X_w - case.X_true)[gm]),
+    }
+
+
+def ours_record(case: ATCase, res, secs: float) -> dict:
+    """Our AT's result ``res`` as a row of a peer summary."""
+    return {
+        **scores(case, res.eo, res.X_w, res.point_used),
+        "sigma0": res.sigma0,
+        "iterations": res.iterations,
+        "rounds": res.rounds,
+        "observations": int((res.used & ~res.rejected).sum()),
+        "rejected": int(res.rejected.sum()),
+        "solve_s": secs,
+    }
+
+
+def inputs_record(case: ATCase) -> dict:
+    b, cfg = case.block, case.cfg
+    return {
+        "images": b.images,
+        "points_at_start": int(case.start_points.sum()),
+        "observations": len(b.image),
+        "sigma_image_px": cfg.sigma_image_px,
+        "robust": cfg.robust,
+        "huber_k": cfg.huber_k,
+    }
+
+
+def write_peer(case: ATCase, out: str, summary: dict, report_text: str) -> dict:
+    """Write a peer's ``report.md`` and ``summary.json`` into ``DIR/out``; returns the summary."""
+    folder = case.d.root / out
+    folder.mkdir(parents=True, exist_ok=True)
+    ds.atomic_write_text(folder / "report.md", report_text)
+    ds.atomic_write_text(folder / "summary.json", ds.json_text(summary))
+    return summary
+
+
+def dist_version(name: str) -> str:
+    """The installed version of the distribution ``name``, or ``unknown``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def metric_table(s: dict, cols, posterior: str = "") -> list[str]:
+    """A peer report's table: the RMSE of every EO and ground axis, then sigma0, observations,
+    iterations (where the columns have them) and solve time, one column per ``(key, label)``
+    of ``cols`` (rows of the summary ``s``); ``posterior``: a row already formatted."""
+    lines = ["| metric | unit | " + " | ".join(c[1] for c in cols) + " |", "| --- | --- |" + " --- |" * len(cols)]
+    for part, axes in (("eo", metrics.EO_AXES), ("gp", metrics.GP_AXES)):
+        for a in axes:
+            unit = s["ours"][part][a]["unit"]
+            lines.append(f"| {a} RMSE | {unit} | " + " | ".join(f"{s[c][part][a]['rmse']:.4f}" for c, _ in cols) + " |")
+    if posterior:
+        lines.append(posterior)
+    for key, label, fmt in (
+        ("sigma0", "sigma0", "{:.3f}"),
+        ("observations", "observations used", "{:d}"),
+        ("iterations", "iterations", "{:d}"),
+        ("solve_s", "solve time (solver only)", "{:.2f} s"),
+    ):
+        if all(key in s[c] for c, _ in cols):
+            lines.append(f"| {label} | | " + " | ".join(fmt.format(s[c][key]) for c, _ in cols) + " |")
+    return lines

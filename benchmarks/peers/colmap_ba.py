@@ -40,14 +40,22 @@ from dataclasses import replace
 
 import numpy as np
 
-from estimators.at.bundle import adjust, initial_points
+from estimators.at.bundle import adjust
 from estimators.at.problem import ATConfig, ATError, Block
-from scenegen import dataset as ds
 from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
 
-from .. import metrics
-from .at_peers import largest_difference, our_cost
+from .at_peers import (
+    at_case,
+    inputs_record,
+    largest_difference,
+    metric_table,
+    our_cost,
+    ours_record,
+    same_start,
+    scores,
+    write_peer,
+)
 
 OUT = "peers/colmap-ba"
 NO_WEIGHT_RAD = 1e6  # the attitude sigma of a prior that weighs nothing (rad)
@@ -183,33 +191,17 @@ def _iterations(report: str) -> int:
     return int(m.group(1)) if m else -1
 
 
-def _scores(sol: dict, eo_true, X_true, points) -> dict:
-    gm = points & np.isfinite(X_true[:, 0]) & np.isfinite(sol["X_w"][:, 0])
-    return {
-        "eo": metrics.eo_table(metrics.eo_errors(sol["eo"], eo_true)),
-        "gp": metrics.gp_table((sol["X_w"] - X_true)[gm]),
-    }
-
-
 def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     """Both solves (module docstring) on a matched dataset, and ours with and without the
     attitude priors; writes and returns the summary."""
-    from benchmarks.at import mode_a_block, true_eo
-
     say = progress or (lambda m: None)
     t_start = time.perf_counter()
-    d = ds.Dataset(root)
-    if not (d.root / "matching" / "summary.json").is_file():
-        raise UavBenchError(f"{d.root}: not matched; run 'uavbench match {d.root}' first")
-    _, block, _, X_true, _ = mode_a_block(d, cfg)
-    eo_true = true_eo(d)
+    case = at_case(root, cfg)
+    block, robust = case.block, cfg.robust == "huber"
     pos_block = positions_only(block)
     all_obs = np.ones(len(block.image), bool)
-    X0, start_points, _ = initial_points(block, block.eo_prior, all_obs, cfg)
-    sig = cfg.sigma_image_px
-    robust = cfg.robust == "huber"
-    say(f"colmap-ba: {block.images} images, {int(start_points.sum())} points, solving")
-    peer = solve(pos_block, all_obs, start_points, X0, sig, cfg.huber_k, robust, tight=False)
+    say(f"colmap-ba: {block.images} images, {int(case.start_points.sum())} points, solving")
+    peer = solve(pos_block, all_obs, case.start_points, case.X0, cfg.sigma_image_px, cfg.huber_k, robust, tight=False)
     say(f"colmap-ba: {peer['iterations']} iterations, {peer['solve_s']:.1f} s; our AT with and without attitude priors")
     t0 = time.perf_counter()
     ours = adjust(block, cfg)
@@ -223,11 +215,10 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     same = None
     if ours_pos is not None:
         final = ours_pos.used & ~ours_pos.rejected
-        X1, _, _ = initial_points(pos_block, ours_pos.eo, final, cfg)
-        Xs = np.where(start_points[:, None], X0, X1)
+        Xs = same_start(case, pos_block, ours_pos)
         same = solve(pos_block, final, ours_pos.point_used, Xs, ours_pos.sigma_image_px, cfg.huber_k, robust)
         ours_cost = our_cost(pos_block, final, ours_pos.eo, ours_pos.X_w, ours_pos.sigma_image_px,
-                                   cfg.huber_k if robust else None)  # fmt: skip
+                             cfg.huber_k if robust else None)  # fmt: skip
         diff = largest_difference(same, ours_pos.eo, ours_pos.X_w, ours_pos.point_used)
         say(
             f"colmap-ba: same cost as our positions-only last round: within {diff['eo_position_m'] * 1e3:.4f} mm, "
@@ -237,35 +228,16 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     else:
         say(f"colmap-ba: our AT without attitude priors: {why}; no same-cost comparison")
 
-    def ours_rec(res, secs):
-        return {
-            "eo": metrics.eo_table(metrics.eo_errors(res.eo, eo_true)),
-            "gp": metrics.gp_table((res.X_w - X_true)[res.point_used & np.isfinite(X_true[:, 0])]),
-            "sigma0": res.sigma0,
-            "iterations": res.iterations,
-            "rounds": res.rounds,
-            "observations": int((res.used & ~res.rejected).sum()),
-            "rejected": int(res.rejected.sum()),
-            "solve_s": secs,
-        }
-
     def rec(sol, points):
         keys = ("sigma0", "iterations", "observations", "solve_s", "termination", "error")
-        return {**_scores(sol, eo_true, X_true, points), **{k: sol[k] for k in keys}}
+        return {**scores(case, sol["eo"], sol["X_w"], points), **{k: sol[k] for k in keys}}
 
     summary = {
         "format": "uavbench-peer-colmap-ba",
-        "dataset": str(d.root),
+        "dataset": str(case.d.root),
         "pycolmap": _pycolmap().__version__,
-        "inputs": {
-            "images": block.images,
-            "points_at_start": int(start_points.sum()),
-            "observations": len(block.image),
-            "sigma_image_px": sig,
-            "robust": cfg.robust,
-            "huber_k": cfg.huber_k,
-        },
-        "peer": rec(peer, start_points),
+        "inputs": inputs_record(case),
+        "peer": rec(peer, case.start_points),
         "same_cost": None
         if same is None
         else {
@@ -274,15 +246,11 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
             "error_at_ours": ours_cost,
             "largest_difference_to_ours": diff,
         },
-        "ours": ours_rec(ours, ours_s),
-        "ours_positions_only": ours_rec(ours_pos, ours_pos_s) if ours_pos is not None else {"failed": why},
+        "ours": ours_record(case, ours, ours_s),
+        "ours_positions_only": ours_record(case, ours_pos, ours_pos_s) if ours_pos is not None else {"failed": why},
         "wall_s": time.perf_counter() - t_start,
     }
-    out = d.root / OUT
-    out.mkdir(parents=True, exist_ok=True)
-    ds.atomic_write_text(out / "report.md", report(summary))
-    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
-    return summary
+    return write_peer(case, OUT, summary, report(summary))
 
 
 def report(s: dict) -> str:
@@ -307,20 +275,8 @@ def report(s: dict) -> str:
         "product runs it, with the GPS/IMU attitudes. COLMAP has no outlier rejection nor variance-component "
         "rounds: ours rejects observations and re-estimates the image sigma.",
         "",
-        "| metric | unit | " + " | ".join(c[1] for c in cols) + " |",
-        "| --- | --- |" + " --- |" * len(cols),
     ]
-    for part, axes in (("eo", metrics.EO_AXES), ("gp", metrics.GP_AXES)):
-        for a in axes:
-            unit = s["ours"][part][a]["unit"]
-            lines.append(f"| {a} RMSE | {unit} | " + " | ".join(f"{s[c][part][a]['rmse']:.4f}" for c, _ in cols) + " |")
-    for key, label, fmt in (
-        ("sigma0", "sigma0", "{:.3f}"),
-        ("observations", "observations used", "{:d}"),
-        ("iterations", "iterations", "{:d}"),
-        ("solve_s", "solve time (solver only)", "{:.2f} s"),
-    ):
-        lines.append(f"| {label} | | " + " | ".join(fmt.format(s[c][key]) for c, _ in cols) + " |")
+    lines += metric_table(s, cols)
     lines.append("| termination (Ceres) | | " + " | ".join(s[c].get("termination", "") for c, _ in cols) + " |")
     if s["same_cost"] is None:
         lines += [

@@ -30,14 +30,25 @@ import time
 
 import numpy as np
 
-from estimators.at.bundle import adjust, initial_points
+from estimators.at.bundle import adjust
 from estimators.at.problem import ATConfig, Block
-from scenegen import dataset as ds
 from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
 
 from .. import metrics
-from .at_peers import largest_difference, wrap
+from .at_peers import (
+    ATCase,
+    at_case,
+    dist_version,
+    inputs_record,
+    largest_difference,
+    metric_table,
+    ours_record,
+    same_start,
+    scores,
+    wrap,
+    write_peer,
+)
 
 OUT = "peers/gtsam-at"
 
@@ -171,13 +182,10 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     return out
 
 
-def _scores(sol: dict, block: Block, eo_true, X_true, points) -> dict:
-    gm = points & np.isfinite(X_true[:, 0]) & np.isfinite(sol["X_w"][:, 0])
-    sc = {
-        "eo": metrics.eo_table(metrics.eo_errors(sol["eo"], eo_true)),
-        "gp": metrics.gp_table((sol["X_w"] - X_true)[gm]),
-    }
+def _scores(case: ATCase, sol: dict, points) -> dict:
+    sc = scores(case, sol["eo"], sol["X_w"], points)
     if "sigma_eo" in sol:
+        gm = points & np.isfinite(case.X_true[:, 0]) & np.isfinite(sol["X_w"][:, 0])
         v = sol["sigma_eo"]
         v = np.column_stack([v[:, :3], np.degrees(v[:, 3:])])
         sc["posterior_sigma_rms"] = {a: float(np.sqrt(np.mean(v[:, i] ** 2))) for i, a in enumerate(metrics.EO_AXES)}
@@ -188,31 +196,21 @@ def _scores(sol: dict, block: Block, eo_true, X_true, points) -> dict:
 
 def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     """Both solves (module docstring) on a matched dataset; writes and returns the summary."""
-    from benchmarks.at import mode_a_block, true_eo
-
     say = progress or (lambda m: None)
     t_start = time.perf_counter()
-    d = ds.Dataset(root)
-    if not (d.root / "matching" / "summary.json").is_file():
-        raise UavBenchError(f"{d.root}: not matched; run 'uavbench match {d.root}' first")
-    _, block, _, X_true, _ = mode_a_block(d, cfg)
-    eo_true = true_eo(d)
+    case = at_case(root, cfg)
+    block, robust = case.block, cfg.robust == "huber"
     all_obs = np.ones(len(block.image), bool)
-    X0, start_points, _ = initial_points(block, block.eo_prior, all_obs, cfg)
-    sig = cfg.sigma_image_px
-    robust = cfg.robust == "huber"
-    say(f"gtsam-at: {block.images} images, {int(start_points.sum())} points, solving")
-    peer = solve(block, all_obs, start_points, X0, sig, cfg.huber_k, robust, marginals=True)
+    say(f"gtsam-at: {block.images} images, {int(case.start_points.sum())} points, solving")
+    peer = solve(block, all_obs, case.start_points, case.X0, cfg.sigma_image_px, cfg.huber_k, robust, marginals=True)
     say(f"gtsam-at: {peer['iterations']} iterations, {peer['solve_s']:.1f} s; our AT for the same-cost check")
     t0 = time.perf_counter()
     ours = adjust(block, cfg)
     ours_s = time.perf_counter() - t0
-    # the same start; a point our AT deferred at the start and readmitted later starts, as in
-    # ours, from its intersection with the adjusted EO
+    # the same start (a point our AT deferred and readmitted from its intersection with our EO)
     final = ours.used & ~ours.rejected
-    X1, _, _ = initial_points(block, ours.eo, final, cfg)
-    Xs = np.where(start_points[:, None], X0, X1)
-    same = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust)
+    same = solve(block, final, ours.point_used, same_start(case, block, ours), ours.sigma_image_px, cfg.huber_k,
+                 robust)  # fmt: skip
     # and started at our solution: an independent evaluation of our optimum (GTSAM's own
     # projection and Jacobians): it should not move, nor find a lower cost
     X_ours = np.where(np.isfinite(ours.X_w), ours.X_w, 0.0)
@@ -229,66 +227,28 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         f"(error {same['error']:.6g} against {at_ours['error_start']:.6g} at ours); started at ours it moves "
         f"{moved['eo_position_m'] * 1e3:.3f} mm"
     )
-    ours_sc = {
-        "eo": metrics.eo_table(metrics.eo_errors(ours.eo, eo_true)),
-        "gp": metrics.gp_table((ours.X_w - X_true)[ours.point_used & np.isfinite(X_true[:, 0])]),
-    }
 
-    def rec(sol, sc):
-        return {
-            **sc,
-            "sigma0": sol["sigma0"],
-            "iterations": sol["iterations"],
-            "observations": sol["observations"],
-            "solve_s": sol["solve_s"],
-            **({"marginals_s": sol["marginals_s"]} if "marginals_s" in sol else {}),
-        }
+    def rec(sol, points):
+        keys = ("sigma0", "iterations", "observations", "solve_s") + (("marginals_s",) if "marginals_s" in sol else ())
+        return {**_scores(case, sol, points), **{k: sol[k] for k in keys}}
 
     summary = {
         "format": "uavbench-peer-gtsam-at",
-        "dataset": str(d.root),
-        "gtsam": _gtsam_version(),
-        "inputs": {
-            "images": block.images,
-            "points_at_start": int(start_points.sum()),
-            "observations": len(block.image),
-            "sigma_image_px": sig,
-            "robust": cfg.robust,
-            "huber_k": cfg.huber_k,
-        },
-        "peer": rec(peer, _scores(peer, block, eo_true, X_true, start_points)),
+        "dataset": str(case.d.root),
+        "gtsam": dist_version("gtsam"),
+        "inputs": inputs_record(case),
+        "peer": rec(peer, case.start_points),
         "same_cost": {
-            **rec(same, _scores(same, block, eo_true, X_true, ours.point_used)),
+            **rec(same, ours.point_used),
             "sigma_image_px": ours.sigma_image_px,
             "largest_difference_to_ours": diff,
             "error": same["error"],
             "started_at_ours": moved,
         },
-        "ours": {
-            **ours_sc,
-            "sigma0": ours.sigma0,
-            "iterations": ours.iterations,
-            "rounds": ours.rounds,
-            "observations": int((ours.used & ~ours.rejected).sum()),
-            "rejected": int(ours.rejected.sum()),
-            "solve_s": ours_s,
-        },
+        "ours": ours_record(case, ours, ours_s),
         "wall_s": time.perf_counter() - t_start,
     }
-    out = d.root / OUT
-    out.mkdir(parents=True, exist_ok=True)
-    ds.atomic_write_text(out / "report.md", report(summary))
-    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
-    return summary
-
-
-def _gtsam_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("gtsam")
-    except PackageNotFoundError:
-        return "unknown"
+    return write_peer(case, OUT, summary, report(summary))
 
 
 def report(s: dict) -> str:
@@ -302,24 +262,11 @@ def report(s: dict) -> str:
         "against the truth (the GPS fixes the datum). GTSAM has no outlier rejection nor variance-component "
         "rounds: ours rejects observations and re-estimates the image sigma.",
         "",
-        "| metric | unit | " + " | ".join(c[1] for c in cols) + " |",
-        "| --- | --- |" + " --- |" * len(cols),
     ]
-    for part, axes in (("eo", metrics.EO_AXES), ("gp", metrics.GP_AXES)):
-        for a in axes:
-            unit = s["ours"][part][a]["unit"]
-            lines.append(f"| {a} RMSE | {unit} | " + " | ".join(f"{s[c][part][a]['rmse']:.4f}" for c, _ in cols) + " |")
     post = s["peer"].get("posterior_sigma_rms", {})
-    if post:
-        lines.append("| posterior sigma RMS (GTSAM, a-priori scale) X Y Z / GP Z | m | | "
-                     + " ".join(f"{post[a]:.4f}" for a in ("X", "Y", "Z", "GP_Z")) + " | |")  # fmt: skip
-    for key, label, fmt in (
-        ("sigma0", "sigma0", "{:.3f}"),
-        ("observations", "observations used", "{:d}"),
-        ("iterations", "iterations", "{:d}"),
-        ("solve_s", "solve time (solver only)", "{:.2f} s"),
-    ):
-        lines.append(f"| {label} | | " + " | ".join(fmt.format(s[c][key]) for c, _ in cols) + " |")
+    row = ("| posterior sigma RMS (GTSAM, a-priori scale) X Y Z / GP Z | m | | "
+           + " ".join(f"{post[a]:.4f}" for a in ("X", "Y", "Z", "GP_Z")) + " | |") if post else ""  # fmt: skip
+    lines += metric_table(s, cols, row)
     d = s["same_cost"]["largest_difference_to_ours"]
     m = s["same_cost"]["started_at_ours"]
     lines += [

@@ -30,16 +30,25 @@ the data: **not** a filter; it is labelled so).
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
-from estimators.nav import inputs
-from estimators.nav.filter import run
 from scenegen import dataset as ds
 from scenegen.earth import RATE, ecef_from_lla, normal_gravity
 from scenegen.errors import UavBenchError
 from scenegen.rotations import C_nb_from_rpy, rotvec_log, rpy_from_C_nb
+
+from .at_peers import dist_version
+from .nav_peers import (
+    common_summary,
+    difference_to_ours_ins,
+    nav_case,
+    rows_table,
+    scored,
+    scored_log,
+    taken_fixes,
+    write_peer,
+)
 
 OUT = "peers/gtsam-nav"
 # the combined factor's bias walk, for our random-constant biases: over a 67 s flight 8e-5 m/s^2
@@ -231,56 +240,23 @@ def flat_earth_terms(d: ds.Dataset, setup) -> dict:
 def run_gtsam_nav(root, cfg_over: dict | None = None, progress=None) -> dict:
     """Ours and GTSAM (module docstring) on a dataset with landmark detections; writes and
     returns the summary."""
-    from benchmarks.nav import landmark_sigma, nav_errors, stats, truth_of
-
     say = progress or (lambda m: None)
-    t_start = time.perf_counter()
-    d = ds.Dataset(root)
-    imgs = inputs.images(d)
-    over, sigma = landmark_sigma(d, cfg_over, imgs)
-    setup, cfg = inputs.setup(d)
-    cfg = replace(cfg, **over)
-    t, f, w = inputs.imu(d)
-    truth = truth_of(d)
-    idx = np.clip(np.searchsorted(truth[0], imgs.t_s - 1e-9), 0, len(truth[0]) - 1)
-    say(f"gtsam-nav: {len(t)} IMU samples, {len(imgs.t_s)} images; our filter (with DOP)")
-    ours = run(t, f, w, imgs, setup, "dop", cfg)
-    ours_ins = run(t, f, w, imgs, setup, "ins", cfg)
-    fixes = {
-        k: (np.array(r["vision_lat_lon_h"]), np.array(r["vision_rpy_rad"]), np.array(r["R"]))
-        for k, r in enumerate(ours.epochs)
-        if r["updated"]
-    }
-    say(f"gtsam-nav: {len(fixes)} fixes; iSAM2 epoch by epoch, then the full smoother")
-    g = gtsam_nav(t, f, w, imgs.t_s, setup, cfg, fixes)
-
-    def scored(lat, lon, h, rpy, wall):
-        e = nav_errors(lat, lon, h, rpy, truth, idx)
-        return {
-            "stats": stats(e),
-            "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
-            "wall_s": wall,
-            "us_per_imu_sample": wall / len(t) * 1e6,
-        }
-
-    rows = {"ours_with_dop": scored(ours.lat, ours.lon, ours.h, ours.rpy, ours.wall_s)}
+    say(f"gtsam-nav: {root}: our filter (with DOP, INS only)")
+    c = nav_case(root, cfg_over)
+    fixes = taken_fixes(c.ours)
+    say(f"gtsam-nav: {len(c.t)} IMU samples, {len(fixes)} fixes; iSAM2 epoch by epoch, then the full smoother")
+    g = gtsam_nav(c.t, c.f_b, c.w_b, c.images.t_s, c.setup, c.cfg, fixes)
+    rows = {"ours_with_dop": scored_log(c, c.ours)}
     for key in ("causal", "smoother", "ins_only"):
         a = g[key]
-        rows[f"gtsam_{key}"] = scored(a[:, 0], a[:, 1], a[:, 2], a[:, 3:], g[f"{key}_s"])
-    rows["ours_ins_only"] = scored(ours_ins.lat, ours_ins.lon, ours_ins.h, ours_ins.rpy, ours_ins.wall_s)
+        rows[f"gtsam_{key}"] = scored(c, a[:, 0], a[:, 1], a[:, 2], a[:, 3:], g[f"{key}_s"])
+    rows["ours_ins_only"] = scored_log(c, c.ours_ins)
     a = g["ins_only"]
-    ref = (imgs.t_s, np.column_stack([ours_ins.lat, ours_ins.lon, ours_ins.h]), None, ours_ins.rpy)
-    gap = nav_errors(a[:, 0], a[:, 1], a[:, 2], a[:, 3:], ref, np.arange(len(imgs.t_s)))
+    gap = difference_to_ours_ins(c, a[:, 0], a[:, 1], a[:, 2], a[:, 3:])
     summary = {
-        "format": "uavbench-peer-gtsam-nav",
-        "dataset": str(d.root),
-        "gtsam": _version(),
-        "landmark_sigma": sigma,
-        "imu_samples": len(t),
-        "images": len(imgs.t_s),
-        "fixes": len(fixes),
+        **common_summary(c, "uavbench-peer-gtsam-nav", {"gtsam": dist_version("gtsam")}, len(fixes)),
         "rows": rows,
-        "flat_earth_left_out": flat_earth_terms(d, setup),
+        "flat_earth_left_out": flat_earth_terms(c.d, c.setup),
         # INS only, GTSAM's flat mechanisation minus ours (on the ellipsoid) at the image times
         "ins_only_difference_max": {
             "north_m": float(np.max(np.abs(gap[:, 0]))),
@@ -289,22 +265,8 @@ def run_gtsam_nav(root, cfg_over: dict | None = None, progress=None) -> dict:
             "attitude_deg": float(np.max(np.abs(gap[:, 3:]))),
         },
         "substeps_per_imu_sample": SUBSTEPS,
-        "wall_s": time.perf_counter() - t_start,
     }
-    out = d.root / OUT
-    out.mkdir(parents=True, exist_ok=True)
-    ds.atomic_write_text(out / "report.md", report(summary))
-    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
-    return summary
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("gtsam")
-    except PackageNotFoundError:
-        return "unknown"
+    return write_peer(c, OUT, summary, report)
 
 
 LABELS = {
@@ -317,7 +279,6 @@ LABELS = {
 
 
 def report(s: dict) -> str:
-    axes = ("N", "E", "D", "roll", "pitch", "yaw")
     fe = s["flat_earth_left_out"]
     lines = [
         f"# GTSAM {s['gtsam']} on our IMU and our vision fixes (draw 0)",
@@ -327,15 +288,8 @@ def report(s: dict) -> str:
         "the image times against the truth (paper B, Table 3). The smoother estimates every epoch from all the "
         "data: it is not a filter.",
         "",
-        "| | " + " | ".join(f"{a} RMSE" for a in axes) + " | position RMSE (m) | solve (s) | µs per IMU sample |",
-        "| --- |" + " --- |" * (len(axes) + 3),
     ]
-    for key, label in LABELS.items():
-        r = s["rows"][key]
-        lines.append(
-            f"| {label} | " + " | ".join(f"{r['stats'][a]['rmse']:.4f}" for a in axes)
-            + f" | {r['position_rmse_m']:.4f} | {r['wall_s']:.2f} | {r['us_per_imu_sample']:.1f} |"
-        )  # fmt: skip
+    lines += rows_table(s, LABELS)
     lines += [
         "",
         "N E D in m, angles in deg. GTSAM's flat navigation frame (w, constant gravity, the earth rate as "

@@ -23,15 +23,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
 
 import numpy as np
 
-from estimators.nav import inputs
-from estimators.nav.filter import run
-from scenegen import dataset as ds
 from scenegen.errors import UavBenchError
 from scenegen.rotations import rpy_from_C_nb
+
+from .at_peers import dist_version
+from .nav_peers import (
+    common_summary,
+    difference_to_ours_ins,
+    nav_case,
+    rows_table,
+    scored,
+    scored_log,
+    taken_fixes,
+    write_peer,
+)
 
 OUT = "peers/pyins"
 DEG = 180.0 / math.pi
@@ -129,19 +137,20 @@ def pyins_run(t, f_b, w_b, setup, cfg, fixes=None, time_step_s: float | None = N
     }
 
 
-def our_fixes(log) -> tuple:
-    """The fixes our with-DOP run took: ``(times, lla_deg, rpy_deg, R)`` in pyins's units."""
-    rows = [r for r in log.epochs if r["updated"]]
-    times = np.array([r["t_s"] for r in rows])
-    lla = np.array([r["vision_lat_lon_h"] for r in rows]).reshape(-1, 3)
+def our_fixes(fixes: dict) -> tuple:
+    """The fixes our with-DOP run took (:func:`.nav_peers.taken_fixes`) in pyins's units:
+    ``(image indices, lla_deg, rpy_deg, R)``."""
+    ks = sorted(fixes)
+    lla = np.array([fixes[k][0] for k in ks]).reshape(-1, 3)
     lla = np.column_stack([np.degrees(lla[:, :2]), lla[:, 2]])
-    rpy = np.degrees(np.array([r["vision_rpy_rad"] for r in rows]).reshape(-1, 3))
-    R = np.array([_to_pyins_R(np.array(r["R"])) for r in rows]).reshape(-1, 6, 6)
-    return times, lla, rpy, R
+    rpy = np.degrees(np.array([fixes[k][1] for k in ks]).reshape(-1, 3))
+    R = np.array([_to_pyins_R(fixes[k][2]) for k in ks]).reshape(-1, 6, 6)
+    return ks, lla, rpy, R
 
 
 def at_images(sol: dict, img_t: np.ndarray) -> dict:
-    """The pyins estimate at each image time (its sample at, or the first after, the time)."""
+    """The pyins estimate at each image time (its sample at, or the first after, the time):
+    ``lat``, ``lon``, ``h``, ``rpy``."""
     k = np.clip(np.searchsorted(sol["t"], img_t - 1e-9), 0, len(sol["t"]) - 1)
     return {key: sol[key][k] for key in ("lat", "lon", "h", "rpy")}
 
@@ -149,53 +158,24 @@ def at_images(sol: dict, img_t: np.ndarray) -> dict:
 def run_pyins(root, cfg_over: dict | None = None, progress=None, time_step_s: float | None = None) -> dict:
     """Ours and pyins (module docstring) on a dataset with landmark detections; writes and
     returns the summary. ``time_step_s``: pyins's covariance step (default: ours)."""
-    from benchmarks.nav import landmark_sigma, nav_errors, stats, truth_of
-
     say = progress or (lambda m: None)
-    t_start = time.perf_counter()
-    d = ds.Dataset(root)
-    imgs = inputs.images(d)
-    over, sigma = landmark_sigma(d, cfg_over, imgs)
-    setup, cfg = inputs.setup(d)
-    cfg = replace(cfg, **over)
-    t, f, w = inputs.imu(d)
-    truth = truth_of(d)
-    idx = np.clip(np.searchsorted(truth[0], imgs.t_s - 1e-9), 0, len(truth[0]) - 1)
-    say(f"pyins: {len(t)} IMU samples, {len(imgs.t_s)} images; our filter (with DOP, INS only)")
-    ours = run(t, f, w, imgs, setup, "dop", cfg)
-    ours_ins = run(t, f, w, imgs, setup, "ins", cfg)
-    fixes = our_fixes(ours)
-    say(f"pyins: {len(fixes[0])} fixes; pyins with them, then INS only")
-    peer = pyins_run(t, f, w, setup, cfg, fixes, time_step_s)
-    peer_ins = pyins_run(t, f, w, setup, cfg, None)
-
-    def scored(lat, lon, h, rpy, wall):
-        e = nav_errors(lat, lon, h, rpy, truth, idx)
-        return {
-            "stats": stats(e),
-            "position_rmse_m": float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))),
-            "wall_s": wall,
-            "us_per_imu_sample": wall / len(t) * 1e6,
-        }
-
+    say(f"pyins: {root}: our filter (with DOP, INS only)")
+    c = nav_case(root, cfg_over)
+    ks, lla, rpy, R = our_fixes(taken_fixes(c.ours))
+    fixes = (c.images.t_s[ks], lla, rpy, R)
+    say(f"pyins: {len(c.t)} IMU samples, {len(ks)} fixes; pyins with them, then INS only")
+    peer = pyins_run(c.t, c.f_b, c.w_b, c.setup, c.cfg, fixes, time_step_s)
+    peer_ins = pyins_run(c.t, c.f_b, c.w_b, c.setup, c.cfg, None)
     rows = {
-        "ours_with_dop": scored(ours.lat, ours.lon, ours.h, ours.rpy, ours.wall_s),
-        "pyins_with_our_fixes": scored(**at_images(peer, imgs.t_s), wall=peer["wall_s"]),
-        "ours_ins_only": scored(ours_ins.lat, ours_ins.lon, ours_ins.h, ours_ins.rpy, ours_ins.wall_s),
-        "pyins_ins_only": scored(**at_images(peer_ins, imgs.t_s), wall=peer_ins["wall_s"]),
+        "ours_with_dop": scored_log(c, c.ours),
+        "pyins_with_our_fixes": scored(c, **at_images(peer, c.images.t_s), wall_s=peer["wall_s"]),
+        "ours_ins_only": scored_log(c, c.ours_ins),
+        "pyins_ins_only": scored(c, **at_images(peer_ins, c.images.t_s), wall_s=peer_ins["wall_s"]),
     }
-    a, b = at_images(peer_ins, imgs.t_s), ours_ins
-    gap = nav_errors(a["lat"], a["lon"], a["h"], a["rpy"], (imgs.t_s, np.column_stack([b.lat, b.lon, b.h]), None,
-                                                           b.rpy), np.arange(len(imgs.t_s)))  # fmt: skip
+    gap = difference_to_ours_ins(c, **at_images(peer_ins, c.images.t_s))
     summary = {
-        "format": "uavbench-peer-pyins",
-        "dataset": str(d.root),
-        "pyins": _version(),
-        "landmark_sigma": sigma,
-        "imu_samples": len(t),
-        "images": len(imgs.t_s),
-        "fixes": len(fixes[0]),
-        "pyins_time_step_s": cfg.cov_every * float(np.median(np.diff(t))) if time_step_s is None else time_step_s,
+        **common_summary(c, "uavbench-peer-pyins", {"pyins": dist_version("python-ins")}, len(ks)),
+        "pyins_time_step_s": c.cfg.cov_every * float(np.median(np.diff(c.t))) if time_step_s is None else time_step_s,
         "rows": rows,
         # the two mechanisations of the same IMU, INS only: pyins minus ours at the image times
         "ins_only_difference_max": {
@@ -203,22 +183,8 @@ def run_pyins(root, cfg_over: dict | None = None, progress=None, time_step_s: fl
             "down_m": float(np.max(np.abs(gap[:, 2]))),
             "attitude_deg": float(np.max(np.abs(gap[:, 3:]))),
         },
-        "wall_s": time.perf_counter() - t_start,
     }
-    out = d.root / OUT
-    out.mkdir(parents=True, exist_ok=True)
-    ds.atomic_write_text(out / "report.md", report(summary))
-    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
-    return summary
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("python-ins")
-    except PackageNotFoundError:
-        return "unknown"
+    return write_peer(c, OUT, summary, report)
 
 
 LABELS = {
@@ -230,7 +196,6 @@ LABELS = {
 
 
 def report(s: dict) -> str:
-    axes = ("N", "E", "D", "roll", "pitch", "yaw")
     lines = [
         f"# python-ins {s['pyins']} on our IMU and our vision fixes (draw 0)",
         "",
@@ -238,15 +203,8 @@ def report(s: dict) -> str:
         f"took, with the covariance it used; landmark sigma {s['landmark_sigma']['sigma_px']:.4f} px, "
         f"{s['landmark_sigma']['source']}). Errors at the image times against the truth (paper B, Table 3).",
         "",
-        "| | " + " | ".join(f"{a} RMSE" for a in axes) + " | position RMSE (m) | wall (s) | µs per IMU sample |",
-        "| --- |" + " --- |" * (len(axes) + 3),
     ]
-    for key, label in LABELS.items():
-        r = s["rows"][key]
-        lines.append(
-            f"| {label} | " + " | ".join(f"{r['stats'][a]['rmse']:.4f}" for a in axes)
-            + f" | {r['position_rmse_m']:.4f} | {r['wall_s']:.2f} | {r['us_per_imu_sample']:.1f} |"
-        )  # fmt: skip
+    lines += rows_table(s, LABELS)
     g = s["ins_only_difference_max"]
     lines += [
         "",

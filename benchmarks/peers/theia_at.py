@@ -41,15 +41,25 @@ import time
 
 import numpy as np
 
-from estimators.at.bundle import adjust, initial_points
+from estimators.at.bundle import adjust
 from estimators.at.problem import ATConfig, Block
-from scenegen import dataset as ds
 from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
 from scenegen.rotations import rotvec_exp, rotvec_log
 
-from .. import metrics
-from .at_peers import largest_difference, our_cost, wrap
+from .at_peers import (
+    at_case,
+    dist_version,
+    inputs_record,
+    largest_difference,
+    metric_table,
+    our_cost,
+    ours_record,
+    same_start,
+    scores,
+    wrap,
+    write_peer,
+)
 
 OUT = "peers/theia-at"
 
@@ -170,29 +180,20 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
 
 def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     """Both solves (module docstring) on a matched dataset; writes and returns the summary."""
-    from benchmarks.at import mode_a_block, true_eo
-
     say = progress or (lambda m: None)
     t_start = time.perf_counter()
-    d = ds.Dataset(root)
-    if not (d.root / "matching" / "summary.json").is_file():
-        raise UavBenchError(f"{d.root}: not matched; run 'uavbench match {d.root}' first")
-    _, block, _, X_true, _ = mode_a_block(d, cfg)
-    eo_true = true_eo(d)
+    case = at_case(root, cfg)
+    block, robust = case.block, cfg.robust == "huber"
     all_obs = np.ones(len(block.image), bool)
-    X0, start_points, _ = initial_points(block, block.eo_prior, all_obs, cfg)
-    sig = cfg.sigma_image_px
-    robust = cfg.robust == "huber"
-    say(f"theia-at: {block.images} images, {int(start_points.sum())} points, solving")
-    peer = solve(block, all_obs, start_points, X0, sig, cfg.huber_k, robust, tight=False)
+    say(f"theia-at: {block.images} images, {int(case.start_points.sum())} points, solving")
+    peer = solve(block, all_obs, case.start_points, case.X0, cfg.sigma_image_px, cfg.huber_k, robust, tight=False)
     say(f"theia-at: {peer['solve_s']:.1f} s; our AT for the same-cost check")
     t0 = time.perf_counter()
     ours = adjust(block, cfg)
     ours_s = time.perf_counter() - t0
     final = ours.used & ~ours.rejected
-    X1, _, _ = initial_points(block, ours.eo, final, cfg)
-    Xs = np.where(start_points[:, None], X0, X1)
-    same = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust)
+    same = solve(block, final, ours.point_used, same_start(case, block, ours), ours.sigma_image_px, cfg.huber_k,
+                 robust)  # fmt: skip
     ours_cost = our_cost(block, final, ours.eo, ours.X_w, ours.sigma_image_px, cfg.huber_k if robust else None)
     diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
     say(
@@ -202,59 +203,25 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     )
 
     def rec(sol, points):
-        gm = points & np.isfinite(X_true[:, 0]) & np.isfinite(sol["X_w"][:, 0])
         keys = ("sigma0", "observations", "solve_s", "success", "error", "theia_final_cost")
-        return {
-            "eo": metrics.eo_table(metrics.eo_errors(sol["eo"], eo_true)),
-            "gp": metrics.gp_table((sol["X_w"] - X_true)[gm]),
-            **{k: sol[k] for k in keys},
-        }
+        return {**scores(case, sol["eo"], sol["X_w"], points), **{k: sol[k] for k in keys}}
 
     summary = {
         "format": "uavbench-peer-theia-at",
-        "dataset": str(d.root),
-        "pytheia": _version(),
-        "inputs": {
-            "images": block.images,
-            "points_at_start": int(start_points.sum()),
-            "observations": len(block.image),
-            "sigma_image_px": sig,
-            "robust": cfg.robust,
-            "huber_k": cfg.huber_k,
-        },
-        "peer": rec(peer, start_points),
+        "dataset": str(case.d.root),
+        "pytheia": dist_version("pytheia"),
+        "inputs": inputs_record(case),
+        "peer": rec(peer, case.start_points),
         "same_cost": {
             **rec(same, ours.point_used),
             "sigma_image_px": ours.sigma_image_px,
             "error_at_ours": ours_cost,
             "largest_difference_to_ours": diff,
         },
-        "ours": {
-            "eo": metrics.eo_table(metrics.eo_errors(ours.eo, eo_true)),
-            "gp": metrics.gp_table((ours.X_w - X_true)[ours.point_used & np.isfinite(X_true[:, 0])]),
-            "sigma0": ours.sigma0,
-            "iterations": ours.iterations,
-            "rounds": ours.rounds,
-            "observations": int(final.sum()),
-            "rejected": int(ours.rejected.sum()),
-            "solve_s": ours_s,
-        },
+        "ours": ours_record(case, ours, ours_s),
         "wall_s": time.perf_counter() - t_start,
     }
-    out = d.root / OUT
-    out.mkdir(parents=True, exist_ok=True)
-    ds.atomic_write_text(out / "report.md", report(summary))
-    ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
-    return summary
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("pytheia")
-    except PackageNotFoundError:
-        return "unknown"
+    return write_peer(case, OUT, summary, report(summary))
 
 
 def report(s: dict) -> str:
@@ -269,19 +236,8 @@ def report(s: dict) -> str:
         "rotation vector (ours on omega-phi-kappa: the same to first order). Theia has no outlier rejection "
         "nor variance-component rounds: ours rejects observations and re-estimates the image sigma.",
         "",
-        "| metric | unit | " + " | ".join(c[1] for c in cols) + " |",
-        "| --- | --- |" + " --- |" * len(cols),
     ]
-    for part, axes in (("eo", metrics.EO_AXES), ("gp", metrics.GP_AXES)):
-        for a in axes:
-            unit = s["ours"][part][a]["unit"]
-            lines.append(f"| {a} RMSE | {unit} | " + " | ".join(f"{s[c][part][a]['rmse']:.4f}" for c, _ in cols) + " |")
-    for key, label, fmt in (
-        ("sigma0", "sigma0", "{:.3f}"),
-        ("observations", "observations used", "{:d}"),
-        ("solve_s", "solve time (solver only)", "{:.2f} s"),
-    ):
-        lines.append(f"| {label} | | " + " | ".join(fmt.format(s[c][key]) for c, _ in cols) + " |")
+    lines += metric_table(s, cols)
     d = s["same_cost"]["largest_difference_to_ours"]
     lines += [
         "",
