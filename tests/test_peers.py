@@ -606,3 +606,30 @@ def test_peer_gtsam_nav_on_the_tiny_flight(tiny_nav_dataset, tmp_path):
     assert max(g["north_m"], g["east_m"], g["down_m"]) < 1.0 and g["attitude_deg"] < 0.01, g
     assert r["ours_ins_only"]["position_rmse_m"] > 10 * ours
     assert "not a filter" in (root / "peers" / "gtsam-nav" / "report.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "module, loader, package, extra",
+    [
+        ("benchmarks.peers.colmap_run", "_pycolmap", "pycolmap", "colmap"),
+        ("benchmarks.peers.colmap_ba", "_pycolmap", "pycolmap", "colmap"),
+        ("benchmarks.peers.gtsam_at", "_gtsam", "gtsam", "gtsam"),
+        ("benchmarks.peers.gtsam_nav", "_gtsam", "gtsam", "gtsam"),
+        ("benchmarks.peers.theia_at", "_theia", "pytheia", "theia"),
+        ("benchmarks.peers.pyins_nav", "_pyins", "pyins", "pyins"),
+        ("benchmarks.peers.evo_score", "_evo", "evo", "evo"),
+    ],
+)
+def test_a_missing_peer_package_is_one_line_naming_its_extra(monkeypatch, module, loader, package, extra):
+    import importlib
+    import sys
+
+    from scenegen.errors import UavBenchError
+
+    for name in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, package, None)  # import raises ImportError
+    with pytest.raises(UavBenchError) as e:
+        getattr(importlib.import_module(module), loader)()
+    msg = str(e.value)
+    assert "\n" not in msg and f"uavbench[{extra}]" in msg, msg

@@ -50,7 +50,7 @@ def _pycolmap():
         import pycolmap
     except ImportError:
         raise UavBenchError(
-            "peer colmap: needs the optional dependency pycolmap (pip install uavbench[colmap])"
+            "uavbench peer colmap: needs pycolmap (pip install 'uavbench[colmap]', or pip install pycolmap)"
         ) from None
     return pycolmap
 
