@@ -113,6 +113,26 @@ def test_gross_errors_are_found_and_the_solution_stays_close(rng):
     assert abs(_rmse(r_l2.X_w - X_true).mean() - a) > abs(b - a)
 
 
+def test_the_adjusted_points_are_at_their_optimum_under_huber(rng):
+    """With Huber's weights active (gross errors kept in: no rejection) the points our AT returns
+    are where the cost is least with its EO held: further Gauss-Newton steps of each point move
+    none by more than 1e-6 m (before the points were refined to convergence they stopped up to
+    0.9 mm short on ci-at, found by GTSAM and Theia given the same cost)."""
+    eo_true = true_eo(strips=2, n=10)
+    clean, _ = _block(rng, eo_true, sigma_px=0.3)
+    bad = rng.random(len(clean.image)) < 0.05
+    xy = clean.xy_m.copy()
+    xy[bad] += rng.uniform(2, 6, (bad.sum(), 1)) * PIX * rng.choice([-1, 1], (bad.sum(), 2))
+    block = replace(clean, xy_m=xy)
+    cfg = ATConfig(sigma_image_px=0.3, reject_k=0.0, estimate_image_sigma=False, max_rounds=2)
+    res = adjust(block, cfg)
+    assert res.rounds == 2  # the last round was Huber's
+    pb = _Problem(block, res.used & ~res.rejected)
+    X = res.X_w[pb.points]
+    more = pb.refine_points(res.eo, X, res.sigma_image_px * PIX, cfg, iterations=5)
+    assert np.abs(more - X).max() < 1e-6
+
+
 def test_posterior_sigmas_match_the_errors_over_seeds():
     eo_true = true_eo(strips=2, n=12)
     emp, post = [], []

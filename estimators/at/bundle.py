@@ -106,6 +106,17 @@ class _Problem:
             X = X + np.linalg.solve(N, b[:, :, None])[:, :, 0]
         return X
 
+    def refine_points_to(self, eo, X, sig, cfg, tol_m: float = 1e-6, max_iterations: int = 50) -> np.ndarray:
+        """:meth:`refine_points` until no point moves by more than ``tol_m`` (or
+        ``max_iterations``; each step is a Gauss-Newton step of the reweighted problem)."""
+        for _ in range(max_iterations):
+            Xn = self.refine_points(eo, X, sig, cfg)
+            done = np.max(np.abs(Xn - X)) <= tol_m
+            X = Xn
+            if done:
+                break
+        return X
+
     def degenerate_points(self, eo, X, cfg) -> np.ndarray:
         """Points (compact index) behind a camera or outside the depth band of an image."""
         bad_obs = _outside_depth_band(eo, self.image, X[self.point], self.m, cfg.depth_band)
@@ -332,6 +343,11 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
                 continue
             if not converged or it_last > 3 * cfg.max_iterations:
                 raise ATError(f"adjustment did not converge in {cfg.max_iterations} iterations (round {rnd})")
+            # the stop criterion watches the EO; each trial refines the points by two steps only,
+            # which with Huber's weights leaves them short of the optimum (measured on ci-at: up
+            # to 0.9 mm, 2.5e-7 of the cost, found by GTSAM and Theia): the points are taken to
+            # it with the EO held
+            X[pb.points] = pb.refine_points_to(eo, X[pb.points], sig, rcfg)
             break
         timings[f"round_{rnd}"] = time.perf_counter() - t0
         iterations += it_last
