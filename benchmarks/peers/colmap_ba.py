@@ -292,8 +292,8 @@ def report(s: dict) -> str:
         f"{s['same_cost']['sigma_image_px']:.3f} px, the same start): COLMAP's optimum lies within "
         f"{d['eo_position_m'] * 1e3:.4f} mm in EO position, {d['eo_angle_deg'] * 3600:.5f} arcsec in attitude and "
         f"{d['ground_m'] * 1e3:.4f} mm in the ground points of ours; the cost (ours, whitened, computed by our "
-        f"collinearity at both solutions) {s['same_cost']['error']:.8g} at COLMAP's against "
-        f"{s['same_cost']['error_at_ours']:.8g} at ours (termination {s['same_cost']['termination']}).",
+        f"collinearity at both solutions) {s['same_cost']['error']:.11g} at COLMAP's against "
+        f"{s['same_cost']['error_at_ours']:.11g} at ours (termination {s['same_cost']['termination']}).",
         f"Wall time {s['wall_s']:.1f} s (the two COLMAP solves and our two ATs).",
     ]
     return "\n".join(lines) + "\n"

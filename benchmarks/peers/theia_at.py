@@ -245,7 +245,7 @@ def report(s: dict) -> str:
         f"{s['same_cost']['sigma_image_px']:.3f} px, the same start): Theia's optimum lies within "
         f"{d['eo_position_m'] * 1e3:.4f} mm in EO position, {d['eo_angle_deg'] * 3600:.5f} arcsec in attitude and "
         f"{d['ground_m'] * 1e3:.4f} mm in the ground points of ours; our cost (whitened, our collinearity) "
-        f"{s['same_cost']['error']:.8g} at Theia's solution against {s['same_cost']['error_at_ours']:.8g} at ours.",
+        f"{s['same_cost']['error']:.11g} at Theia's solution against {s['same_cost']['error_at_ours']:.11g} at ours.",
         f"Wall time {s['wall_s']:.1f} s (the two Theia solves and our AT).",
     ]
     return "\n".join(lines) + "\n"
