@@ -192,8 +192,13 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     ours = adjust(block, cfg)
     ours_s = time.perf_counter() - t0
     final = ours.used & ~ours.rejected
-    same = solve(block, final, ours.point_used, same_start(case, block, ours), ours.sigma_image_px, cfg.huber_k,
-                 robust)  # fmt: skip
+    Xs = same_start(case, block, ours)
+    same = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust)
+    same["settings"] = "to the optimum (500 iterations, tolerances 1e-14)"
+    if not same["success"]:  # seen on the single 800 m strip of paper-a-200m-1x800: Ceres gave up
+        say("theia-at: the same-cost solve to the optimum failed (no usable solution); again with Theia's defaults")
+        same = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust, tight=False)
+        same["settings"] = "Theia's defaults (the run to the optimum gave no usable solution)"
     ours_cost = our_cost(block, final, ours.eo, ours.X_w, ours.sigma_image_px, cfg.huber_k if robust else None)
     diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
     say(
@@ -204,6 +209,7 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
 
     def rec(sol, points):
         keys = ("sigma0", "observations", "solve_s", "success", "error", "theia_final_cost")
+        keys += ("settings",) if "settings" in sol else ()
         return {**scores(case, sol["eo"], sol["X_w"], points), **{k: sol[k] for k in keys}}
 
     summary = {
@@ -245,7 +251,8 @@ def report(s: dict) -> str:
         f"{s['same_cost']['sigma_image_px']:.3f} px, the same start): Theia's optimum lies within "
         f"{d['eo_position_m'] * 1e3:.4f} mm in EO position, {d['eo_angle_deg'] * 3600:.5f} arcsec in attitude and "
         f"{d['ground_m'] * 1e3:.4f} mm in the ground points of ours; our cost (whitened, our collinearity) "
-        f"{s['same_cost']['error']:.11g} at Theia's solution against {s['same_cost']['error_at_ours']:.11g} at ours.",
+        f"{s['same_cost']['error']:.11g} at Theia's solution against {s['same_cost']['error_at_ours']:.11g} at ours "
+        f"(Theia's solver: {s['same_cost'].get('settings', '')}; usable solution: {s['same_cost']['success']}).",
         f"Wall time {s['wall_s']:.1f} s (the two Theia solves and our AT).",
     ]
     return "\n".join(lines) + "\n"

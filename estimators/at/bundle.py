@@ -108,12 +108,19 @@ class _Problem:
 
     def refine_points_to(self, eo, X, sig, cfg, tol_m: float = 1e-6, max_iterations: int = 50) -> np.ndarray:
         """:meth:`refine_points` until no point moves by more than ``tol_m`` (or
-        ``max_iterations``; each step is a Gauss-Newton step of the reweighted problem)."""
+        ``max_iterations``; each step a Gauss-Newton step of the reweighted problem). A point
+        that has stopped moving leaves the steps: most stop after one or two, a few take tens."""
+        X = np.array(X, dtype=float)
+        active = np.ones(self.p, bool)
         for _ in range(max_iterations):
-            Xn = self.refine_points(eo, X, sig, cfg)
-            done = np.max(np.abs(Xn - X)) <= tol_m
-            X = Xn
-            if done:
+            mask = np.zeros(len(self.block.image), bool)
+            mask[self.obs[active[self.point]]] = True
+            sub = _Problem(self.block, mask)  # the active points, in the same (sorted) order
+            Xa = sub.refine_points(eo, X[active], sig, cfg)
+            moved = np.abs(Xa - X[active]).max(axis=1) > tol_m
+            X[active] = Xa
+            active[np.flatnonzero(active)[~moved]] = False
+            if not active.any():
                 break
         return X
 
