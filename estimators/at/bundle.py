@@ -11,7 +11,10 @@
    (:mod:`.normal`). A step that does not decrease the cost is retried with Marquardt
    damping (diagonal times ``1 + lambda``, lambda x10 until it does, /10 after
    success). Converged when every EO correction is below ``tol_position_m`` and
-   ``tol_angle_rad``, or the cost changes by less than ``tol_cost`` (relative).
+   ``tol_angle_rad``, or the cost changes by less than ``tol_cost`` (relative); then the
+   points are refined to their optimum with the EO held (Gauss-Newton per point until none
+   moves by more than 1e-6 m: the trials' two steps per point leave them short under
+   Huber's weights).
 3. Robustness: image observations are reweighted with Huber's function (threshold
    ``huber_k`` sigmas) at every iteration; after a round, observations whose residual
    exceeds ``reject_k`` sigmas are rejected and the round is repeated.
