@@ -341,6 +341,18 @@ def _two_strip_block(rng, outliers: float = 0.0):
     return replace(block, xy_m=xy)
 
 
+def _peer_at_our_cost(solve, block, cfg):
+    """Our AT on ``block`` with ``cfg``, then the peer's ``solve`` on our final observations
+    and sigma from the common start: ``(ours, observations, peer solution)``."""
+    from estimators.at.bundle import adjust, initial_points
+
+    ours = adjust(block, cfg)
+    obs = ours.used & ~ours.rejected
+    X0, _, _ = initial_points(block, block.eo_prior, obs, cfg)
+    sol = solve(block, obs, ours.point_used, X0, cfg.sigma_image_px, cfg.huber_k, robust=cfg.robust == "huber")
+    return ours, obs, sol
+
+
 def test_colmap_projects_our_eo_as_our_collinearity_does(rng):
     """pycolmap's camera at the pose the peer hands it (OPK -> cam_from_world, photo
     coordinates -> pixels about the principal point, y down) projects ground points where our
@@ -368,27 +380,20 @@ def test_colmap_ba_reaches_the_optimum_of_our_positions_only_cost(rng):
     cost no higher than ours."""
     from benchmarks.peers.at_peers import largest_difference, our_cost
     from benchmarks.peers.colmap_ba import positions_only, solve
-    from estimators.at.bundle import adjust, initial_points
     from estimators.at.problem import ATConfig
 
     clean = positions_only(_two_strip_block(rng))
     ls = ATConfig(sigma_image_px=0.5, robust="none", reject_k=0.0, estimate_image_sigma=False, max_rounds=1,
                   tol_position_m=1e-7, tol_angle_rad=1e-10)  # fmt: skip
-    ours = adjust(clean, ls)
-    obs = ours.used & ~ours.rejected
-    X0, _, _ = initial_points(clean, clean.eo_prior, obs, ls)
-    sol = solve(clean, obs, ours.point_used, X0, 0.5, ls.huber_k, robust=False)
+    ours, obs, sol = _peer_at_our_cost(solve, clean, ls)
     d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
     assert d["eo_position_m"] < 1e-6 and np.radians(d["eo_angle_deg"]) < 1e-8 and d["ground_m"] < 1e-5, d
     assert sol["termination"] == "CONVERGENCE"
 
     dirty = positions_only(_two_strip_block(rng, outliers=0.04))
     hub = ATConfig(sigma_image_px=0.5, reject_k=0.0, estimate_image_sigma=False, max_rounds=2)  # round 2: Huber
-    ours = adjust(dirty, hub)
+    ours, obs, sol = _peer_at_our_cost(solve, dirty, hub)
     assert ours.rounds == 2
-    obs = ours.used & ~ours.rejected
-    X0, _, _ = initial_points(dirty, dirty.eo_prior, obs, hub)
-    sol = solve(dirty, obs, ours.point_used, X0, 0.5, hub.huber_k, robust=True)
     d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
     # our IRLS stops when the EO corrections fall below 1 mm and 1e-5 rad
     assert d["eo_position_m"] < 2e-3 and np.radians(d["eo_angle_deg"]) < 2e-5, d
@@ -471,16 +476,12 @@ def test_theia_at_reaches_the_optimum_of_our_cost(rng):
     order), Huber with 4 % gross errors to our stop tolerance at no higher cost."""
     from benchmarks.peers.at_peers import largest_difference, our_cost
     from benchmarks.peers.theia_at import solve
-    from estimators.at.bundle import adjust, initial_points
     from estimators.at.problem import ATConfig
 
     clean = _two_strip_block(rng)
     ls = ATConfig(sigma_image_px=0.5, robust="none", reject_k=0.0, estimate_image_sigma=False, max_rounds=1,
                   tol_position_m=1e-7, tol_angle_rad=1e-10)  # fmt: skip
-    ours = adjust(clean, ls)
-    obs = ours.used & ~ours.rejected
-    X0, _, _ = initial_points(clean, clean.eo_prior, obs, ls)
-    sol = solve(clean, obs, ours.point_used, X0, 0.5, ls.huber_k, robust=False)
+    ours, obs, sol = _peer_at_our_cost(solve, clean, ls)
     d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
     assert d["eo_position_m"] < 1e-4 and d["eo_angle_deg"] < 1e-4 and d["ground_m"] < 1e-3, d
     assert sol["success"]
@@ -490,10 +491,7 @@ def test_theia_at_reaches_the_optimum_of_our_cost(rng):
 
     dirty = _two_strip_block(rng, outliers=0.04)
     hub = ATConfig(sigma_image_px=0.5, reject_k=0.0, estimate_image_sigma=False, max_rounds=2)
-    ours = adjust(dirty, hub)
-    obs = ours.used & ~ours.rejected
-    X0, _, _ = initial_points(dirty, dirty.eo_prior, obs, hub)
-    sol = solve(dirty, obs, ours.point_used, X0, 0.5, hub.huber_k, robust=True)
+    ours, obs, sol = _peer_at_our_cost(solve, dirty, hub)
     d = largest_difference(sol, ours.eo, ours.X_w, ours.point_used)
     assert d["eo_position_m"] < 2e-3 and np.radians(d["eo_angle_deg"]) < 2e-5, d
     assert sol["error"] <= our_cost(dirty, obs, ours.eo, ours.X_w, 0.5, hub.huber_k) * (1 + 1e-8)

@@ -23,6 +23,20 @@ def wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+def pixels(block: Block) -> tuple[np.ndarray, float]:
+    """The observations as pixels about the principal point (photo x right, y up, m -> OpenCV
+    x right, y down, px) ``(n, 2)`` and the principal distance in pixels."""
+    return np.column_stack([block.xy_m[:, 0], -block.xy_m[:, 1]]) / block.pixel_m, block.c_m / block.pixel_m
+
+
+def centred_camera(block: Block) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`pixels` moved into an image whose middle is the principal point and which holds
+    every observation: ``(uv (n, 2), half size (2,), f_px)``; the image is ``2 * half`` px."""
+    u, f_px = pixels(block)
+    half = np.ceil(np.abs(u).max(axis=0)) + 1.0
+    return u + half, half, f_px
+
+
 def our_cost(block: Block, use: np.ndarray, eo: np.ndarray, X_w: np.ndarray, sigma_px: float,
              huber_k: float | None) -> float:  # fmt: skip
     """Our AT's cost at (``eo``, ``X_w``) over the observations ``use`` (bool ``(n,)``): half

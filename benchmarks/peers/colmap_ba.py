@@ -47,6 +47,7 @@ from scenegen.errors import UavBenchError
 
 from .at_peers import (
     at_case,
+    centred_camera,
     inputs_record,
     largest_difference,
     metric_table,
@@ -87,14 +88,8 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     where not solved), our cost at the solution (:func:`.at_peers.our_cost`), sigma0,
     the iterations, the termination and the solve time (the adjuster only)."""
     pycolmap = _pycolmap()
-    pix = block.pixel_m
-    f_px = block.c_m / pix
     use = obs & points[block.point]
-    # photo coordinates (x right, y up, m) -> pixels of a camera whose principal point is the
-    # middle of an image holding every observation (COLMAP: OpenCV axes, y down)
-    u = np.column_stack([block.xy_m[:, 0], -block.xy_m[:, 1]]) / pix
-    half = np.ceil(np.abs(u).max(axis=0)) + 1.0
-    uv = u + half
+    uv, half, f_px = centred_camera(block)  # COLMAP: OpenCV axes, y down
     rec = pycolmap.Reconstruction()
     cam = pycolmap.Camera(
         camera_id=1, model="PINHOLE", width=int(2 * half[0]), height=int(2 * half[1]),

@@ -44,6 +44,7 @@ from .at_peers import (
     largest_difference,
     metric_table,
     ours_record,
+    pixels,
     same_start,
     scores,
     wrap,
@@ -107,8 +108,7 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     gtsam = _gtsam()
     X = gtsam.symbol_shorthand.X
     L = gtsam.symbol_shorthand.L
-    pix = block.pixel_m
-    f_px = block.c_m / pix
+    uv, f_px = pixels(block)  # about the principal point
     K = gtsam.Cal3_S2(f_px, f_px, 0.0, 0.0, 0.0)
     base = gtsam.noiseModel.Isotropic.Sigma(2, float(sigma_px))
     huber = gtsam.noiseModel.mEstimator.Huber.Create(float(huber_k))
@@ -125,8 +125,6 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     use = obs & points[block.point]
     for j in np.flatnonzero(points):
         values.insert(L(int(j)), np.asarray(X0[j], dtype=float))
-    # photo coordinates (x right, y up, m) -> OpenCV pixels about the principal point (x right, y down)
-    uv = np.column_stack([block.xy_m[:, 0], -block.xy_m[:, 1]]) / pix
     for o in np.flatnonzero(use):
         graph.add(gtsam.GenericProjectionFactorCal3_S2(uv[o], noise, X(int(block.image[o])), L(int(block.point[o])), K))
     params = gtsam.LevenbergMarquardtParams()

@@ -49,6 +49,7 @@ from scenegen.rotations import rotvec_exp, rotvec_log
 
 from .at_peers import (
     at_case,
+    centred_camera,
     dist_version,
     inputs_record,
     largest_difference,
@@ -96,12 +97,8 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     the points ``(n_points, 3)`` (NaN where not solved), our cost at the solution, sigma0,
     Theia's own final cost (pixels), success and the solve time (the adjuster only)."""
     pt = _theia()
-    pix = block.pixel_m
-    f_px = block.c_m / pix
     use = obs & points[block.point]
-    u = np.column_stack([block.xy_m[:, 0], -block.xy_m[:, 1]]) / pix
-    half = np.ceil(np.abs(u).max(axis=0)) + 1.0
-    uv = u + half
+    uv, half, f_px = centred_camera(block)
     start = block.eo_prior if eo_start is None else np.asarray(eo_start, dtype=float)
     R0 = np.swapaxes(C_wc_from_opk(start[:, 3:]), 1, 2)  # world to camera (OpenCV axes)
     R_prior = np.swapaxes(C_wc_from_opk(block.eo_prior[:, 3:]), 1, 2)
