@@ -137,7 +137,9 @@ def solve(block: Block, obs: np.ndarray, points: np.ndarray, X0: np.ndarray, sig
     # alone off: 3.5e5 and 1.1e9, Ceres "consecutive invalid steps"); both off, it converges
     opts.use_inner_iterations = False
     opts.use_homogeneous_point_parametrization = False
-    if tight:  # to the optimum; else Theia's defaults (100 iterations, function tolerance 1e-6, 2 threads)
+    if tight:  # to the optimum, on one thread (repeatable); else Theia's defaults (100 iterations,
+        # function tolerance 1e-6, 2 threads: its result varies run to run)
+        opts.num_threads = 1
         opts.max_num_iterations = 500
         opts.function_tolerance = 1e-14
         opts.gradient_tolerance = 1e-14
