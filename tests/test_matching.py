@@ -7,7 +7,8 @@ import pytest
 
 from matching.config import MatchConfig
 from matching.features import extract
-from matching.match import putative, relative_pose, verify
+from matching.features import Features
+from matching.match import _putative_bf, putative, relative_pose, verify
 from matching.pipeline import load_block, match_dataset
 from scenegen.rotations import angle_between
 
@@ -36,6 +37,34 @@ def test_relative_pose_from_two_rendered_frames(tiny_dataset):
     t_true /= np.linalg.norm(t_true)
     assert np.degrees(angle_between(R, R_true)) < 0.05
     assert np.degrees(np.arccos(np.clip(t @ t_true, -1, 1))) < 1.0
+
+
+def test_sift_matches_from_one_matrix_product_equal_opencvs_brute_force(tiny_dataset, rng):
+    cfg = MatchConfig()
+    fa = extract(cv2.cvtColor(tiny_dataset.image(0), cv2.COLOR_RGB2GRAY), cfg)
+    fb = extract(cv2.cvtColor(tiny_dataset.image(1), cv2.COLOR_RGB2GRAY), cfg)
+    ref = _putative_bf(fa, fb, cfg)
+    assert len(ref) > 200
+    np.testing.assert_array_equal(putative(fa, fb, cfg), ref)
+    # integer descriptors crowded together (many near ties of the ratio test), more rows
+    # than one chunk of the product, and equal nearest distances (the ratio test refuses both)
+    base = rng.integers(0, 120, (3000, 128)).astype(np.float32)
+    a = base[rng.permutation(3000)[:2500]] + rng.integers(0, 9, (2500, 128))
+    b = base[rng.integers(0, 3000, 1800)] + rng.integers(0, 9, (1800, 128))  # some bases twice
+    b[7] = b[8] = a[5]
+    a[1500] = a[100]  # in two chunks of the product
+    z = np.zeros(len(a), np.float32)
+    fa2 = Features(np.zeros((len(a), 2), np.float32), z, z, z, a.astype(np.float32))
+    zb = np.zeros(len(b), np.float32)
+    fb2 = Features(np.zeros((len(b), 2), np.float32), zb, zb, zb, b.astype(np.float32))
+    for ratio in (0.8, 0.95):
+        c = MatchConfig(ratio=ratio)
+        ref = _putative_bf(fa2, fb2, c)
+        assert len(ref) > 50
+        np.testing.assert_array_equal(putative(fa2, fb2, c), ref)
+    # descriptors the product would round go to OpenCV's matcher
+    fa3 = Features(fa2.xy, z, z, z, a.astype(np.float32) + 0.25)
+    np.testing.assert_array_equal(putative(fa3, fb2, cfg), _putative_bf(fa3, fb2, cfg))
 
 
 def test_summary_meets_the_error_targets(matched):

@@ -73,7 +73,11 @@ def main(argv=None) -> int:
     # synthetic block of ~args.images images in 10 strips
     per_strip = args.images / 10
     strip_len = (per_strip - 1) * 5.0 + 99.7
-    s = with_overrides("paper-a-200m-2x500", {"flight": {"strip_count": 10, "strip_length_m": strip_len}})
+    # the injected-noise block needs no markers (a long flight would exceed the dictionary)
+    s = with_overrides(
+        "paper-a-200m-2x500",
+        {"flight": {"strip_count": 10, "strip_length_m": strip_len}, "markers": {"placement": "none"}},
+    )
     t0 = time.perf_counter()
     plan = make_plan(s)
     eo_true = np.column_stack([plan.pos_w, opk_from_C_wc(plan.C_wc)])

@@ -37,7 +37,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from threadpoolctl import threadpool_limits
 
-from . import normal
+from . import normal, observations, schur
 from .collinearity import depth, jacobians, project
 from .intersection import direct_georeferencing
 from .problem import ATConfig, ATError, ATResult, Block
@@ -63,6 +63,11 @@ def _robust(t: np.ndarray, cfg: ATConfig) -> tuple[np.ndarray, np.ndarray]:
     return rho2, np.where(inside, 1.0, k / np.maximum(t, 1e-300))
 
 
+def _huber_k(cfg: ATConfig) -> float:
+    """Huber's threshold for the compiled loops of :mod:`.observations` (0: least squares)."""
+    return cfg.huber_k if cfg.robust == "huber" else 0.0
+
+
 class _Problem:
     """The active part of a block, with compact point indices."""
 
@@ -76,14 +81,21 @@ class _Problem:
         self.m = block.images
         self.p = len(pts)
         self.prior_w = 1.0 / block.eo_sigma**2
+        self._pattern = None
+
+    @property
+    def pattern(self):
+        """The Schur complement's pairs of observations (:func:`.schur.pattern`), built once."""
+        if self._pattern is None:
+            self._pattern = schur.pattern(self.image, self.point, self.m)
+        return self._pattern
 
     def residuals(self, eo, X):
         return self.xy - project(eo, X[self.point], self.block.c_m, self.image)
 
     def cost(self, eo, X, sig, cfg) -> float:
-        t = np.linalg.norm(self.residuals(eo, X), axis=1) / sig
-        rho2, _ = _robust(t, cfg)
-        return float(rho2.sum() + np.sum(self.prior_w * _prior_residual(self.block, eo) ** 2))
+        img = observations.image_cost(eo, X, self.image, self.point, self.xy, self.block.c_m, sig, _huber_k(cfg))
+        return img + float(np.sum(self.prior_w * _prior_residual(self.block, eo) ** 2))
 
     def redundancy_scaled(self, eo, X, v, ne: normal.Normal, w) -> np.ndarray:
         """``|v| / sqrt(r)`` per observation (m), ``r`` its redundancy number with respect to
@@ -98,15 +110,9 @@ class _Problem:
 
     def refine_points(self, eo, X, sig, cfg, iterations: int = 1) -> np.ndarray:
         """A few Gauss-Newton steps on every point alone, the EO held (3 x 3 per point)."""
+        cam = observations.camera(eo)
         for _ in range(iterations):
-            xy, _, Jp = jacobians(eo, X[self.point], self.block.c_m, self.image)
-            r = self.xy - xy
-            _, w = _robust(np.linalg.norm(r, axis=1) / sig, cfg)
-            wJ = Jp * w[:, None, None]
-            wJT = np.swapaxes(wJ, 1, 2)
-            N = normal.sum_by(self.point, wJT @ Jp, self.p)
-            b = normal.sum_by(self.point, (wJT @ r[:, :, None])[:, :, 0], self.p)
-            X = X + np.linalg.solve(N, b[:, :, None])[:, :, 0]
+            X = observations.point_step(cam, X, self.image, self.point, self.xy, self.block.c_m, sig, _huber_k(cfg))
         return X
 
     def refine_points_to(self, eo, X, sig, cfg, tol_m: float = 1e-6, max_iterations: int = 50) -> np.ndarray:
@@ -115,14 +121,13 @@ class _Problem:
         that has stopped moving leaves the steps: most stop after one or two, a few take tens."""
         X = np.array(X, dtype=float)
         active = np.ones(self.p, bool)
+        k = _huber_k(cfg)
+        cam = observations.camera(eo)
         for _ in range(max_iterations):
-            mask = np.zeros(len(self.block.image), bool)
-            mask[self.obs[active[self.point]]] = True
-            sub = _Problem(self.block, mask)  # the active points, in the same (sorted) order
-            Xa = sub.refine_points(eo, X[active], sig, cfg)
-            moved = np.abs(Xa - X[active]).max(axis=1) > tol_m
-            X[active] = Xa
-            active[np.flatnonzero(active)[~moved]] = False
+            Xa = observations.point_step(cam, X, self.image, self.point, self.xy, self.block.c_m, sig, k, solve=active)
+            moved = np.abs(Xa - X).max(axis=1) > tol_m
+            X = Xa
+            active &= moved
             if not active.any():
                 break
         return X
@@ -135,14 +140,13 @@ class _Problem:
         return bad
 
     def normal(self, eo, X, sig, cfg) -> tuple[normal.Normal, np.ndarray]:
-        xy, Je, Jp = jacobians(eo, X[self.point], self.block.c_m, self.image)
-        r = self.xy - xy
-        _, w = _robust(np.linalg.norm(r, axis=1) / sig, cfg)
-        w = w / sig**2
-        ne = normal.assemble(
-            Je, Jp, r, w, self.image, self.point, self.m, self.p, self.prior_w, _prior_residual(self.block, eo)
+        """Eq. (8) at ``eo``, ``X`` and the observations' weights (Huber's IRLS weight / sig^2)."""
+        N_ee, b_e, N_pp, b_p, N_ep, w = observations.normal_equations(
+            eo, X, self.image, self.point, self.xy, self.block.c_m, sig, _huber_k(cfg), self.m, self.p
         )
-        return ne, w
+        N_ee[:, np.arange(6), np.arange(6)] += self.prior_w
+        b_e += self.prior_w * _prior_residual(self.block, eo)
+        return normal.Normal(N_ee, N_ep, N_pp, b_e, b_p, self.image, self.point), w
 
 
 def _line_search(pb: _Problem, eo, X, dE, dX, cost: float, sig, cfg, extrapolate: bool):
@@ -183,7 +187,7 @@ def _iterate(pb: _Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, s
         ne, _ = pb.normal(eo, X, sig, cfg)
         while True:
             nd = normal.damped(ne, lam)
-            red = normal.reduce(nd)
+            red = normal.reduce(nd, pb.pattern)
             if solver_state.get("round") != rnd:
                 solver_state["round"] = rnd
                 solver_state["solver"], solver_state["order"], solver_state["band"] = normal.choose_solver(
@@ -227,21 +231,25 @@ def _components(block: Block, active: np.ndarray) -> int:
 
 
 def _image_median(values: np.ndarray, image: np.ndarray, m: int) -> np.ndarray:
-    order = np.argsort(image, kind="stable")
-    bounds = np.searchsorted(image[order], np.arange(m + 1))
+    """The median of the finite ``values`` of each image (NaN where there are none)."""
+    ok = np.isfinite(values)
+    v, img = values[ok], image[ok]
+    order = np.lexsort((v, img))
+    v = v[order]
+    count = np.bincount(img, minlength=m)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
     out = np.full(m, np.nan)
-    for i in range(m):
-        if bounds[i + 1] > bounds[i]:
-            v = values[order[bounds[i] : bounds[i + 1]]]
-            if np.isfinite(v).any():
-                out[i] = np.nanmedian(v)
+    has = count > 0
+    lo = start[has] + (count[has] - 1) // 2
+    hi = start[has] + count[has] // 2
+    out[has] = 0.5 * (v[lo] + v[hi])
     return out
 
 
 def _outside_depth_band(eo, image, X_obs, m: int, band: float) -> np.ndarray:
     """Observations whose point is behind the camera or outside ``band`` times the median
     depth of the image's points (an intersection gone astray)."""
-    z = depth(eo[image], X_obs)
+    z = depth(eo, X_obs, image)
     zm = _image_median(np.where(z > 0, z, np.nan), image, m)[image]
     return ~(z > 0) | ~(z < band * zm) | ~(z > zm / band)
 
@@ -368,7 +376,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         omega_i = float(np.sum(w[:, None] * v * v))
         r_total = 2 * len(pb.obs) - 3 * pb.p
         r_i = float(r_total)
-        red = normal.reduce(ne)
+        red = normal.reduce(ne, pb.pattern)
         Q_ee = Qd = None
         if want_cov:
             Q_ee = normal.eo_cofactor(red.N_red)
@@ -433,7 +441,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     if want_cov:
         eo_cov = sigma0**2 * Qd
         X_cov = np.full((block.n_points, 3, 3), np.nan)
-        X_cov[pb.points] = sigma0**2 * normal.point_covariance(ne, red, Q_ee)
+        X_cov[pb.points] = sigma0**2 * normal.point_covariance(ne, red, Q_ee, pb.pattern)
     timings["statistics"] = time.perf_counter() - t0
     X_out = np.full((block.n_points, 3), np.nan)
     X_out[pb.points] = Xc

@@ -38,11 +38,14 @@ def project(eo, X_w, c_m: float, image=None) -> np.ndarray:
     return -c_m * u[:, :2] / u[:, 2:3]
 
 
-def depth(eo, X_w) -> np.ndarray:
-    """Distance of the point in front of the camera, ``-u_z`` (m; positive in front)."""
+def depth(eo, X_w, image=None) -> np.ndarray:
+    """Distance of the point in front of the camera, ``-u_z`` (m; positive in front); ``eo``
+    per point, or per image with ``image`` indices as in :func:`project`."""
     eo = np.asarray(eo, dtype=float)
-    u = np.einsum("nij,nj->ni", R_from_opk(eo[:, 3:6]), np.asarray(X_w, dtype=float) - eo[:, :3])
-    return -u[:, 2]
+    if image is None:
+        image = np.arange(len(eo))
+    Rz = R_from_opk(eo[:, 3:6])[:, 2, :][image]  # the third row of R
+    return -np.sum(Rz * (np.asarray(X_w, dtype=float) - eo[image, :3]), axis=1)
 
 
 def _mv(M, v):

@@ -9,7 +9,8 @@ Unknowns are ``xi_e`` (6 per image: X_c, Y_c, Z_c, omega, phi, kappa) and ``xi_p
 
 ``N_pp`` is 3 x 3 block diagonal, so the points are eliminated (eqs. 10-13):
 ``N_red = N_ee - N_ep N_pp^-1 N_pe``, ``b_red = b_e - N_ep N_pp^-1 b_p``; after
-solving ``N_red xi_e = b_red``, ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``.
+solving ``N_red xi_e = b_red``, ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``. The sum over the points is formed block by block
+(:mod:`.schur`).
 
 The reduced matrix is solved by its band (images reordered by reverse Cuthill-McKee,
 so a strip block is a narrow band) or as a sparse matrix.
@@ -25,6 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 from scipy.sparse.linalg import splu
 
+from . import schur
 from .problem import ATError
 
 
@@ -98,19 +100,20 @@ class Reduced:
     N_pp_inv: np.ndarray  # (p, 3, 3)
 
 
-def reduce(ne: Normal) -> Reduced:
-    """Eliminate the points (eqs. 10-13)."""
-    m, p = len(ne.N_ee), len(ne.N_pp)
+def reduce(ne: Normal, pat: schur.Pattern | None = None) -> Reduced:
+    """Eliminate the points (eqs. 10-13); ``pat`` is :func:`.schur.pattern` of the
+    observations (computed here when not given)."""
+    m = len(ne.N_ee)
+    if pat is None:
+        pat = schur.pattern(ne.image, ne.point, m)
     try:
         N_pp_inv = np.linalg.inv(ne.N_pp)
     except np.linalg.LinAlgError as e:  # pragma: no cover - guarded by the ray-angle check
         raise ATError("a ground point's 3 x 3 normal block is singular (its rays do not intersect)") from e
     W = ne.N_ep @ N_pp_inv[ne.point]  # N_ep N_pp^-1 per observation
-    U = _block_sparse(ne.N_ep, ne.image, ne.point, (6 * m, 3 * p))
-    V = _block_sparse(W, ne.image, ne.point, (6 * m, 3 * p))
-    diag = _block_sparse(ne.N_ee, np.arange(m), np.arange(m), (6 * m, 6 * m))
-    N_red = (diag - V @ U.T).tocsr()
-    b_red = ne.b_e.ravel() - V @ ne.b_p.ravel()
+    blocks, rows, cols = schur.reduced_blocks(ne.N_ee, W, ne.N_ep, pat)
+    N_red = _block_sparse(blocks, rows, cols, (6 * m, 6 * m))
+    b_red = ne.b_e.ravel() - sum_by(ne.image, (W @ ne.b_p[ne.point][:, :, None])[:, :, 0], m).ravel()
     return Reduced(N_red, b_red, N_pp_inv)
 
 
@@ -222,24 +225,9 @@ def diagonal_blocks(Q: np.ndarray, m: int) -> np.ndarray:
     return Q.reshape(m, 6, m, 6)[idx, :, idx, :]
 
 
-def point_covariance(ne: Normal, red: Reduced, Q_ee: np.ndarray, chunk: int = 4000) -> np.ndarray:
+def point_covariance(ne: Normal, red: Reduced, Q_ee: np.ndarray, pat: schur.Pattern | None = None) -> np.ndarray:
     """``Q_pp = N_pp^-1 + N_pp^-1 N_pe Q_ee N_ep N_pp^-1`` per point, ``(p, 3, 3)``."""
-    p = len(ne.N_pp)
-    W = ne.N_ep @ red.N_pp_inv[ne.point]  # (n, 6, 3)
-    order = np.argsort(ne.point, kind="stable")
-    pts = ne.point[order]
-    starts = np.searchsorted(pts, np.arange(p))
-    counts = np.bincount(pts, minlength=p)
-    out = red.N_pp_inv.copy()
-    for L in np.unique(counts):
-        if L == 0:
-            continue
-        sel = np.flatnonzero(counts == L)
-        for a in range(0, len(sel), chunk):
-            s = sel[a : a + chunk]
-            obs = order[starts[s][:, None] + np.arange(L)[None, :]]  # (P, L)
-            rows = (ne.image[obs][:, :, None] * 6 + np.arange(6)).reshape(len(s), -1)  # (P, 6L)
-            Q = Q_ee[rows[:, :, None], rows[:, None, :]]  # (P, 6L, 6L)
-            Wp = W[obs].reshape(len(s), 6 * L, 3)
-            out[s] += np.swapaxes(Wp, 1, 2) @ Q @ Wp
-    return out
+    if pat is None:
+        pat = schur.pattern(ne.image, ne.point, len(ne.N_ee))
+    W = ne.N_ep @ red.N_pp_inv[ne.point]
+    return schur.point_cofactors(W, red.N_pp_inv, Q_ee, ne.image, pat)
