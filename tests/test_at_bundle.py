@@ -55,12 +55,31 @@ def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
     N, b = normal.full_matrix(ne)
     full = np.linalg.solve(N, b)
     red = normal.reduce(ne)
-    solver, order, band = normal.choose_solver("auto", red.N_red, block.images)
+    solver, order, band, _ = normal.choose_solver("auto", red.N_red, block.images)
     for name in ("dense", "band", "sparse"):
         dx = normal.solve_reduced(name, red.N_red, red.b_red, order, band)
         dX = normal.back_substitute(ne, red, dx)
         np.testing.assert_allclose(dx, full[: 6 * block.images], rtol=1e-7, atol=1e-9 * np.abs(full).max())
         np.testing.assert_allclose(dX.ravel(), full[6 * block.images :], rtol=1e-7, atol=1e-9 * np.abs(full).max())
+
+
+def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_band(rng):
+    eo_true = true_eo(strips=6, n=14, gap=30.0)
+    block, _ = _block(rng, eo_true)
+    cfg = ATConfig(robust="none")
+    X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
+    pb = _Problem(block, ok[block.point])
+    ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
+    red = normal.reduce(ne, pb.pattern)
+    g = normal.image_graph(red.N_red, block.images)
+    _, o_rcm, b_rcm, _ = normal.choose_solver("band", red.N_red, block.images)
+    _, order, band, how = normal.choose_solver("band", red.N_red, block.images, block.eo_prior[:, :2])
+    assert how == "along-track" and band < b_rcm and band == normal.bandwidth(g, order)
+    assert sorted(order) == list(range(block.images))
+    dense = np.linalg.solve(red.N_red.toarray(), red.b_red)
+    for o, b in ((order, band), (o_rcm, b_rcm)):
+        dx = normal.solve_reduced("band", red.N_red, red.b_red, o, b)
+        np.testing.assert_allclose(dx, dense, rtol=1e-7, atol=1e-9 * np.abs(dense).max())
 
 
 def test_noise_free_block_returns_the_truth(rng):

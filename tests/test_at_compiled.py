@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from estimators.at import normal, observations
-from estimators.at.bundle import _huber_k, _Problem, _prior_residual, _robust, initial_points
+from estimators.at.bundle import _huber_k, _prior_residual, _Problem, _robust, initial_points
 from estimators.at.collinearity import jacobians, project
 from estimators.at.problem import ATConfig
 from estimators.at.synthetic import injected_block

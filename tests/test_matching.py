@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from matching.config import MatchConfig
-from matching.features import extract
-from matching.features import Features
+from matching.features import Features, extract
 from matching.match import _putative_bf, putative, relative_pose, verify
 from matching.pipeline import load_block, match_dataset
 from scenegen.rotations import angle_between

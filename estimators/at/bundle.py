@@ -190,8 +190,8 @@ def _iterate(pb: _Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, s
             red = normal.reduce(nd, pb.pattern)
             if solver_state.get("round") != rnd:
                 solver_state["round"] = rnd
-                solver_state["solver"], solver_state["order"], solver_state["band"] = normal.choose_solver(
-                    cfg.solver, red.N_red, pb.m
+                solver_state["solver"], solver_state["order"], solver_state["band"], solver_state["how"] = (
+                    normal.choose_solver(cfg.solver, red.N_red, pb.m, pb.block.eo_prior[:, :2])
                 )
             dx = normal.solve_reduced(
                 solver_state["solver"], red.N_red, red.b_red, solver_state["order"], solver_state["band"]
@@ -474,6 +474,6 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         history=history,
         dropped=dropped,
         components=components,
-        solver=f"{solver_state['solver']} (band {solver_state['band']} images after RCM ordering)",
+        solver=f"{solver_state['solver']} (band {solver_state['band']} images after {solver_state['how']} ordering)",
         timings_s=timings,
     )

@@ -20,6 +20,19 @@ from scenegen.rotations import rot_x, rot_y, rot_z
 from .collinearity import R_from_opk
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _camera_frame(R, C, X, i, j):  # pragma: no cover - compiled
+    """``u = R (X_j - C_i)``: ground point j in the frame of camera i (eq. 1)."""
+    d0 = X[j, 0] - C[i, 0]
+    d1 = X[j, 1] - C[i, 1]
+    d2 = X[j, 2] - C[i, 2]
+    return (
+        R[i, 0, 0] * d0 + R[i, 0, 1] * d1 + R[i, 0, 2] * d2,
+        R[i, 1, 0] * d0 + R[i, 1, 1] * d1 + R[i, 1, 2] * d2,
+        R[i, 2, 0] * d0 + R[i, 2, 1] * d1 + R[i, 2, 2] * d2,
+    )
+
+
 @numba.njit(cache=True, nogil=True)
 def _point_normals(R, C, X, image, point, xy, c, sig, k, out_N, out_b):  # pragma: no cover - compiled
     J0 = np.empty(3)
@@ -27,12 +40,7 @@ def _point_normals(R, C, X, image, point, xy, c, sig, k, out_N, out_b):  # pragm
     for n in range(len(image)):
         i = image[n]
         j = point[n]
-        d0 = X[j, 0] - C[i, 0]
-        d1 = X[j, 1] - C[i, 1]
-        d2 = X[j, 2] - C[i, 2]
-        u0 = R[i, 0, 0] * d0 + R[i, 0, 1] * d1 + R[i, 0, 2] * d2
-        u1 = R[i, 1, 0] * d0 + R[i, 1, 1] * d1 + R[i, 1, 2] * d2
-        u2 = R[i, 2, 0] * d0 + R[i, 2, 1] * d1 + R[i, 2, 2] * d2
+        u0, u1, u2 = _camera_frame(R, C, X, i, j)
         iz = 1.0 / u2
         r0 = xy[n, 0] + c * u0 * iz
         r1 = xy[n, 1] + c * u1 * iz
@@ -59,12 +67,7 @@ def _cost(R, C, X, image, point, xy, c, sig, k):  # pragma: no cover - compiled
     for n in range(len(image)):
         i = image[n]
         j = point[n]
-        d0 = X[j, 0] - C[i, 0]
-        d1 = X[j, 1] - C[i, 1]
-        d2 = X[j, 2] - C[i, 2]
-        u0 = R[i, 0, 0] * d0 + R[i, 0, 1] * d1 + R[i, 0, 2] * d2
-        u1 = R[i, 1, 0] * d0 + R[i, 1, 1] * d1 + R[i, 1, 2] * d2
-        u2 = R[i, 2, 0] * d0 + R[i, 2, 1] * d1 + R[i, 2, 2] * d2
+        u0, u1, u2 = _camera_frame(R, C, X, i, j)
         r0 = xy[n, 0] + c * u0 / u2
         r1 = xy[n, 1] + c * u1 / u2
         t2 = (r0 * r0 + r1 * r1) / (sig * sig)
