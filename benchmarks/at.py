@@ -241,14 +241,32 @@ def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
     return "\n".join(lines)
 
 
-def _seed_task(root: str, mode: str, k: int, cfg: ATConfig) -> dict:
+_MODE_A: dict = {}  # this process's mode-a inputs, by the inputs key of the draws that read them
+
+
+def _mode_a_inputs(d: ds.Dataset, cfg: ATConfig, ikey: str):
+    """:func:`mode_a_block`, read once per process for the draws of one inputs key (the
+    content of the dataset and of the matching outputs): parsing the tie points took 5.5 s
+    of a 7 s draw on `paper-a-200m-1x800`. The arrays are made read-only, since every draw
+    of the process shares them."""
+    if ikey not in _MODE_A:
+        _MODE_A.clear()
+        full, block, obs, X_true, tp_truth = mode_a_block(d, cfg)
+        for a in (full.image, full.point, full.xy_m, block.image, block.point, block.xy_m, obs, X_true, tp_truth):
+            a.setflags(write=False)
+        _MODE_A[ikey] = (full, block, obs, X_true, tp_truth)
+    return _MODE_A[ikey]
+
+
+def _seed_task(root: str, mode: str, k: int, cfg: ATConfig, ikey: str) -> dict:
     """One Monte-Carlo draw ``k`` of ``mode`` (one task): adjust and score; draw 0 also writes
-    the per-image and per-point files. Returns the scored run (JSON-ready)."""
+    the per-image and per-point files. Returns the scored run (JSON-ready). ``ikey``: the
+    draw's inputs key (:func:`_inputs_key`)."""
     d = ds.Dataset(root)
     eo_true = true_eo(d)
     prior, sig = _prior(d, eo_true, k)
     if mode == "a":
-        full, block, obs, X_true, tp_truth = mode_a_block(d, cfg)
+        full, block, obs, X_true, tp_truth = _mode_a_inputs(d, cfg, ikey)
         block = replace(block, eo_prior=prior)
     else:
         block, X_true = _mode_b_block(d, eo_true, prior, sig, int(d.json("scenario.json")["seed"]), k, cfg)
@@ -344,10 +362,10 @@ def run_at(
             if cached is not None and files_ok:
                 runs[(mode, k)] = cached
             else:
-                todo.append((str(d.root), mode, k, cfg))
+                todo.append((str(d.root), mode, k, cfg, ikey))
     if todo:
         say(f"at: {len(todo)} adjustment(s) to run, {len(runs)} kept from an earlier run")
-    for (_, mode, k, _), r in parallel.each(_seed_task, todo, executor):
+    for (_, mode, k, _, _), r in parallel.each(_seed_task, todo, executor):
         rec = {"inputs": ikeys[mode], "run": r}
         ds.atomic_write_text(out / "seeds" / f"{mode}-{k:03d}.json", ds.json_text(rec))
         runs[(mode, k)] = r
