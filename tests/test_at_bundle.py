@@ -82,6 +82,15 @@ def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_b
         np.testing.assert_allclose(dx, dense, rtol=1e-7, atol=1e-9 * np.abs(dense).max())
 
 
+def test_a_point_observed_twice_in_one_image_is_refused(rng):
+    block, _ = _block(rng, true_eo(strips=1, n=6))
+    image = block.image.copy()
+    k = int(np.flatnonzero(block.point == block.point[0])[1])  # the first point's second observation
+    image[k] = image[0]
+    with pytest.raises(ATError, match=r"point \d+ is observed twice in image 0000 \(observations 0 and \d+\)"):
+        replace(block, image=image)
+
+
 def test_noise_free_block_returns_the_truth(rng):
     eo_true = true_eo(strips=2, n=10)
     # exact image points; the GPS/IMU positions carry a common shift and the attitudes are

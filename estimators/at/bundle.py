@@ -54,7 +54,8 @@ def _prior_residual(block: Block, eo: np.ndarray) -> np.ndarray:
 
 
 def _robust(t: np.ndarray, cfg: ATConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Huber ``2 rho(t)`` (equals t^2 inside) and the IRLS weight ``psi(t) / t``."""
+    """Huber ``2 rho(t)`` (equals t^2 inside) and the IRLS weight ``psi(t) / t``, in numpy (the
+    compiled loops of :mod:`.observations` apply the same function; the tests compare them)."""
     if cfg.robust == "none":
         return t * t, np.ones_like(t)
     k = cfg.huber_k

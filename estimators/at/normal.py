@@ -9,8 +9,8 @@ Unknowns are ``xi_e`` (6 per image: X_c, Y_c, Z_c, omega, phi, kappa) and ``xi_p
 
 ``N_pp`` is 3 x 3 block diagonal, so the points are eliminated (eqs. 10-13):
 ``N_red = N_ee - N_ep N_pp^-1 N_pe``, ``b_red = b_e - N_ep N_pp^-1 b_p``; after
-solving ``N_red xi_e = b_red``, ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``. The sum over the points is formed block by block
-(:mod:`.schur`).
+solving ``N_red xi_e = b_red``, ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``. The sum over the
+points is formed block by block (:mod:`.schur`).
 
 The reduced matrix is solved by its band (images reordered by reverse Cuthill-McKee,
 so a strip block is a narrow band) or as a sparse matrix.
@@ -54,7 +54,8 @@ class Normal:
 
 
 def assemble(J_e, J_p, r, w, image, point, m: int, p: int, prior_w, prior_r) -> Normal:
-    """Eqs. (8)-(9) from observation Jacobians and residuals.
+    """Eqs. (8)-(9) from observation Jacobians and residuals, in numpy: the reference the
+    adjustment's compiled pass (:func:`.observations.normal_equations`) is tested against.
 
     ``J_e (n, 2, 6)``, ``J_p (n, 2, 3)``, ``r (n, 2)`` (observed - computed), ``w (n,)``
     weight per observation (isotropic), ``prior_w (m, 6)`` weights of the direct EO

@@ -55,6 +55,17 @@ class Block:
             raise ValueError(
                 f"block.point: expected indices in [0, {self.n_points}), got [{self.point.min()}, {self.point.max()}]"
             )
+        if n:  # a point projects to one place per image: a second observation is a broken track
+            key = np.asarray(self.point, dtype=np.int64) * m + self.image
+            srt = np.sort(key)
+            dup = np.flatnonzero(srt[1:] == srt[:-1])
+            if len(dup):
+                k = int(srt[dup[0]])
+                obs = np.flatnonzero(key == k)[:2]
+                raise ATError(
+                    f"block: point {k // m} is observed twice in image {self.names[k % m]} "
+                    f"(observations {obs[0]} and {obs[1]}); a track holds one observation per image"
+                )
         if self.point_ids is None:
             object.__setattr__(self, "point_ids", np.arange(self.n_points))
 

@@ -43,7 +43,7 @@ class Pattern:
 def pattern(image: np.ndarray, point: np.ndarray, m: int) -> Pattern:
     """The pairs of observations of each point, from observation indices ``image`` and ``point``.
 
-    A point is observed at most once per image (the tracks are consistent), so ordered by
+    A point is observed at most once per image (:class:`.problem.Block` refuses more), so ordered by
     image within a point the pairs ``x <= y`` cover every upper block exactly once.
     """
     image = np.asarray(image)
