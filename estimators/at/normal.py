@@ -12,8 +12,9 @@ Unknowns are ``xi_e`` (6 per image: X_c, Y_c, Z_c, omega, phi, kappa) and ``xi_p
 solving ``N_red xi_e = b_red``, ``xi_p = N_pp^-1 (b_p - N_pe xi_e)``. The sum over the
 points is formed block by block (:mod:`.schur`).
 
-The reduced matrix is solved by its band (images reordered by reverse Cuthill-McKee,
-so a strip block is a narrow band) or as a sparse matrix.
+The reduced matrix is solved by its band (images reordered by reverse Cuthill-McKee, or
+along the block when that is narrower, so a strip block is a narrow band) or as a sparse
+matrix.
 """
 
 from __future__ import annotations
