@@ -19,6 +19,43 @@ TINY = {
 }
 
 
+# a small injected-noise strip block for the AT tests: the GD155000C scaled 1/4 at 100 m over
+# rolling ground, GPS/IMU sigmas of paper A
+AT_C_M = 0.017
+AT_PIX = 13.8e-6
+AT_SIZE = (614, 514)
+AT_SIG = np.array([2.25, 2.25, 2.25, *np.radians([2.0, 2.0, 2.0])])
+
+
+def _height(x, y):
+    return 3.0 * np.sin(x / 17.0) * np.cos(y / 23.0)
+
+
+def strip_eo(strips=1, n=14, base=5.0, H=100.0, gap=35.0, offset=0.0):
+    """True EO ``(strips * n, 6)`` of parallel strips flown back and forth."""
+    rows = []
+    for s in range(strips):
+        for k in range(n):
+            x = k * base if s % 2 == 0 else (n - 1 - k) * base
+            kappa = 0.0 if s % 2 == 0 else np.pi
+            rows.append([x, offset + s * gap, H, 0.01 * np.sin(k), -0.01 * np.cos(k), kappa + 0.005 * k])
+    return np.array(rows)
+
+
+def synthetic_block(rng, eo_true, prior=None, sigma_px=1.0, pix=AT_PIX, size=AT_SIZE):
+    """:func:`estimators.at.synthetic.injected_block` of ``eo_true`` (prior drawn from ``AT_SIG``
+    unless given): ``(block, X_true)``."""
+    from estimators.at.synthetic import injected_block
+
+    m = len(eo_true)
+    if prior is None:
+        prior = eo_true + rng.standard_normal((m, 6)) * AT_SIG
+    strip = (eo_true[:, 1] > eo_true[0, 1] + 1).astype(int)
+    names = [f"{i:04d}" for i in range(m)]
+    sig = np.tile(AT_SIG, (m, 1))
+    return injected_block(names, strip, eo_true, prior, sig, AT_C_M, pix, size, _height, rng, sigma_px)
+
+
 def tiny_scenario(**over) -> scenario.Scenario:
     base = {k: v for k, v in TINY.items() if k != "extends"}
     return scenario.with_overrides("ci-at", base, over)

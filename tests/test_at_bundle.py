@@ -5,40 +5,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import AT_C_M as C_M
+from conftest import AT_PIX as PIX
+from conftest import AT_SIG as SIG
+from conftest import strip_eo, synthetic_block
 
 from estimators.at import normal
 from estimators.at.bundle import _Problem, adjust, initial_points
 from estimators.at.problem import ATConfig, ATError, Block
-from estimators.at.synthetic import injected_block
-
-C_M = 0.017
-PIX = 13.8e-6  # GD155000C pixel scaled 1/4
-SIZE = (614, 514)
-SIG = np.array([2.25, 2.25, 2.25, *np.radians([2.0, 2.0, 2.0])])
-
-
-def _height(x, y):
-    return 3.0 * np.sin(x / 17.0) * np.cos(y / 23.0)
-
-
-def true_eo(strips=1, n=14, base=5.0, H=100.0, gap=35.0, offset=0.0):
-    rows = []
-    for s in range(strips):
-        for k in range(n):
-            x = k * base if s % 2 == 0 else (n - 1 - k) * base
-            kappa = 0.0 if s % 2 == 0 else np.pi
-            rows.append([x, offset + s * gap, H, 0.01 * np.sin(k), -0.01 * np.cos(k), kappa + 0.005 * k])
-    return np.array(rows)
-
-
-def _block(rng, eo_true, prior=None, sigma_px=1.0, pix=PIX, size=SIZE):
-    m = len(eo_true)
-    if prior is None:
-        prior = eo_true + rng.standard_normal((m, 6)) * SIG
-    strip = (eo_true[:, 1] > eo_true[0, 1] + 1).astype(int)
-    names = [f"{i:04d}" for i in range(m)]
-    sig = np.tile(SIG, (m, 1))
-    return injected_block(names, strip, eo_true, prior, sig, C_M, pix, size, _height, rng, sigma_px)
 
 
 def _rmse(a):
@@ -46,8 +20,8 @@ def _rmse(a):
 
 
 def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
-    eo_true = true_eo(strips=2, n=10)
-    block, X_true = _block(rng, eo_true)
+    eo_true = strip_eo(strips=2, n=10)
+    block, X_true = synthetic_block(rng, eo_true)
     cfg = ATConfig(robust="none")
     X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
     pb = _Problem(block, ok[block.point])
@@ -64,8 +38,8 @@ def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
 
 
 def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_band(rng):
-    eo_true = true_eo(strips=6, n=14, gap=30.0)
-    block, _ = _block(rng, eo_true)
+    eo_true = strip_eo(strips=6, n=14, gap=30.0)
+    block, _ = synthetic_block(rng, eo_true)
     cfg = ATConfig(robust="none")
     X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
     pb = _Problem(block, ok[block.point])
@@ -83,7 +57,7 @@ def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_b
 
 
 def test_a_point_observed_twice_in_one_image_is_refused(rng):
-    block, _ = _block(rng, true_eo(strips=1, n=6))
+    block, _ = synthetic_block(rng, strip_eo(strips=1, n=6))
     image = block.image.copy()
     k = int(np.flatnonzero(block.point == block.point[0])[1])  # the first point's second observation
     image[k] = image[0]
@@ -92,14 +66,14 @@ def test_a_point_observed_twice_in_one_image_is_refused(rng):
 
 
 def test_noise_free_block_returns_the_truth(rng):
-    eo_true = true_eo(strips=2, n=10)
+    eo_true = strip_eo(strips=2, n=10)
     # exact image points; the GPS/IMU positions carry a common shift and the attitudes are
     # wrong by up to 2 deg with (almost) no weight: the exact solution is the truth shifted
     t = np.array([1.5, -0.7, 0.9])
     prior = eo_true.copy()
     prior[:, :3] += t
     prior[:, 3:] += rng.uniform(-0.035, 0.035, (len(prior), 3))
-    block, X_true = _block(rng, eo_true, prior, sigma_px=0.0)
+    block, X_true = synthetic_block(rng, eo_true, prior, sigma_px=0.0)
     block = replace(block, eo_sigma=np.tile([0.01, 0.01, 0.01, 1e3, 1e3, 1e3], (block.images, 1)))
     res = adjust(block, ATConfig(estimate_image_sigma=False, reject_k=0.0))
     np.testing.assert_allclose(res.eo[:, :3], eo_true[:, :3] + t, atol=1e-6)
@@ -114,9 +88,9 @@ def test_noise_free_block_returns_the_truth(rng):
 
 
 def test_gross_errors_are_found_and_the_solution_stays_close(rng):
-    eo_true = true_eo(strips=2, n=14)
+    eo_true = strip_eo(strips=2, n=14)
     pix = 3.45e-6  # the full-size GD155000C
-    clean, X_true = _block(rng, eo_true, pix=pix, size=(2456, 2058))
+    clean, X_true = synthetic_block(rng, eo_true, pix=pix, size=(2456, 2058))
     bad = rng.random(len(clean.image)) < 0.05
     ang = rng.uniform(0, 2 * np.pi, bad.sum())
     xy = clean.xy_m.copy()
@@ -146,8 +120,8 @@ def test_the_adjusted_points_are_at_their_optimum_under_huber(rng):
     are where the cost is least with its EO held: further Gauss-Newton steps of each point move
     none by more than 1e-6 m (before the points were refined to convergence they stopped up to
     0.9 mm short on ci-at, found by GTSAM and Theia given the same cost)."""
-    eo_true = true_eo(strips=2, n=10)
-    clean, _ = _block(rng, eo_true, sigma_px=0.3)
+    eo_true = strip_eo(strips=2, n=10)
+    clean, _ = synthetic_block(rng, eo_true, sigma_px=0.3)
     bad = rng.random(len(clean.image)) < 0.05
     xy = clean.xy_m.copy()
     xy[bad] += rng.uniform(2, 6, (bad.sum(), 1)) * PIX * rng.choice([-1, 1], (bad.sum(), 2))
@@ -162,11 +136,11 @@ def test_the_adjusted_points_are_at_their_optimum_under_huber(rng):
 
 
 def test_posterior_sigmas_match_the_errors_over_seeds():
-    eo_true = true_eo(strips=2, n=12)
+    eo_true = strip_eo(strips=2, n=12)
     emp, post = [], []
     for seed in range(12):
         rng = np.random.default_rng(seed)
-        block, X_true = _block(rng, eo_true)
+        block, X_true = synthetic_block(rng, eo_true)
         res = adjust(block)
         e = res.eo - eo_true
         emp.append(np.mean(e**2, axis=0))
@@ -177,8 +151,8 @@ def test_posterior_sigmas_match_the_errors_over_seeds():
 
 
 def test_degenerate_blocks_are_reported_or_refused(rng):
-    eo_true = true_eo(strips=1, n=10)
-    block, _ = _block(rng, eo_true)
+    eo_true = strip_eo(strips=1, n=10)
+    block, _ = synthetic_block(rng, eo_true)
     # an image without observations keeps its GPS/IMU EO and is named
     keep = block.image != 4
     b1 = replace(block, image=block.image[keep], point=block.point[keep], xy_m=block.xy_m[keep])
@@ -186,8 +160,8 @@ def test_degenerate_blocks_are_reported_or_refused(rng):
     assert r1.dropped["images_without_observations"] == ["0004"]
     np.testing.assert_allclose(r1.eo[4], block.eo_prior[4], atol=1e-9)
     # two unconnected parts are adjusted, and reported
-    far = true_eo(strips=1, n=10, offset=5000.0)
-    bf, _ = _block(rng, far)
+    far = strip_eo(strips=1, n=10, offset=5000.0)
+    bf, _ = synthetic_block(rng, far)
     both = Block(
         block.names + tuple(f"f{n}" for n in bf.names),
         np.r_[block.strip, bf.strip + 1],
@@ -236,7 +210,7 @@ def test_a_point_that_leaves_every_time_it_is_readmitted_does_not_hold_the_stop_
     ``max_rounds``."""
     from estimators.at import bundle
 
-    block, _ = _block(rng, true_eo(strips=2, n=10))
+    block, _ = synthetic_block(rng, strip_eo(strips=2, n=10))
     base = adjust(block)
     cursed = int(np.argmax(np.bincount(block.point)))  # the longest track
     real = bundle._iterate

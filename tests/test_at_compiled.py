@@ -6,43 +6,23 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import AT_C_M as C_M
+from conftest import AT_PIX as PIX
+from conftest import strip_eo, synthetic_block
 
 from estimators.at import normal, observations
 from estimators.at.bundle import _huber_k, _prior_residual, _Problem, _robust, initial_points
 from estimators.at.collinearity import jacobians, project
 from estimators.at.problem import ATConfig
-from estimators.at.synthetic import injected_block
-
-C_M, PIX, SIZE = 0.017, 13.8e-6, (614, 514)
-SIG = np.array([2.25, 2.25, 2.25, *np.radians([2.0, 2.0, 2.0])])
 
 
 def _problem(rng, lone_image=False, gross=0.1):
     """Two strips of 8 images over rolling ground, 1 px noise, ``gross`` of the observations
     off by 3-8 px (Huber's weights active); with ``lone_image`` one image sees nothing."""
-    rows = []
-    for s in range(2):
-        for k in range(8):
-            x = k * 5.0 if s == 0 else (7 - k) * 5.0
-            rows.append([x, 35.0 * s, 100.0, 0.01 * np.sin(k), -0.01 * np.cos(k), np.pi * s + 0.005 * k])
-    eo_true = np.array(rows)
+    eo_true = strip_eo(strips=2, n=8)
     if lone_image:  # far away from the others: no tie point in common
         eo_true = np.vstack([eo_true, [5000.0, 5000.0, 100.0, 0.0, 0.0, 0.0]])
-    m = len(eo_true)
-    prior = eo_true + rng.standard_normal((m, 6)) * SIG
-    block, _ = injected_block(
-        [f"{i:04d}" for i in range(m)],
-        (eo_true[:, 1] > 1).astype(int),
-        eo_true,
-        prior,
-        np.tile(SIG, (m, 1)),
-        C_M,
-        PIX,
-        SIZE,
-        lambda x, y: 3.0 * np.sin(x / 17.0) * np.cos(y / 23.0),
-        rng,
-        1.0,
-    )
+    block, _ = synthetic_block(rng, eo_true)
     bad = rng.random(len(block.image)) < gross
     xy = block.xy_m.copy()
     xy[bad] += rng.uniform(3, 8, (bad.sum(), 1)) * PIX * rng.choice([-1, 1], (bad.sum(), 2))
