@@ -3,6 +3,7 @@ that is stored, wiring the effect modules in the order light takes through a cam
 
     pinhole render at mid-exposure (sRGB-coded scene colours, z-depth)
     -> linear reflectance                                   colour.linear_from_srgb
+    -> the cars' shadows on the ground (world, [traffic])   moving_shadows.CarShadows
     -> the sun's glint on the ponds' waves (world, [water]) water.glint
     -> smear over the exposure (true motion)                motion_blur.smear
     -> lens distortion (a remap into the sensor's pixels)   optics.LENS_DISTORTION via the camera
@@ -28,7 +29,7 @@ import cv2
 import numpy as np
 
 from . import camera as camera_mod
-from . import colour, exposure, image_sensor, motion_blur, optics, water
+from . import colour, exposure, image_sensor, motion_blur, moving_shadows, optics, water
 from . import masks as masks_mod
 from .camera import Camera
 from .sensors import sensor_rng
@@ -78,6 +79,13 @@ class FrameRenderer:
         self._last = None  # the frame rendered last (its scene is still set up, for mask())
         self.waves = plan.waves  # waves on the ponds (scenegen.water), or None
         self._water = None  # the water pixels of the frame rendered last (pinhole, flat) and their points
+        lit = scene.lighting
+        # the cars' shadows: cast per frame in a lit world with shadows (scenegen.moving_shadows)
+        self.car_shadows = None
+        if scene.traffic is not None and lit is not None and lit.shadows:
+            self.car_shadows = moving_shadows.CarShadows(scene)
+        self._labels = None  # the cause codes of the frame rendered last, when the shadows needed them
+        self._shadow = None  # the pixels of that frame in a car's shadow (flat) and their factors
         if self.waves is not None:
             self.ponds = water.PondMap(scene.spec, scene)
             sun, d = plan.sun, plan.scenario.light.diffuse_fraction
@@ -123,11 +131,13 @@ class FrameRenderer:
         world as :meth:`render` drew it for k (call it right after)."""
         if self._last != k:
             raise RuntimeError(f"mask({k}): render({k}) must come first (last rendered: {self._last})")
-        lab = self.renderer.labels()
+        lab = self.renderer.labels() if self._labels is None else self._labels.copy()
+        flat = lab.reshape(-1)
         if self._water is not None:
-            flat = lab.reshape(-1)
             idx = self._water[0]
             flat[idx[flat[idx] == masks_mod.GROUND]] = masks_mod.WATER
+        if self._shadow is not None:
+            flat[self._shadow[0]] = masks_mod.VEHICLE_SHADOW
         if self.maps is not None:
             mx, my = self.maps
             lab = cv2.remap(lab, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
@@ -139,11 +149,14 @@ class FrameRenderer:
         C_wc, pos_w, t = self.plan.C_wc[k], self.plan.pos_w[k], float(self.plan.flight.exposure_t[k])
         rgb, depth = self.renderer.render(C_wc, pos_w, t)
         self._last = k
-        self._water = None
+        self._water = self._labels = self._shadow = None
+        if self.car_shadows is not None:
+            self._labels = self.renderer.labels()
+            self._shadow = self.car_shadows.in_view(self.pinhole, C_wc, pos_w, depth, self._labels, t)
         if self.waves is not None:
             self._water = water.in_view(self.ponds, self.pinhole, C_wc, pos_w, depth, self.scene.exclusions)
         if not self.real.physical:
-            return self._clean(k, self._glint_display(k, rgb), depth)
+            return self._clean(k, self._world_display(k, rgb), depth)
         return self._physical(k, rgb, depth)
 
     def _glint(self, k: int) -> np.ndarray | None:
@@ -153,6 +166,8 @@ class FrameRenderer:
         p = self.plan
         pts = self._water[1]
         lit = self.ponds.sunlit(pts[:, 0], pts[:, 1])
+        if self._shadow is not None:  # no glint in a car's shadow
+            lit = np.where(np.isin(self._water[0], self._shadow[0]), 0.0, lit)
         t = float(p.flight.exposure_t[k])
         view = p.pos_w[k][None, :] - pts
         dist = np.linalg.norm(view, axis=1)
@@ -160,15 +175,17 @@ class FrameRenderer:
         fp = dist / self.pinhole.f_px / np.maximum(view[:, 2] / dist, 0.2)
         return water.glint(self.waves, pts, p.pos_w[k], t, self.sun_w, self.sun_over_ref, lit, fp)
 
-    def _glint_display(self, k: int, rgb: np.ndarray) -> np.ndarray:
-        """``rgb`` (sRGB uint8, pinhole) with the glint of frame k added in linear light at its
-        water pixels (the clean camera's path)."""
-        g = self._glint(k)
-        if g is None:
-            return rgb
+    def _world_display(self, k: int, rgb: np.ndarray) -> np.ndarray:
+        """``rgb`` (sRGB uint8, pinhole) with the cars' shadows and the glint of frame k applied in
+        linear light at their pixels (the clean camera's path)."""
         flat = rgb.reshape(-1, 3)
-        idx = self._water[0]
-        flat[idx] = colour.srgb_from_linear(colour.linear_from_srgb(flat[idx]) + g[:, None])
+        if self._shadow is not None:
+            idx, fac = self._shadow
+            flat[idx] = colour.srgb_from_linear(colour.linear_from_srgb(flat[idx]) * fac[:, None])
+        g = self._glint(k)
+        if g is not None:
+            idx = self._water[0]
+            flat[idx] = colour.srgb_from_linear(colour.linear_from_srgb(flat[idx]) + g[:, None])
         return rgb
 
     def _remap(self, img, depth):
@@ -216,6 +233,8 @@ class FrameRenderer:
     def _physical(self, k, rgb, depth):
         r, s = self.real, self.plan.scenario
         lin = colour.linear_from_srgb(rgb)
+        if self._shadow is not None:
+            lin.reshape(-1, 3)[self._shadow[0]] *= self._shadow[1][:, None]
         g = self._glint(k)
         if g is not None:
             lin.reshape(-1, 3)[self._water[0]] += g[:, None]

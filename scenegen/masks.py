@@ -4,29 +4,32 @@ lie on things that move.
 ``masks/NNNNNN.png`` (8-bit grey, the sensor's pixel grid like the image and the depth; the
 world at mid-exposure like the depth) holds one code per pixel:
 
-====  ============  =============================================================
-code  name          moves between exposures
-====  ============  =============================================================
-0     none          (nothing drawn: beyond the far plane)
-1     ground        no (terrain, roads and water are one surface)
-2     building      no
-3     tree          when the scenario's ``[wind]`` is enabled (crowns sway)
-4     vehicle       yes (``[traffic]``)
-5     marker        no
-6     water         when the scenario's ``[water]`` is enabled (waves, sun glint)
-====  ============  =============================================================
+====  ==============  ===========================================================
+code  name            moves between exposures
+====  ==============  ===========================================================
+0     none            (nothing drawn: beyond the far plane)
+1     ground          no (terrain, roads and water are one surface)
+2     building        no
+3     tree            when the scenario's ``[wind]`` is enabled (crowns sway)
+4     vehicle         yes (``[traffic]``)
+5     marker          no
+6     water           when the scenario's ``[water]`` is enabled (waves, sun glint)
+7     vehicle_shadow  yes (``[traffic]`` in a lit world with shadows: a car's shadow on the
+                      ground or a marker, :mod:`scenegen.moving_shadows`)
+====  ==============  ===========================================================
 
 A dataset has masks when its world moves (``[wind]``, ``[traffic]`` or ``[water]`` enabled). The
 codes come from the renderer's mesh names (``terrain_I_J``, ``walls_I_J``, ``roofs_I_J``,
 ``trees_I_J``, ``vehicles``, ``marker_ID``) in a flat-colour pass of the same scene; water is
 ground whose texture is water (:func:`scenegen.water.in_view`), marked only where the ponds have
-waves (with ``[water]`` off it stays ground: still and unlit by the sun's glint).
+waves (with ``[water]`` off it stays ground: still and unlit by the sun's glint); a car's shadow
+is ground, water or marker in a car's shadow at the exposure (:mod:`scenegen.moving_shadows`).
 """
 
 from __future__ import annotations
 
-NONE, GROUND, BUILDING, TREE, VEHICLE, MARKER, WATER = range(7)
-NAMES = ("none", "ground", "building", "tree", "vehicle", "marker", "water")
+NONE, GROUND, BUILDING, TREE, VEHICLE, MARKER, WATER, VEHICLE_SHADOW = range(8)
+NAMES = ("none", "ground", "building", "tree", "vehicle", "marker", "water", "vehicle_shadow")
 _PREFIX = (("terrain_", GROUND), ("walls_", BUILDING), ("roofs_", BUILDING), ("trees_", TREE),
            ("vehicles", VEHICLE), ("marker_", MARKER))  # fmt: skip
 
@@ -46,4 +49,6 @@ def wanted(scenario) -> bool:
 
 def moving_codes(wind_enabled: bool, traffic_enabled: bool, water_enabled: bool = False) -> tuple[int, ...]:
     """The codes of what moves between exposures in a world with that wind, traffic and water."""
-    return tuple(c for c, on in ((TREE, wind_enabled), (VEHICLE, traffic_enabled), (WATER, water_enabled)) if on)
+    moves = ((TREE, wind_enabled), (VEHICLE, traffic_enabled), (WATER, water_enabled),
+             (VEHICLE_SHADOW, traffic_enabled))  # fmt: skip
+    return tuple(c for c, on in moves if on)

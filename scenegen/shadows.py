@@ -1,12 +1,15 @@
 """Cast shadows from the sun: is the straight line from a point towards the sun blocked?
 
-The world is static, so shadows are baked into the tile textures and the objects'
-vertex colours at texture resolution, by casting a ray from every texel (and vertex)
-towards the sun against the casters, exactly:
+The static world's shadows are baked into the tile textures and the objects' vertex
+colours at texture resolution, by casting a ray from every texel (and vertex) towards the
+sun against the casters; the moving things' shadows are cast at every exposure, from the
+pixels' points. Exactly, per caster:
 
 - tree crowns: ellipsoids with a vertical axis (ray-quadric intersection);
 - buildings: convex solids, four walls, the floor and one (flat) or two (gable) roof
   planes (Cyrus-Beck clipping of the ray against the half-spaces);
+- moving things (the cars, per frame: :mod:`scenegen.moving_shadows`): oriented boxes (the
+  slab test);
 - the relief: a horizon field ``G(p) = max_d (H(p + d u) - d tan e)`` over the distances
   ``d`` towards the sun (``u`` the sun's horizontal direction, ``e`` its elevation), built
   by doubling on a grid of the DEM's resolution (``G_2d(p) = max(G_d(p), G_d(p + d u) - d
@@ -152,6 +155,26 @@ def buildings_block(points_w: np.ndarray, sun: Sun, buildings, bins: Bins | None
         leave = np.where(npd[None, :] > 0, tk, np.inf).min(axis=1)
         parallel_out = np.any((np.abs(npd)[None, :] < 1e-12) & (num < 0), axis=1)
         hit[cand[(np.maximum(enter, EPS_M) <= leave) & ~parallel_out]] = True
+    return hit
+
+
+def boxes_block(points_w: np.ndarray, sun: Sun, centres, axes, half) -> np.ndarray:
+    """True where the ray towards the sun from ``points_w (n, 3)`` passes through one of the
+    oriented boxes (centres (k, 3), axes (k, 3, 3) with the box's unit axes as rows,
+    half-extents (k, 3)): the slab test, the ray inside all three slabs of a box at once,
+    beyond ``EPS_M``. For a handful of boxes (the cars near a shadow); no binning."""
+    p = np.asarray(points_w, dtype=float)
+    s = sun.direction_w
+    hit = np.zeros(len(p), dtype=bool)
+    for c, A, h in zip(np.asarray(centres, float), np.asarray(axes, float), np.asarray(half, float)):
+        q = (p - c) @ A.T  # the points in the box's axes
+        d = A @ s  # the ray's direction there
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = (-h - q) / d
+            t1 = (h - q) / d
+        lo = np.where(np.abs(d) < 1e-12, np.where(np.abs(q) <= h, -np.inf, np.inf), np.minimum(t0, t1))
+        hi = np.where(np.abs(d) < 1e-12, np.where(np.abs(q) <= h, np.inf, -np.inf), np.maximum(t0, t1))
+        hit |= np.maximum(lo.max(axis=1), EPS_M) <= hi.min(axis=1)
     return hit
 
 

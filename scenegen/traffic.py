@@ -17,8 +17,9 @@ A car is a body of 4.5 × 1.8 × 0.8 m above 0.3 m of ground clearance with a ca
 rendered terrain under its centre. Paint colours follow the world's car-colour shares (white
 35 %, black 19 %, grey 18 %, silver 9 %, blue 7 %, red 7 %, other 5 %: the industry's yearly
 colour-popularity reports), the cabin darker (glass). Shaded by Lambert from the scene's sun
-and sky when the world is lit (else the clean look's fixed shading); they cast no shadows
-and receive none (a moving caster cannot be baked into the ground textures).
+and sky when the world is lit (else the clean look's fixed shading); they receive no cast
+shadows, and cast theirs on the ground at every exposure (:mod:`scenegen.moving_shadows`: a
+moving caster cannot be baked into the ground textures).
 """
 
 from __future__ import annotations
@@ -131,17 +132,42 @@ def _boxes(centers: np.ndarray, headings: np.ndarray, size, z0: np.ndarray) -> t
     return V, np.einsum("va,kax->kvx", _UNIT_N, basis)
 
 
+def cars_in(spec: TerrainSpec, tr: Traffic, t_s: float, box_xy, margin_m: float = 0.0):
+    """The cars whose centres lie within ``margin_m`` + a car's length of ``box_xy`` = (x0, x1,
+    y0, y1) at ``t_s``: centres (k, 2), unit headings (k, 2), paint (k, 3) and the rendered
+    terrain's height under each centre (k,), where the car stands."""
+    xy, head, paint = tr.cars_at(t_s)
+    x0, x1, y0, y1 = box_xy
+    m = max(BODY[0], BODY[1]) + margin_m
+    keep = (xy[:, 0] > x0 - m) & (xy[:, 0] < x1 + m) & (xy[:, 1] > y0 - m) & (xy[:, 1] < y1 + m)
+    xy, head, paint = xy[keep], head[keep], paint[keep]
+    return xy, head, paint, surface_height(spec, xy[:, 0], xy[:, 1]) if len(xy) else np.zeros(0)
+
+
+ROOF_M = CLEARANCE_M + BODY[2] + CABIN[2]  # a car's height above the road
+
+
+def car_solids(xy: np.ndarray, head: np.ndarray, ground: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cars' two boxes each (body, then cabin; car by car) as oriented boxes: centres
+    (2k, 3), axes (2k, 3, 3: forward, right, up as rows) and half-extents (2k, 3), in w (m)."""
+    k = len(xy)
+    f = np.column_stack([head, np.zeros(k)])
+    r = np.column_stack([head[:, 1], -head[:, 0], np.zeros(k)])
+    u = np.tile([0.0, 0.0, 1.0], (k, 1))
+    axes = np.repeat(np.stack([f, r, u], axis=1), 2, axis=0)
+    body_c = np.column_stack([xy, ground + CLEARANCE_M + BODY[2] / 2])
+    cabin_c = np.column_stack([xy - CABIN_BACK_M * head, ground + CLEARANCE_M + BODY[2] + CABIN[2] / 2])
+    centres = np.stack([body_c, cabin_c], axis=1).reshape(-1, 3)
+    half = np.tile(np.array([BODY, CABIN], dtype=float) / 2, (k, 1))
+    return centres, axes, half
+
+
 def car_parts(spec: TerrainSpec, tr: Traffic, t_s: float, box_xy, shading) -> list[MeshPart]:
     """The cars inside ``box_xy`` = (x0, x1, y0, y1) at ``t_s`` as one mesh part (vertex
     colours, the plain ``paint`` texture); ``shading(normals (k, 3)) -> (k, 3)`` multipliers."""
-    xy, head, paint = tr.cars_at(t_s)
-    x0, x1, y0, y1 = box_xy
-    m = max(BODY[0], BODY[1])
-    keep = (xy[:, 0] > x0 - m) & (xy[:, 0] < x1 + m) & (xy[:, 1] > y0 - m) & (xy[:, 1] < y1 + m)
-    if not keep.any():
+    xy, head, paint, ground = cars_in(spec, tr, t_s, box_xy)
+    if not len(xy):
         return []
-    xy, head, paint = xy[keep], head[keep], paint[keep]
-    ground = surface_height(spec, xy[:, 0], xy[:, 1])
     body = _boxes(xy, head, BODY, ground + CLEARANCE_M)
     cabin = _boxes(xy - CABIN_BACK_M * head, head, CABIN, ground + CLEARANCE_M + BODY[2])
     V, N = (np.stack([b, c], axis=1).reshape(-1, 3) for b, c in zip(body, cabin))  # car by car: body, cabin
