@@ -27,7 +27,6 @@ by construction.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 INLIER, MOVING, WATER, REPETITIVE, OTHER = range(5)
@@ -58,21 +57,19 @@ def ncc(gray: np.ndarray, a_uv: np.ndarray, b_uv: np.ndarray, half: int = HALF_P
     return out
 
 
-def classify(root, names, img_idx, uv, proj, bad, mask_cause, moving_codes, water_code) -> np.ndarray:
+def classify(gray_of, img_idx, uv, proj, bad, mask_cause, moving_codes, water_code) -> np.ndarray:
     """The outlier cause (module docstring) of every observation: ``img_idx`` (n,) image of each,
     ``uv`` (n, 2) measured pixel, ``proj`` (n, 2) the true point's projection there (NaN when it
     has none), ``bad`` (n,) outlier flags, ``mask_cause`` (n,) mask code under it (-1: no masks).
-    Reads the images that hold outliers the masks do not explain."""
+    ``gray_of(k)`` reads image k in grey (the pipeline's reader: an unreadable image is its error);
+    called for the images that hold outliers the masks do not explain."""
     out = np.where(bad, OTHER, INLIER)
     out[bad & np.isin(mask_cause, [c for c in moving_codes if c != water_code])] = MOVING
     out[bad & (mask_cause == water_code) & np.isin(water_code, moving_codes)] = WATER
     left = np.flatnonzero(out == OTHER)
     for k in np.unique(img_idx[left]):
         sel = left[img_idx[left] == k]
-        gray = cv2.imread(str(root / "images" / names[k]), cv2.IMREAD_GRAYSCALE)
-        if gray is None:
-            continue
-        r = ncc(gray, uv[sel], proj[sel])
+        r = ncc(gray_of(int(k)), uv[sel], proj[sel])
         out[sel[r >= REPETITIVE_NCC]] = REPETITIVE
     return out
 

@@ -347,7 +347,9 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     err = obs[:, 1:3] - proj
     bad = ~np.all(np.isfinite(err), axis=1) | (np.linalg.norm(np.nan_to_num(err, nan=1e9), axis=1) > cfg.outlier_px)
     cause = observation_causes(b, img_idx, obs[:, 1:3])
-    outlier_cause = causes.classify(b.root, b.names, img_idx, obs[:, 1:3], proj, bad, cause, b.moving, masks.WATER)
+    outlier_cause = causes.classify(
+        lambda k: _gray(b.root, b.names[k]), img_idx, obs[:, 1:3], proj, bad, cause, b.moving, masks.WATER
+    )
     on_moving = np.isin(cause, b.moving)
     track_moving = np.zeros(len(tracks), dtype=bool)
     np.logical_or.at(track_moving, tid, on_moving)

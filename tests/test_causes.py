@@ -8,35 +8,33 @@ from matching import causes
 from scenegen import masks, terrain
 
 
-def _image(tmp_path, gray):
-    (tmp_path / "images").mkdir(exist_ok=True)
-    cv2.imwrite(str(tmp_path / "images" / "a.png"), gray)
-    return ["a.png"]
-
-
-def test_look_alike_places_are_repetitive_and_the_rest_other(tmp_path):
+def test_look_alike_places_are_repetitive_and_the_rest_other():
     rng = np.random.default_rng(4)
     g = np.clip(128 + 40 * rng.standard_normal((200, 300)), 0, 255).astype(np.uint8)
     g = cv2.GaussianBlur(g, (0, 0), 1.0)
     # crop rows on the left half: a period of 30 px
     u = np.arange(150)
     g[:, :150] = (128 + 60 * np.cos(2 * np.pi * u / 30.0))[None, :].astype(np.uint8)
-    names = _image(tmp_path, g)
+
+    def gray_of(k):
+        assert k == 0
+        return g
+
     uv = np.array([[40.0, 100], [200, 100], [40, 100], [60, 100], [100, 60], [250, 150]])
     proj = np.array([[70.0, 100], [240, 100], [43, 100], [np.nan, np.nan], [130, 160], [260, 150]])
     bad = np.array([True, True, True, True, True, False])
     mask = np.array([masks.GROUND] * 4 + [masks.VEHICLE, masks.WATER])
-    got = causes.classify(tmp_path, names, np.zeros(6, int), uv, proj, bad, mask, (masks.VEHICLE, masks.WATER),
+    got = causes.classify(gray_of, np.zeros(6, int), uv, proj, bad, mask, (masks.VEHICLE, masks.WATER),
                           masks.WATER)  # fmt: skip
     # one period along the rows: repetitive; in noise: other; overlapping patches: other (they
     # share pixels); no true position: other; on a car: moving; an inlier on water: inlier
     assert got.tolist() == [causes.REPETITIVE, causes.OTHER, causes.OTHER, causes.OTHER, causes.MOVING,
                             causes.INLIER]  # fmt: skip
-    water_bad = causes.classify(tmp_path, names, np.zeros(1, int), uv[5:], proj[5:], np.array([True]),
+    water_bad = causes.classify(gray_of, np.zeros(1, int), uv[5:], proj[5:], np.array([True]),
                                 mask[5:], (masks.WATER,), masks.WATER)  # fmt: skip
     assert water_bad.tolist() == [causes.WATER]
     # water that does not move (no [water]) explains nothing
-    still = causes.classify(tmp_path, names, np.zeros(1, int), uv[5:], proj[5:], np.array([True]), mask[5:], (),
+    still = causes.classify(gray_of, np.zeros(1, int), uv[5:], proj[5:], np.array([True]), mask[5:], (),
                             masks.WATER)  # fmt: skip
     assert still.tolist() == [causes.OTHER]
     assert causes.counts(got) == {"moving": 1, "water": 0, "repetitive": 1, "other": 3}
