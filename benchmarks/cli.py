@@ -230,9 +230,10 @@ def _run_peer(args) -> int:
         return _peer_gtsam_nav(args)
     if args.pipeline == "evo":
         return _peer_evo(args)
-    from .peers.colmap_run import run_colmap
+    from .peers.colmap_run import GRAVITY_OUT, OUT, run_colmap
 
-    s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr))
+    gravity = args.pipeline == "colmap-gravity"
+    s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr), gravity=gravity)
     a = s["scores"]["none"]
     print(f"COLMAP {s['colmap']}: {a['images_registered']} of {a['images_total']} images registered, "
           f"{a['points']} points, {s['wall_s']['total']:.1f} s")  # fmt: skip
@@ -247,7 +248,7 @@ def _run_peer(args) -> int:
         if o:
             line += "   ours " + " ".join(f"{o[part][k]['rmse']:8.3f}" for k in keys)
         print(line)
-    print(f"results: {args.dir}/peers/colmap/report.md, summary.json")
+    print(f"results: {args.dir}/{GRAVITY_OUT if gravity else OUT}/report.md, summary.json")
     return 0
 
 
@@ -473,13 +474,15 @@ def main(argv=None) -> int:
     g.set_defaults(func=_cmd_gate)
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
-        "pipeline", choices=["colmap", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo", "table"],
-        help="colmap: pycolmap's features, matching and mapping; gtsam-at: GTSAM's bundle adjustment on our AT's "
-        "block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS positions only); theia-at: "
-        "TheiaSfM's bundle adjuster on it (positions and attitudes); gtsam-nav: GTSAM's IMU preintegration with our "
-        "vision fixes (iSAM2 and smoother); pyins: python-ins's filter on our IMU and our vision fixes; evo: "
-        "our navigation and AT scores recomputed by evo from the TUM files; table: only rewrite DIR/peers/report.md, "
-        "the table of every peer run on the dataset (each peer run rewrites it too)",
+        "pipeline",
+        choices=["colmap", "colmap-gravity", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo", "table"],
+        help="colmap: pycolmap's features, matching and incremental mapping with GPS priors; colmap-gravity: the "
+        "same features and matches, COLMAP's global mapper with the IMU's gravity; gtsam-at: GTSAM's bundle "
+        "adjustment on our AT's block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS "
+        "positions only); theia-at: TheiaSfM's bundle adjuster on it (positions and attitudes); gtsam-nav: GTSAM's "
+        "IMU preintegration with our vision fixes (iSAM2 and smoother); pyins: python-ins's filter on our IMU and "
+        "our vision fixes; evo: our navigation and AT scores recomputed by evo from the TUM files; table: only "
+        "rewrite DIR/peers/report.md, the table of every peer run on the dataset (each peer run rewrites it too)",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
     pe.set_defaults(func=_cmd_peer)

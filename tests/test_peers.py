@@ -224,6 +224,46 @@ def test_peer_colmap_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert a["points_with_truth"] > 100
     assert json.loads((root / "peers" / "colmap" / "summary.json").read_text())["scores"]["none"] == a
     assert "COLMAP (absolute)" in (root / "peers" / "colmap" / "report.md").read_text()
+    # the global mapper with the IMU's gravity, on the same database: in w within the GPS and IMU errors
+    g = run_colmap(root, ColmapConfig(max_num_features=2048, neighbours=10), gravity=True)
+    b = g["scores"]["none"]
+    assert b["images_registered"] >= 0.8 * b["images_total"]
+    assert max(b["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
+    # gravity holds the tilt (the 2 deg attitude priors' mean); the heading rests on GPS centres 10 m apart
+    assert max(b["eo"][k]["rmse"] for k in ("omega", "phi")) < 2.0
+    assert g["wall_s"]["features"] == s["wall_s"]["features"]  # the features and matches were not made again
+    assert "gravity" in (root / "peers" / "colmap-gravity" / "report.md").read_text()
+
+
+def test_gravity_similarity_recovers_a_known_transform_even_from_one_straight_strip(rng):
+    """An analytic construction: cameras in w along a line (a similarity to points would be
+    undetermined), carried into a model frame by a known similarity; their measured down in the
+    camera is w's down seen by the true camera."""
+    from scipy.spatial.transform import Rotation
+
+    from benchmarks.peers.colmap_run import gravity_similarity
+
+    def C_from_rotvec(v):
+        return Rotation.from_rotvec(v).as_matrix()
+
+    n = 30
+    pos_w = np.column_stack([np.linspace(0, 400, n), 0.3 * np.linspace(0, 400, n), np.full(n, 200.0)])
+    C_wc = np.array([C_from_rotvec(np.r_[np.pi, 0, 0] + rng.normal(0, 0.05, 3)) for _ in range(n)])
+    down_c = np.einsum("nji,j->ni", C_wc, [0.0, 0.0, -1.0])
+    for _ in range(5):
+        s, C, t = float(rng.uniform(0.05, 20)), C_from_rotvec(rng.normal(0, 2, 3)), rng.normal(0, 100, 3)
+        # the model frame: x_w = s C x_m + t, so x_m = C^T (x_w - t) / s and C_mc = C^T C_wc
+        pos_m = (pos_w - t) @ C / s
+        C_mc = np.einsum("ji,njk->nik", C, C_wc)
+        sim = gravity_similarity(C_mc, pos_m, down_c, pos_w)
+        assert sim.scale == pytest.approx(s, rel=1e-9)
+        np.testing.assert_allclose(sim.C, C, atol=1e-9)
+        np.testing.assert_allclose(sim.t, t, atol=1e-6)
+    # a gravity tilted by 1 degree about the strip's line (the roll positions cannot see) tilts the model so
+    line = np.array([1.0, 0.3, 0.0]) / np.hypot(1.0, 0.3)
+    tilt = C_from_rotvec(np.radians(1.0) * line)
+    sim = gravity_similarity(C_wc, pos_w, np.einsum("nji,j->ni", C_wc, tilt @ [0.0, 0.0, -1.0]), pos_w)
+    np.testing.assert_allclose(sim.C, tilt.T, atol=1e-9)
 
 
 def test_tum_body_trajectories_score_like_our_navigation(tiny_nav_dataset, tmp_path):

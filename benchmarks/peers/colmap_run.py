@@ -1,5 +1,6 @@
 """``uavbench peer colmap DIR``: COLMAP (pycolmap) as a peer pipeline on a rendered dataset,
-scored like our AT and reported beside it.
+scored like our AT and reported beside it; ``uavbench peer colmap-gravity DIR``: the same with
+the IMU's gravity and COLMAP's global mapper.
 
 COLMAP gets what our AT gets: the rendered images, the true camera (``PINHOLE`` or ``OPENCV``,
 held fixed) and the GPS/IMU projection centres as position priors with their covariance
@@ -7,9 +8,23 @@ held fixed) and the GPS/IMU projection centres as position priors with their cov
 from the priors) and incremental mapping with ``use_prior_position`` (prior-position
 bundle adjustment; the model comes out in the map frame w). No ground control.
 
-Stages write into ``DIR/peers/colmap/`` and are kept when complete (``database.db`` with
-its stage marks, ``sparse/`` the model as COLMAP binary and text), so a killed run
-resumes with the stage it was in. Results: ``summary.json`` (last) and ``report.md``.
+With gravity (``colmap-gravity``): the same features and matches, each image's pose prior also
+carrying the direction of gravity in its camera (``PosePrior.gravity``, "down" in COLMAP's
+camera axes, which are ours: from the GPS/IMU attitude of ``eo/measured.csv``), and COLMAP's
+global mapper (GLOMAP's rotation averaging with ``use_gravity``, global positioning, bundle
+adjustment with the camera held fixed). The incremental mapper has no use for gravity, and the
+global mapper none for position priors: its model comes out in a frame of its own and is put
+in w by the similarity that takes the model's mean gravity (the priors' directions carried into
+the model by its rotations) onto w's down and fits the rest (heading, scale, offset: four
+parameters) to the GPS centres (:func:`gravity_similarity`). On one straight strip position
+priors alone leave the roll about the flight line free (the incremental mapper's failure);
+gravity fixes it.
+
+Stages write into ``DIR/peers/colmap/`` (the incremental mapper; the features and matches both
+use) and ``DIR/peers/colmap-gravity/`` (its own copy of the database with gravity, the global
+model), and are kept when complete (``database.db`` with its stage marks, ``sparse/`` the model
+as COLMAP binary and text, in w), so a killed run resumes with the stage it was in. Results:
+``summary.json`` (last) and ``report.md`` in each.
 """
 
 from __future__ import annotations
@@ -24,15 +39,17 @@ import numpy as np
 
 from scenegen import dataset as ds
 from scenegen import parallel
+from scenegen.axes import C_wc_from_opk
 from scenegen.camera import camera_from_dict
 from scenegen.errors import UavBenchError
 
 from .. import metrics
 from ..at import read_eo_adjusted
 from .colmap_model import read_model
-from .score import poses_from_colmap, poses_from_opk, score_points, score_poses
+from .score import Similarity, poses_from_colmap, poses_from_opk, score_points, score_poses
 
 OUT = "peers/colmap"
+GRAVITY_OUT = "peers/colmap-gravity"
 
 
 @dataclass(frozen=True)
@@ -75,15 +92,47 @@ def _done(out: Path, stage: str, key: str) -> dict | None:
     return info if info.get("key") == key else None
 
 
-def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None) -> dict:
-    """Run COLMAP on the dataset at ``root`` and score it; returns ``summary.json``'s content."""
-    pc = _pycolmap()
-    say = progress or (lambda m: None)
-    d = ds.Dataset(root)
+def gravity_similarity(C_wc, pos, down_c, pos_w) -> Similarity:
+    """The similarity taking a model (cameras ``C_wc`` (n, 3, 3) to its frame, centres ``pos``
+    (n, 3)) into w: its rotation takes the model's mean gravity (each camera's measured down
+    ``down_c`` (n, 3), unit, carried into the model's frame by its rotation) onto w's down
+    (0, 0, -1) and turns about the vertical; heading, scale and offset are the least-squares
+    fit of the centres to ``pos_w`` (n, 3), the GPS: in plane a 2-D similarity (Umeyama), in
+    height the offset at that scale. Needs two distinct centres, not three off a line."""
+    g = np.einsum("nij,nj->ni", np.asarray(C_wc, float), np.asarray(down_c, float)).mean(axis=0)
+    g /= np.linalg.norm(g)
+    z = np.array([0.0, 0.0, -1.0])
+    v, c = np.cross(g, z), float(g @ z)
+    if c < -1 + 1e-12:  # upside down: half a turn about x
+        R1 = np.diag([1.0, -1.0, -1.0])
+    else:
+        V = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+        R1 = np.eye(3) + V + V @ V / (1 + c)  # the shortest rotation taking g onto z
+    a = np.asarray(pos, float) @ R1.T
+    b = np.asarray(pos_w, float)
+    ma, mb = a[:, :2].mean(axis=0), b[:, :2].mean(axis=0)
+    A, B = a[:, :2] - ma, b[:, :2] - mb
+    var = float(np.mean(np.sum(A * A, axis=1)))
+    if var <= 0:
+        raise ValueError("pos: the centres coincide; heading and scale are not determined")
+    U, S, Vt = np.linalg.svd(B.T @ A / len(a))
+    D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
+    R2 = U @ D @ Vt
+    scale = float(np.trace(np.diag(S) @ D) / var)
+    C = np.eye(3)
+    C[:2, :2] = R2
+    C = C @ R1
+    t = np.empty(3)
+    t[:2] = mb - scale * R2 @ ma
+    t[2] = float(np.mean(b[:, 2] - scale * a[:, 2]))
+    return Similarity(scale, C, t)
+
+
+def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[Path, str, dict]:
+    """The features and matches stages (in ``peers/colmap``, shared by both mappers): the
+    database's path, the stages' key and their wall times."""
     out = d.root / OUT
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").unlink(missing_ok=True)
-    threads = cfg.threads or parallel.cores()
     names, _, meas, meas_sig = d.eo("eo/measured.csv")
     model, params = _camera_args(d)
     key = ds.json_text({"config": asdict(cfg), "scenario": ds.sha256_file(d.root / "scenario.json")})
@@ -133,9 +182,24 @@ def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None) -> dict:
         pc.match_spatial(db_path, matching_options=mo, pairing_options=po, device=pc.Device.cpu)
         _mark(out, "matches", {"key": key, "wall_s": time.perf_counter() - t1})
     wall["matches"] = _done(out, "matches", key)["wall_s"]
+    return db_path, key, wall
 
+
+def _write_model(rec, out: Path) -> None:
+    """``rec`` as ``out/sparse/{bin,txt}``, replaced whole (written aside, then renamed)."""
+    sparse, tmp = out / "sparse", out / "sparse.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / "bin").mkdir(parents=True)
+    (tmp / "txt").mkdir()
+    rec.write_binary(str(tmp / "bin"))
+    rec.write_text(str(tmp / "txt"))
+    shutil.rmtree(sparse, ignore_errors=True)
+    tmp.rename(sparse)
+
+
+def _map_incremental(pc, d: ds.Dataset, db_path: Path, key: str, cfg: ColmapConfig, threads: int, say) -> dict:
+    out = d.root / OUT
     t2 = time.perf_counter()
-    sparse = out / "sparse"
     if not _done(out, "mapping", key):
         say("colmap: incremental mapping with position priors")
         shutil.rmtree(out / "mapper", ignore_errors=True)
@@ -150,24 +214,86 @@ def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None) -> dict:
         recs = pc.incremental_mapping(db_path, d.root / "images", out / "mapper", opts)
         if not recs:
             raise UavBenchError(f"{d.root}: COLMAP registered no model")
-        best = max(recs.values(), key=lambda r: r.num_reg_images())
-        tmp = out / "sparse.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        (tmp / "bin").mkdir(parents=True)
-        (tmp / "txt").mkdir()
-        best.write_binary(str(tmp / "bin"))
-        best.write_text(str(tmp / "txt"))
-        shutil.rmtree(sparse, ignore_errors=True)
-        tmp.rename(sparse)
+        _write_model(max(recs.values(), key=lambda r: r.num_reg_images()), out)
         _mark(out, "mapping", {"key": key, "wall_s": time.perf_counter() - t2, "models": len(recs)})
-    info = _done(out, "mapping", key)
+    return _done(out, "mapping", key)
+
+
+def _map_global(pc, d: ds.Dataset, db_src: Path, key: str, cfg: ColmapConfig, threads: int, say) -> dict:
+    out = d.root / GRAVITY_OUT
+    out.mkdir(parents=True, exist_ok=True)
+    # the global model depends on the very database it maps (COLMAP's matching is not repeatable)
+    key = ds.json_text({"stages": key, "database": ds.sha256_file(db_src), "mapper": "global, gravity"})
+    t2 = time.perf_counter()
+    if not _done(out, "mapping", key):
+        say("colmap: global mapping with the IMU's gravity")
+        (out / "mapping.done.json").unlink(missing_ok=True)
+        names, _, meas, _ = d.eo("eo/measured.csv")
+        down = dict(zip(names, np.einsum("nji,j->ni", C_wc_from_opk(meas[:, 3:]), [0.0, 0.0, -1.0])))
+        tmp = out / "database.db.tmp"
+        shutil.copyfile(db_src, tmp)
+        db = pc.Database.open(tmp)
+        try:
+            by_id = {im.image_id: im.name for im in db.read_all_images()}
+            for p in db.read_all_pose_priors():
+                p.gravity = down[by_id[p.corr_data_id.id]]
+                db.update_pose_prior(p)
+        finally:
+            db.close()
+        tmp.replace(out / "database.db")
+        shutil.rmtree(out / "mapper", ignore_errors=True)
+        (out / "mapper").mkdir()
+        o = pc.GlobalPipelineOptions()
+        o.num_threads = o.mapper.num_threads = threads
+        o.random_seed = o.mapper.random_seed = o.mapper.rotation_averaging.random_seed = cfg.seed
+        o.mapper.rotation_averaging.use_gravity = True
+        ba = o.mapper.bundle_adjustment
+        ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
+        recs = pc.global_mapping(out / "database.db", d.root / "images", out / "mapper", o)
+        if not recs:
+            raise UavBenchError(f"{d.root}: COLMAP's global mapper registered no model")
+        best = max(recs.values(), key=lambda r: r.num_reg_images())
+        ims = [im for im in best.images.values() if im.has_pose]
+        C = np.array([im.cam_from_world().rotation.matrix().T for im in ims])
+        sim = gravity_similarity(C, np.array([im.projection_center() for im in ims]),
+                                 np.array([down[im.name] for im in ims]), _gps(d, [im.name for im in ims]))  # fmt: skip
+        best.transform(pc.Sim3d(np.column_stack([sim.scale * sim.C, sim.t])))
+        _write_model(best, out)
+        into_w = {"scale": sim.scale, "rotation_deg": float(np.degrees(np.arccos(np.clip((np.trace(sim.C) - 1) / 2,
+                                                                                      -1, 1))))}  # fmt: skip
+        _mark(out, "mapping", {"key": key, "wall_s": time.perf_counter() - t2, "models": len(recs), "into_w": into_w})
+    return _done(out, "mapping", key)
+
+
+def _gps(d: ds.Dataset, names) -> np.ndarray:
+    all_names, _, meas, _ = d.eo("eo/measured.csv")
+    at = {n: k for k, n in enumerate(all_names)}
+    return meas[[at[n] for n in names], :3]
+
+
+def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None, gravity: bool = False) -> dict:
+    """Run COLMAP on the dataset at ``root`` and score it (``gravity``: the global mapper with the
+    IMU's gravity, module docstring); returns ``summary.json``'s content."""
+    pc = _pycolmap()
+    say = progress or (lambda m: None)
+    d = ds.Dataset(root)
+    out = d.root / (GRAVITY_OUT if gravity else OUT)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").unlink(missing_ok=True)
+    threads = cfg.threads or parallel.cores()
+    db_path, key, wall = _database(pc, d, cfg, threads, say)
+    mapper = _map_global if gravity else _map_incremental
+    info = mapper(pc, d, db_path, key, cfg, threads, say)
     wall["mapping"] = info["wall_s"]
     wall["total"] = wall["features"] + wall["matches"] + wall["mapping"]
 
-    m = read_model(sparse / "bin")
+    m = read_model(out / "sparse" / "bin")
     est = poses_from_colmap(m)
     summary = {"dataset": str(d.root), "scenario": d.json("scenario.json")["name"], "config": asdict(cfg),
-               "colmap": pc.__version__, "models": info["models"], "wall_s": wall, "scores": {}}  # fmt: skip
+               "colmap": pc.__version__, "mapper": "global, IMU gravity" if gravity else "incremental, GPS priors",
+               "models": info["models"], "wall_s": wall, "scores": {}}  # fmt: skip
+    if gravity:
+        summary["into_w"] = info["into_w"]
     for align in ("none", "sim3"):
         try:
             s, sim = score_poses(d, est, align)
@@ -217,14 +343,24 @@ def _ours(d: ds.Dataset) -> dict | None:
 
 def _report(s: dict) -> str:
     ours = s["ours"]
+    grav = "into_w" in s
     a, b = s["scores"]["none"], s["scores"]["sim3"]
     if "skipped" in b:  # no similarity (one straight strip): a dash, and why below
         b = None
     lines = [
-        f"# Peer: COLMAP {s['colmap']} on {s['scenario']}",
+        f"# Peer: COLMAP {s['colmap']} on {s['scenario']}" + (", global mapper with the IMU's gravity" if grav else ""),
         "",
-        "COLMAP's own SIFT, spatial matching and incremental mapping with GPS position priors, the true "
-        "camera held fixed, no ground control; our pipeline: our tie points and GCP-free AT (mode a, seed 0).",
+        (
+            "COLMAP's own SIFT and spatial matching, its global mapper (rotation averaging with each image's "
+            "gravity from the GPS/IMU attitude, global positioning, bundle adjustment), the true camera held "
+            "fixed, no ground control; its model put in w by the similarity that aligns its mean gravity with "
+            "w's down and fits heading, scale and offset to the GPS centres (four parameters"
+            + (f": scale {s['into_w']['scale']:.6f}, rotation {s['into_w']['rotation_deg']:.3f} deg)" if grav else ")")
+            if grav
+            else "COLMAP's own SIFT, spatial matching and incremental mapping with GPS position priors, the true "
+            "camera held fixed, no ground control"
+        )
+        + "; our pipeline: our tie points and GCP-free AT (mode a, seed 0).",
         "",
         "| metric | unit | ours (absolute) | COLMAP (absolute) | ours (after 7-parameter similarity) "
         "| COLMAP (after 7-parameter similarity) |",

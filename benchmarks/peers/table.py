@@ -3,7 +3,7 @@ rewritten by each ``uavbench peer`` run (and by ``uavbench peer table DIR``).
 
 AT: ours and each AT peer on our AT's block (``gtsam-at``, ``theia-at``, ``colmap-ba``: the
 peer as a user gets it, and given our final observations and sigma) and COLMAP end to end
-(``colmap``, its own features and mapping: its registered images only). Navigation: ours and
+(``colmap``, ``colmap-gravity``: its own features and mapping, its registered images only). Navigation: ours and
 each peer on our IMU and our fixes (``gtsam-nav``, ``pyins``). The same metrics as ours
 (absolute RMSE against the truth); the model each solver solves is named in its row.
 """
@@ -60,13 +60,17 @@ def collect(root) -> dict:
         if s.get("same_cost"):
             at.append(_at_row(f"{label}, our final observations and sigma", model + "; the cost of our last round",
                               s["same_cost"]))  # fmt: skip
-    s = _read(root, "colmap")
-    if s is not None and "eo" in s["scores"].get("none", {}):
-        a = s["scores"]["none"]
-        row = _at_row("COLMAP end to end", f"its own features and mapping; {a['images_registered']} of "
-                      f"{a['images_total']} images registered", a)  # fmt: skip
-        row["solve_s"] = s["wall_s"]["total"]
-        at.append(row)
+    for name, label, how in (
+        ("colmap", "COLMAP end to end", "its own features and incremental mapping, GPS priors"),
+        ("colmap-gravity", "COLMAP end to end, gravity", "its own features, global mapping with the IMU's gravity, "
+         "put in w on the GPS centres"),
+    ):  # fmt: skip
+        s = _read(root, name)
+        if s is not None and "eo" in s["scores"].get("none", {}):
+            a = s["scores"]["none"]
+            row = _at_row(label, f"{how}; {a['images_registered']} of {a['images_total']} images registered", a)
+            row["solve_s"] = s["wall_s"]["total"]
+            at.append(row)
     for name, keys in (
         ("gtsam-nav", {"gtsam_causal": "GTSAM iSAM2 (causal)", "gtsam_smoother": "GTSAM smoother (not a filter)",
                        "gtsam_ins_only": "GTSAM INS only (flat frame)"}),
