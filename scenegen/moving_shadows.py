@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from . import masks, terrain
+from .camera import project_c, rays_c
 from .light import irradiance_ratio
 from .shadows import boxes_block
 from .traffic import BODY, ROOF_M, car_solids, cars_in
@@ -61,15 +62,18 @@ class CarShadows:
         h, w = depth.shape
         R = np.asarray(C_wc, dtype=np.float64)
         c = np.asarray(pos_w, dtype=np.float64)
-        f, cx, cy = cam.f_px, cam.cx_px, cam.cy_px
+
+        def points(u, v, d):  # the pixels' points in w
+            return c + (rays_c(cam, np.column_stack([u, v]).astype(np.float64)) * d[:, None]) @ R.T
+
         # the view's ground box from a coarse grid of its pixels
         vs, us = np.mgrid[0:h:16, 0:w:16]
         dc = depth[vs, us].astype(np.float64)
         ok = np.isfinite(dc)
         if not ok.any():
             return None
-        pc = c + (np.stack([(us[ok] - cx) / f, (vs[ok] - cy) / f, np.ones(ok.sum())], axis=1) * dc[ok, None]) @ R.T
-        pad = 16 * float(dc[ok].max()) / f
+        pc = points(us[ok], vs[ok], dc[ok])
+        pad = 16 * float(dc[ok].max()) / cam.f_px
         box = (pc[:, 0].min() - pad, pc[:, 0].max() + pad, pc[:, 1].min() - pad, pc[:, 1].max() + pad)
         xy, head, _, ground = cars_in(self.spec, self.scene.traffic, t_s, box, self.reach_m)
         if not len(xy):
@@ -87,11 +91,10 @@ class CarShadows:
             gx1, gy1 = ends.max(axis=0) + r
             corners = np.array([(x, y, z) for x in (gx0, gx1) for y in (gy0, gy1)
                                 for z in (ground[k] - 2.0, ground[k] + ROOF_M + 0.5)])  # fmt: skip
-            q = (corners - c) @ R  # in the camera's axes
-            if np.any(q[:, 2] <= 0):
+            uv = project_c(cam, (corners - c) @ R)  # NaN behind the camera
+            if not np.isfinite(uv).all():
                 continue  # behind or beside the camera: not a nadir-like view of it
-            u = f * q[:, 0] / q[:, 2] + cx
-            v = f * q[:, 1] / q[:, 2] + cy
+            u, v = uv[:, 0], uv[:, 1]
             u0, u1 = max(int(math.floor(u.min())), 0), min(int(math.ceil(u.max())), w - 1)
             v0, v1 = max(int(math.floor(v.min())), 0), min(int(math.ceil(v.max())), h - 1)
             if u0 > u1 or v0 > v1:
@@ -102,8 +105,7 @@ class CarShadows:
             if not len(flat):
                 continue
             pv, pu = np.divmod(flat, w)
-            d = depth.ravel()[flat].astype(np.float64)
-            p = c + (np.stack([(pu - cx) / f, (pv - cy) / f, np.ones(len(flat))], axis=1) * d[:, None]) @ R.T
+            p = points(pu, pv, depth.ravel()[flat].astype(np.float64))
             sel = slice(2 * k, 2 * k + 2)
             hit = boxes_block(p, self.sun, centres[sel], axes[sel], half[sel])
             found.append((flat[hit], p[hit]))
