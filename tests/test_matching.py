@@ -207,3 +207,65 @@ def test_a_failing_five_point_solver_costs_the_pair_not_the_stage(monkeypatch):
     assert E_none is None and not inl.any()  # every attempt failed: the pair is not verified
     R, tt = relative_pose(cam, xa, xb, E)  # its LMEDS start fails too: the RANSAC start alone
     assert angle_between(R, np.eye(3)) < 1e-3 and abs(abs(tt[0]) - 1) < 1e-3
+
+
+def test_colmap_feature_rows_are_the_joined_decimal_text():
+    """The COLMAP export's vectorised rows against the plain join they replace."""
+    from matching.pipeline import _rows_text
+
+    rng = np.random.default_rng(8)
+    vals = rng.integers(0, 256, (50, 128)).astype(np.uint8)
+    vals[0] = 0
+    vals[1] = 255
+    head = [f"{x:.3f} {y:.3f} 1.500 {a:.5f}".encode() for x, y, a in rng.uniform(-1, 3000, (50, 3))]
+    want = b"".join(h + b" " + " ".join(map(str, row.tolist())).encode() + b"\n" for h, row in zip(head, vals))
+    assert _rows_text(head, vals) == want
+    assert _rows_text([], vals[:0]) == b""
+
+
+def test_colmap_export_writes_what_the_plain_loops_write(tmp_path):
+    """`_write_colmap` (vectorised) against the per-feature, per-pair loops it replaced."""
+    from types import SimpleNamespace
+
+    from matching.pipeline import _write_colmap
+
+    rng = np.random.default_rng(21)
+    n_img, n_feat = 6, 300
+    feats = [SimpleNamespace(xy=rng.uniform(0, 2000, (n_feat, 2)).astype(np.float32),
+                             desc=rng.uniform(0, 255, (n_feat, 128)).astype(np.float32),
+                             size=rng.uniform(1, 20, n_feat).astype(np.float32),
+                             angle=rng.uniform(0, 360, n_feat).astype(np.float32)) for _ in range(n_img)]  # fmt: skip
+    tracks = []
+    for _ in range(400):
+        ims = rng.choice(n_img, size=int(rng.integers(2, 6)), replace=False)
+        tracks.append(np.column_stack([ims, rng.integers(0, n_feat, len(ims))]))
+    b = SimpleNamespace(names=[f"{k:06d}.png" for k in range(n_img)])
+    (tmp_path / "new" / "features").mkdir(parents=True)
+    _write_colmap(tmp_path / "new", b, feats, tracks)
+
+    used: dict = {}
+    for t in tracks:
+        for im, ft in t:
+            used.setdefault(int(im), {})[int(ft)] = 0
+    for im, m in used.items():
+        order = sorted(m)
+        for new, old in enumerate(order):
+            m[old] = new
+        f = feats[im]
+        desc = np.clip(np.rint(f.desc[order]), 0, 255).astype(np.uint8)
+        lines = [f"{len(order)} 128"]
+        for r, old in enumerate(order):
+            x, y = f.xy[old] + 0.5
+            lines.append(f"{x:.3f} {y:.3f} {f.size[old] / 2:.3f} {np.radians(f.angle[old]):.5f} "
+                         + " ".join(map(str, desc[r])))  # fmt: skip
+        assert (tmp_path / "new" / "features" / f"{b.names[im]}.txt").read_text() == "\n".join(lines) + "\n"
+    pairs: dict = {}
+    for t in tracks:
+        for a in range(len(t)):
+            for c in range(a + 1, len(t)):
+                i, j = int(t[a, 0]), int(t[c, 0])
+                pairs.setdefault((i, j), []).append((used[i][int(t[a, 1])], used[j][int(t[c, 1])]))
+    out = []
+    for (i, j), lst in sorted(pairs.items()):
+        out += [f"{b.names[i]} {b.names[j]}"] + [f"{p} {q}" for p, q in lst] + [""]
+    assert (tmp_path / "new" / "matches.txt").read_text() == "\n".join(out) + "\n"
