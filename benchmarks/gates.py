@@ -37,6 +37,9 @@ def check(metrics: dict, gates: list[Gate]) -> list[GateResult]:
             out.append(GateResult(g, None, False, f"{label}: the gate is in {g.unit}, the metric in {m['unit']}"))
             continue
         v = m.get("value") if g.stat == "value" else (m.get("seeds") or {}).get(g.stat)
+        if v is None and m.get("not_computed"):
+            out.append(GateResult(g, None, False, f"{label}: not computed: {m['not_computed']}"))
+            continue
         if v is None:
             out.append(GateResult(g, None, False, f"{label}: no {g.stat} in the report (run more seeds?)"))
             continue

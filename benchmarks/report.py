@@ -21,6 +21,8 @@ from the matching stage. Everything but ``timing`` is a pure function of the inp
 
 from __future__ import annotations
 
+from estimators.at.problem import AUTO_COVARIANCE_MAX_IMAGES
+
 from . import metrics as mx
 from .gates import GateResult
 
@@ -52,8 +54,16 @@ def at_metrics(at: dict) -> dict:
         if "true_outliers" in runs[0]:
             frac = [x["true_outliers"]["rejected"] / max(1, x["true_outliers"]["in_block"]) for x in runs]
             _metric(out, f"at.{mode}.true_outliers_rejected_fraction", frac, "1")
-        for g, v in r["monte_carlo"]["empirical_over_posterior_groups"].items():
+        groups = r["monte_carlo"]["empirical_over_posterior_groups"]
+        for g, v in groups.items():
             out[f"at.{mode}.empirical_over_posterior.{g.replace(' ', '_')}"] = {"value": float(v), "unit": "1"}
+        if not groups and runs[0]["counts"]["images"] > AUTO_COVARIANCE_MAX_IMAGES:  # said, not silently absent
+            why = (
+                f"the AT gives no posterior covariance for blocks of more than {AUTO_COVARIANCE_MAX_IMAGES:,} "
+                f"images ({runs[0]['counts']['images']:,} here: the dense inverse of the reduced normal matrix)"
+            )
+            for g in ("EO_position", "EO_attitude", "ground_points"):
+                out[f"at.{mode}.empirical_over_posterior.{g}"] = {"value": None, "unit": "1", "not_computed": why}
     return out
 
 

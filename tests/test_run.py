@@ -163,3 +163,12 @@ def test_dask_cluster_gives_the_same_results(tiny_run, tiny_file, tmp_path):
     assert _comparable(rep) == _comparable(tiny_run[1])
     ref = json.loads((tiny_run[0] / "manifest.json").read_text())["files"]
     assert json.loads((tmp_path / "r" / "manifest.json").read_text())["files"] == ref
+
+
+def test_a_gate_on_a_metric_not_computed_fails_saying_why():
+    from benchmarks.gates import check
+    from benchmarks.spec import Gate
+
+    m = {"at.a.empirical_over_posterior.EO_position": {"value": None, "unit": "1", "not_computed": "no covariance"}}
+    (r,) = check(m, [Gate("at.a.empirical_over_posterior.EO_position", 0.5, 2.0, "1")])
+    assert not r.passed and "not computed: no covariance" in r.message

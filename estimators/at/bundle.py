@@ -40,7 +40,7 @@ from threadpoolctl import threadpool_limits
 from . import normal, observations, schur
 from .collinearity import depth, jacobians, project
 from .intersection import direct_georeferencing
-from .problem import ATConfig, ATError, ATResult, Block
+from .problem import AUTO_COVARIANCE_MAX_IMAGES, ATConfig, ATError, ATResult, Block
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -339,7 +339,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     history: list = []
     solver_state: dict = {}
     iterations = 0
-    want_cov = cfg.covariance == "yes" or (cfg.covariance == "auto" and block.images <= 1000)
+    want_cov = cfg.covariance == "yes" or (cfg.covariance == "auto" and block.images <= AUTO_COVARIANCE_MAX_IMAGES)
     l2 = replace(cfg, robust="none")
     rnd = 0
     it_last = 0
