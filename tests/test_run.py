@@ -172,3 +172,24 @@ def test_a_gate_on_a_metric_not_computed_fails_saying_why():
     m = {"at.a.empirical_over_posterior.EO_position": {"value": None, "unit": "1", "not_computed": "no covariance"}}
     (r,) = check(m, [Gate("at.a.empirical_over_posterior.EO_position", 0.5, 2.0, "1")])
     assert not r.passed and "not computed: no covariance" in r.message
+
+
+def test_a_block_over_the_covariance_limit_reports_its_ratios_as_not_computed():
+    from benchmarks.report import at_metrics
+    from estimators.at.problem import AUTO_COVARIANCE_MAX_IMAGES
+
+    def block(images):
+        run = {
+            "before": {"X": {"rmse": 2.0, "unit": "m"}},
+            "after": {"X": {"rmse": 0.1, "unit": "m"}},
+            "posterior_sigma_rms": {},
+            "sigma0": 1.0,
+            "sigma_image_estimated_px": 0.05,
+            "counts": {"images": images, "ground_points": 5, "image_points": 9, "rejected": 0, "iterations": 3},
+        }
+        return {"modes": {"a": {"runs": [run], "monte_carlo": {"empirical_over_posterior_groups": {}}}}}
+
+    big = at_metrics(block(AUTO_COVARIANCE_MAX_IMAGES + 1))["at.a.empirical_over_posterior.EO_position"]
+    assert big["value"] is None and "posterior covariance" in big["not_computed"]
+    # at or under the limit an absent ratio is not excused: the gate says it is not in the report
+    assert "at.a.empirical_over_posterior.EO_position" not in at_metrics(block(AUTO_COVARIANCE_MAX_IMAGES))
