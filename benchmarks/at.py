@@ -81,6 +81,7 @@ def score(res, block: Block, eo_true: np.ndarray, X_true: np.ndarray) -> dict:
         "after": after,
         "after_over_before_pct": ratio,
         "posterior_sigma_rms": post,
+        "posterior_not_computed": res.covariance_skipped,
         "counts": {
             "images": block.images,
             "ground_points": int(res.point_used.sum()),

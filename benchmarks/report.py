@@ -21,8 +21,6 @@ from the matching stage. Everything but ``timing`` is a pure function of the inp
 
 from __future__ import annotations
 
-from estimators.at.problem import AUTO_COVARIANCE_MAX_IMAGES
-
 from . import metrics as mx
 from .gates import GateResult
 
@@ -57,11 +55,8 @@ def at_metrics(at: dict) -> dict:
         groups = r["monte_carlo"]["empirical_over_posterior_groups"]
         for g, v in groups.items():
             out[f"at.{mode}.empirical_over_posterior.{g.replace(' ', '_')}"] = {"value": float(v), "unit": "1"}
-        if not groups and runs[0]["counts"]["images"] > AUTO_COVARIANCE_MAX_IMAGES:  # said, not silently absent
-            why = (
-                f"the AT gives no posterior covariance for blocks of more than {AUTO_COVARIANCE_MAX_IMAGES:,} "
-                f"images ({runs[0]['counts']['images']:,} here: the dense inverse of the reduced normal matrix)"
-            )
+        why = runs[0].get("posterior_not_computed")
+        if not groups and why:  # said, not silently absent
             for g in ("EO_position", "EO_attitude", "ground_points"):
                 out[f"at.{mode}.empirical_over_posterior.{g}"] = {"value": None, "unit": "1", "not_computed": why}
     return out

@@ -224,3 +224,11 @@ def test_a_point_that_leaves_every_time_it_is_readmitted_does_not_hold_the_stop_
     assert not res.point_used[cursed]
     assert res.dropped["points_diverged"] == 2 and res.dropped["points_readmitted"] >= 1
     assert res.rounds < ATConfig().max_rounds and res.rounds <= base.rounds + 2, (res.rounds, base.rounds)
+
+
+def test_the_at_says_why_it_gave_no_covariance(rng):
+    block, _ = synthetic_block(rng, strip_eo())
+    res = adjust(block, ATConfig(covariance="no"))
+    assert res.eo_cov is None and "covariance = 'no'" in res.covariance_skipped
+    res = adjust(block, ATConfig())
+    assert res.eo_cov is not None and res.covariance_skipped == ""

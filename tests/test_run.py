@@ -176,20 +176,21 @@ def test_a_gate_on_a_metric_not_computed_fails_saying_why():
 
 def test_a_block_over_the_covariance_limit_reports_its_ratios_as_not_computed():
     from benchmarks.report import at_metrics
-    from estimators.at.problem import AUTO_COVARIANCE_MAX_IMAGES
 
-    def block(images):
+    def block(why):
         run = {
             "before": {"X": {"rmse": 2.0, "unit": "m"}},
             "after": {"X": {"rmse": 0.1, "unit": "m"}},
             "posterior_sigma_rms": {},
+            "posterior_not_computed": why,
             "sigma0": 1.0,
             "sigma_image_estimated_px": 0.05,
-            "counts": {"images": images, "ground_points": 5, "image_points": 9, "rejected": 0, "iterations": 3},
+            "counts": {"images": 1001, "ground_points": 5, "image_points": 9, "rejected": 0, "iterations": 3},
         }
         return {"modes": {"a": {"runs": [run], "monte_carlo": {"empirical_over_posterior_groups": {}}}}}
 
-    big = at_metrics(block(AUTO_COVARIANCE_MAX_IMAGES + 1))["at.a.empirical_over_posterior.EO_position"]
+    big = at_metrics(block("the AT gives no posterior covariance for blocks of more than 1,000 images"))
+    big = big["at.a.empirical_over_posterior.EO_position"]
     assert big["value"] is None and "posterior covariance" in big["not_computed"]
-    # at or under the limit an absent ratio is not excused: the gate says it is not in the report
-    assert "at.a.empirical_over_posterior.EO_position" not in at_metrics(block(AUTO_COVARIANCE_MAX_IMAGES))
+    # without a reason from the AT an absent ratio is not excused: the gate says it is not in the report
+    assert "at.a.empirical_over_posterior.EO_position" not in at_metrics(block(""))

@@ -340,6 +340,14 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     solver_state: dict = {}
     iterations = 0
     want_cov = cfg.covariance == "yes" or (cfg.covariance == "auto" and block.images <= AUTO_COVARIANCE_MAX_IMAGES)
+    cov_skipped = ""
+    if not want_cov:
+        cov_skipped = (
+            "the AT was told not to compute the posterior covariance (covariance = 'no')"
+            if cfg.covariance == "no"
+            else f"the AT gives no posterior covariance for blocks of more than {AUTO_COVARIANCE_MAX_IMAGES:,} "
+            f"images ({block.images:,} here: the dense inverse of the reduced normal matrix)"
+        )
     l2 = replace(cfg, robust="none")
     rnd = 0
     it_last = 0
@@ -477,4 +485,5 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         components=components,
         solver=f"{solver_state['solver']} (band {solver_state['band']} images after {solver_state['how']} ordering)",
         timings_s=timings,
+        covariance_skipped=cov_skipped,
     )

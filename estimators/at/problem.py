@@ -183,3 +183,4 @@ class ATResult:
     components: int  # connected parts of the block (images linked by shared points)
     solver: str
     timings_s: dict
+    covariance_skipped: str = ""  # why eo_cov / X_cov are None ("" when they were computed)
