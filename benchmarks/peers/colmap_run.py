@@ -42,6 +42,7 @@ from scenegen import parallel
 from scenegen.axes import C_wc_from_opk
 from scenegen.camera import camera_from_dict
 from scenegen.errors import UavBenchError
+from scenegen.rotations import angle_between
 
 from .. import metrics
 from ..at import read_eo_adjusted
@@ -230,6 +231,7 @@ def _map_global(pc, d: ds.Dataset, db_src: Path, key: str, cfg: ColmapConfig, th
         (out / "mapping.done.json").unlink(missing_ok=True)
         names, _, meas, _ = d.eo("eo/measured.csv")
         down = dict(zip(names, np.einsum("nji,j->ni", C_wc_from_opk(meas[:, 3:]), [0.0, 0.0, -1.0])))
+        gps = dict(zip(names, meas[:, :3]))
         tmp = out / "database.db.tmp"
         shutil.copyfile(db_src, tmp)
         db = pc.Database.open(tmp)
@@ -255,20 +257,14 @@ def _map_global(pc, d: ds.Dataset, db_src: Path, key: str, cfg: ColmapConfig, th
         best = max(recs.values(), key=lambda r: r.num_reg_images())
         ims = [im for im in best.images.values() if im.has_pose]
         C = np.array([im.cam_from_world().rotation.matrix().T for im in ims])
-        sim = gravity_similarity(C, np.array([im.projection_center() for im in ims]),
-                                 np.array([down[im.name] for im in ims]), _gps(d, [im.name for im in ims]))  # fmt: skip
+        centres = np.array([im.projection_center() for im in ims])
+        sim = gravity_similarity(C, centres, np.array([down[im.name] for im in ims]),
+                                 np.array([gps[im.name] for im in ims]))  # fmt: skip
         best.transform(pc.Sim3d(np.column_stack([sim.scale * sim.C, sim.t])))
         _write_model(best, out)
-        into_w = {"scale": sim.scale, "rotation_deg": float(np.degrees(np.arccos(np.clip((np.trace(sim.C) - 1) / 2,
-                                                                                      -1, 1))))}  # fmt: skip
+        into_w = {"scale": sim.scale, "rotation_deg": float(np.degrees(angle_between(np.eye(3), sim.C)))}
         _mark(out, "mapping", {"key": key, "wall_s": time.perf_counter() - t2, "models": len(recs), "into_w": into_w})
     return _done(out, "mapping", key)
-
-
-def _gps(d: ds.Dataset, names) -> np.ndarray:
-    all_names, _, meas, _ = d.eo("eo/measured.csv")
-    at = {n: k for k, n in enumerate(all_names)}
-    return meas[[at[n] for n in names], :3]
 
 
 def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None, gravity: bool = False) -> dict:

@@ -18,6 +18,7 @@ from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.camera import camera_from_dict
 from scenegen.errors import DatasetError
 from scenegen.interchange import read_tum
+from scenegen.rotations import angle_between
 
 from .. import metrics
 from .colmap_model import ColmapModel
@@ -131,13 +132,9 @@ def score_against(names, eo_true, est: Poses, align: str = "none") -> tuple[dict
         "images_total": int(len(names)),
     }
     if sim is not None:
-        out["similarity"] = {"scale": sim.scale, "rotation_deg": float(np.degrees(_angle(sim.C))),
+        out["similarity"] = {"scale": sim.scale, "rotation_deg": float(np.degrees(angle_between(np.eye(3), sim.C))),
                              "translation_m": sim.t.tolist()}  # fmt: skip
     return out, sim
-
-
-def _angle(C) -> float:
-    return float(np.arccos(np.clip((np.trace(C) - 1) / 2, -1, 1)))
 
 
 def true_points(d: ds.Dataset, m: ColmapModel) -> np.ndarray:
