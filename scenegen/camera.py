@@ -147,6 +147,31 @@ def rays_c(cam: Camera, uv_px) -> np.ndarray:
     return np.concatenate([xy, np.ones((len(xy), 1))], axis=1)
 
 
+def points_w(cam: Camera, C_wc, pos_w, uv_px, z) -> np.ndarray:
+    """The points ``(n, 3)`` in w of pixels ``uv_px`` ``(n, 2)`` at z-depths ``z`` ``(n,)`` (m),
+    seen from the pose ``C_wc`` (camera axes to w) and ``pos_w``."""
+    ray = rays_c(cam, np.asarray(uv_px, dtype=np.float64))
+    return (
+        np.asarray(pos_w, dtype=np.float64)
+        + (ray * np.asarray(z, dtype=np.float64)[:, None]) @ np.asarray(C_wc, dtype=np.float64).T
+    )
+
+
+def view_box_w(cam: Camera, C_wc, pos_w, depth: np.ndarray, step: int = 16) -> tuple[float, float, float, float] | None:
+    """The horizontal box ``(x0, x1, y0, y1)`` in w (m) of what a view's ``depth`` (h, w) shows,
+    from every ``step``-th pixel, grown by ``step`` pixels' footprint at the farthest depth; None
+    when nothing is drawn."""
+    h, w = depth.shape
+    vs, us = np.mgrid[0:h:step, 0:w:step]
+    dc = depth[vs, us].astype(np.float64)
+    ok = np.isfinite(dc)
+    if not ok.any():
+        return None
+    p = points_w(cam, C_wc, pos_w, np.column_stack([us[ok], vs[ok]]), dc[ok])
+    pad = step * float(dc[ok].max()) / cam.f_px
+    return p[:, 0].min() - pad, p[:, 0].max() + pad, p[:, 1].min() - pad, p[:, 1].max() + pad
+
+
 def photo_mm_from_px(cam: Camera, uv_px) -> np.ndarray:
     """Photo coordinates (mm, principal-point origin, x right, y up: frame p) from pixels."""
     uv = np.asarray(uv_px, dtype=float)

@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from . import masks, terrain
-from .camera import project_c, rays_c
+from .camera import points_w, project_c, view_box_w
 from .light import irradiance_ratio
 from .shadows import boxes_block
 from .traffic import BODY, ROOF_M, car_solids, cars_in
@@ -62,19 +62,9 @@ class CarShadows:
         h, w = depth.shape
         R = np.asarray(C_wc, dtype=np.float64)
         c = np.asarray(pos_w, dtype=np.float64)
-
-        def points(u, v, d):  # the pixels' points in w
-            return c + (rays_c(cam, np.column_stack([u, v]).astype(np.float64)) * d[:, None]) @ R.T
-
-        # the view's ground box from a coarse grid of its pixels
-        vs, us = np.mgrid[0:h:16, 0:w:16]
-        dc = depth[vs, us].astype(np.float64)
-        ok = np.isfinite(dc)
-        if not ok.any():
+        box = view_box_w(cam, R, c, depth)
+        if box is None:
             return None
-        pc = points(us[ok], vs[ok], dc[ok])
-        pad = 16 * float(dc[ok].max()) / cam.f_px
-        box = (pc[:, 0].min() - pad, pc[:, 0].max() + pad, pc[:, 1].min() - pad, pc[:, 1].max() + pad)
         xy, head, _, ground = cars_in(self.spec, self.scene.traffic, t_s, box, self.reach_m)
         if not len(xy):
             return None
@@ -105,7 +95,7 @@ class CarShadows:
             if not len(flat):
                 continue
             pv, pu = np.divmod(flat, w)
-            p = points(pu, pv, depth.ravel()[flat].astype(np.float64))
+            p = points_w(cam, R, c, np.column_stack([pu, pv]), depth.ravel()[flat])
             sel = slice(2 * k, 2 * k + 2)
             hit = boxes_block(p, self.sun, centres[sel], axes[sel], half[sel])
             found.append((flat[hit], p[hit]))

@@ -62,7 +62,7 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
-from . import terrain
+from . import camera, terrain
 
 G = 9.81  # m/s^2
 SURFACE_TENSION = 0.0728  # N/m, water at 20 C
@@ -386,21 +386,13 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
     R = np.asarray(C_wc, dtype=np.float64)
     c = np.asarray(pos_w, dtype=np.float64)
 
-    def points(vv, uu, d):
-        ray = np.stack([(uu - cx) / f, (vv - cy) / f, np.ones_like(uu, dtype=np.float64)], axis=-1)
-        return c + (ray * d[..., None]) @ R.T
-
     # the tiles a coarse grid of the view's pixels falls in (with a margin): any water there?
-    vs, us = np.mgrid[0:h:16, 0:w:16]
-    dc = depth[vs, us].astype(np.float64)
-    ok = np.isfinite(dc)
-    if not ok.any():
+    box = camera.view_box_w(cam, R, c, depth)
+    if box is None:
         return None
-    pc = points(vs[ok].astype(float), us[ok].astype(float), dc[ok])
-    pad = 16 * float(np.nanmax(dc[ok])) / f + spec.tile_m
-    x0, x1 = pc[:, 0].min() - pad, pc[:, 0].max() + pad
-    y0, y1 = pc[:, 1].min() - pad, pc[:, 1].max() + pad
-    gx, gy = np.meshgrid(np.arange(x0, x1 + spec.tile_m, spec.tile_m), np.arange(y0, y1 + spec.tile_m, spec.tile_m))
+    S = spec.tile_m
+    x0, x1, y0, y1 = box[0] - S, box[1] + S, box[2] - S, box[3] + S
+    gx, gy = np.meshgrid(np.arange(x0, x1 + S, S), np.arange(y0, y1 + S, S))
     if not ponds.wet_tiles(gx.ravel(), gy.ravel()):
         return None
     flat = np.flatnonzero(np.isfinite(depth))
@@ -413,7 +405,7 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
     idx = idx[~terrain.on_road(spec, x[idx], y[idx])]
     if not len(idx):
         return None
-    p = points(vv[idx].astype(float), uu[idx].astype(float), d[idx])
+    p = camera.points_w(cam, R, c, np.column_stack([uu[idx], vv[idx]]), d[idx])
     keep = np.abs(p[:, 2] - terrain.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
     x0, x1, y0, y1 = p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()
     for mx, my, r in exclusions:
