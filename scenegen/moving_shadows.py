@@ -48,12 +48,7 @@ class CarShadows:
         self.diffuse = scene.lighting.diffuse_fraction
         s = self.sun.direction_w
         self.reach_m = ROOF_M * math.hypot(s[0], s[1]) / max(s[2], 1e-3)  # a roof's shadow's length
-        self._fns: dict = {}
-
-    def _shading(self, i: int, j: int):
-        if (i, j) not in self._fns:
-            self._fns[(i, j)] = self.scene.shading(i, j)
-        return self._fns[(i, j)]
+        self._shading_of = scene.shading_by_tile()
 
     def in_view(self, cam, C_wc, pos_w, depth, labels, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """The pixels of a pinhole view (``cam``, pose ``C_wc``/``pos_w``, its ``depth`` and cause
@@ -124,6 +119,6 @@ class CarShadows:
         lit = np.empty(len(x), dtype=np.float64)
         for i, j in set(zip(ti.tolist(), tj.tolist(), strict=True)):
             m = (ti == i) & (tj == j)
-            lit[m] = self._shading(i, j)(pts[m], nrm[m])
+            lit[m] = self._shading_of((i + 0.5) * S, (j + 0.5) * S)(pts[m], nrm[m])
         dark = irradiance_ratio(nrm, self.sun, self.diffuse, 1.0).astype(np.float64)
         return np.minimum(dark / np.maximum(lit, 1e-6), 1.0).astype(np.float32)

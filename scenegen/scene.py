@@ -97,7 +97,7 @@ class SceneModel:
         if markers is not None and len(markers.ids):
             r = markers.side_m * 0.75 + 1.0
             self.exclusions = [(x, y, r) for x, y in markers.centres_w[:, :2]]
-            parts, tex = marker_parts(spec, markers, self._marker_shading() if lighting is not None else None)
+            parts, tex = marker_parts(spec, markers, self.shading_by_tile() if lighting is not None else None)
             self.marker_parts = parts
             self.textures.update(tex)
 
@@ -202,8 +202,9 @@ class SceneModel:
 
         return fn
 
-    def _marker_shading(self):
-        """``shading_of(x, y)``: the shading function of the tile under (x, y), one per tile."""
+    def shading_by_tile(self):
+        """``shading_of(x, y)``: the shading function (:meth:`shading`) of the tile under the
+        point (x, y) (m), each made once and kept (the markers' and the cars' shadows' lookups)."""
         fns: dict = {}
         S = self.spec.tile_m
 
