@@ -10,7 +10,7 @@ from conftest import AT_C_M as C_M
 from conftest import AT_PIX as PIX
 from conftest import strip_eo, synthetic_block
 
-from estimators.at import normal, observations
+from estimators.at import cofactor, normal, observations
 from estimators.at.bundle import _huber_k, _prior_residual, _Problem, _robust, initial_points
 from estimators.at.collinearity import jacobians, project
 from estimators.at.problem import ATConfig
@@ -101,7 +101,8 @@ def test_the_point_covariance_is_the_dense_inverse(rng):
     Q = np.linalg.inv(N)
     k = 6 * pb.m
     red = normal.reduce(ne, pb.pattern)
-    Q_pp = normal.point_covariance(ne, red, Q[:k, :k], pb.pattern)
+    pat = pb.pattern
+    Q_pp = normal.point_covariance(ne, red, cofactor.dense_blocks(Q[:k, :k], pat.block_row, pat.block_col), pat)
     idx = np.arange(pb.p)
     ref = Q[k:, k:].reshape(pb.p, 3, pb.p, 3)[idx, :, idx, :]
     np.testing.assert_allclose(Q_pp, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())

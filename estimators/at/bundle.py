@@ -37,7 +37,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from threadpoolctl import threadpool_limits
 
-from . import normal, observations, schur
+from . import cofactor, normal, observations, schur
 from .collinearity import depth, jacobians, project
 from .intersection import direct_georeferencing
 from .problem import AUTO_COVARIANCE_MAX_IMAGES, ATConfig, ATError, ATResult, Block
@@ -222,6 +222,30 @@ def _iterate(pb: _Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, s
     return eo, X, it, False, np.zeros(pb.p, bool)
 
 
+def _cofactor_method(cfg: ATConfig, m: int, solver: str) -> tuple[str, str]:
+    """How the posterior cofactors are computed (:mod:`.cofactor`): ``"dense"``, ``"band"`` or
+    ``""`` (not computed), and why not.
+
+    Up to ``AUTO_COVARIANCE_MAX_IMAGES`` images the dense inverse (as it always was); above, the
+    banded factor's selected inverse when the solver is the band (1,143 images, band 68: 3.4 s
+    where the dense inverse took 27 s, equal to 1.1e-8 of each block's scale); a block too wide
+    for the band gets the dense inverse only when asked for (``covariance = "yes"``).
+    """
+    if cfg.covariance == "no":
+        return "", "the AT was told not to compute the posterior covariance (covariance = 'no')"
+    if m <= AUTO_COVARIANCE_MAX_IMAGES:
+        return "dense", ""
+    if solver == "band":
+        return "band", ""
+    if cfg.covariance == "yes":
+        return "dense", ""
+    return "", (
+        f"the AT gives no posterior covariance for blocks of more than {AUTO_COVARIANCE_MAX_IMAGES:,} images "
+        f"whose reduced normal matrix is solved as a sparse matrix ({m:,} images here, solver {solver}: "
+        "the band is too wide for its selected inverse; covariance = 'yes' computes the dense inverse)"
+    )
+
+
 def _components(block: Block, active: np.ndarray) -> int:
     img, pt = block.image[active], block.point[active]
     g = sp.csr_matrix((np.ones(len(img)), (img, pt)), shape=(block.images, block.n_points))
@@ -339,15 +363,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     history: list = []
     solver_state: dict = {}
     iterations = 0
-    want_cov = cfg.covariance == "yes" or (cfg.covariance == "auto" and block.images <= AUTO_COVARIANCE_MAX_IMAGES)
     cov_skipped = ""
-    if not want_cov:
-        cov_skipped = (
-            "the AT was told not to compute the posterior covariance (covariance = 'no')"
-            if cfg.covariance == "no"
-            else f"the AT gives no posterior covariance for blocks of more than {AUTO_COVARIANCE_MAX_IMAGES:,} "
-            f"images ({block.images:,} here: the dense inverse of the reduced normal matrix)"
-        )
     l2 = replace(cfg, robust="none")
     rnd = 0
     it_last = 0
@@ -386,10 +402,15 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         r_total = 2 * len(pb.obs) - 3 * pb.p
         r_i = float(r_total)
         red = normal.reduce(ne, pb.pattern)
-        Q_ee = Qd = None
-        if want_cov:
-            Q_ee = normal.eo_cofactor(red.N_red)
-            Qd = normal.diagonal_blocks(Q_ee, block.images)
+        Qd = Qp = None
+        method, cov_skipped = _cofactor_method(cfg, block.images, solver_state["solver"])
+        if method:
+            pat = pb.pattern
+            t1 = time.perf_counter()
+            Qd, Qp = cofactor.eo_cofactor_blocks(
+                red.N_red, pat.block_row, pat.block_col, method, solver_state["order"], solver_state["band"]
+            )
+            timings["cofactors"] = timings.get("cofactors", 0.0) + time.perf_counter() - t1
             r_i = r_total - float(np.sum(6.0 - np.einsum("mii,mi->m", Qd, pb.prior_w)))
         sig_est = sig * np.sqrt(omega_i / max(r_i, 1.0))
         sig_next = sig_est if cfg.estimate_image_sigma else sig
@@ -447,10 +468,10 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     vpv = float(np.sum(w[:, None] * v * v) + np.sum(pb.prior_w * _prior_residual(block, eo) ** 2))
     sigma0 = float(np.sqrt(vpv / r_total)) if r_total > 0 else float("nan")
     eo_cov = X_cov = None
-    if want_cov:
+    if Qd is not None:
         eo_cov = sigma0**2 * Qd
         X_cov = np.full((block.n_points, 3, 3), np.nan)
-        X_cov[pb.points] = sigma0**2 * normal.point_covariance(ne, red, Q_ee, pb.pattern)
+        X_cov[pb.points] = sigma0**2 * normal.point_covariance(ne, red, Qp, pb.pattern)
     timings["statistics"] = time.perf_counter() - t0
     X_out = np.full((block.n_points, 3), np.nan)
     X_out[pb.points] = Xc

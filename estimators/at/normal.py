@@ -171,6 +171,37 @@ def choose_solver(requested: str, N_red: sp.csr_matrix, m: int, xy: np.ndarray |
     return ("band" if band_bytes <= 1 << 30 else "sparse"), order, band, how
 
 
+def _scale(N_red: sp.csr_matrix) -> np.ndarray:
+    """Jacobi scale ``1 / sqrt(diag N_red)``; refuses a parameter without weight."""
+    dg = N_red.diagonal()
+    if np.any(dg <= 0):
+        raise ATError("the reduced normal matrix has a non-positive diagonal (an EO parameter without weight)")
+    return 1.0 / np.sqrt(dg)
+
+
+def _permutation(order: np.ndarray) -> np.ndarray:
+    """Scalar unknowns in the image ``order`` (6 per image)."""
+    return (np.asarray(order)[:, None] * 6 + np.arange(6)[None, :]).ravel()
+
+
+def band_storage(N_red: sp.csr_matrix, order: np.ndarray, band: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Jacobi-scaled ``N_red`` in the image ``order`` as LAPACK's lower band storage.
+
+    Returns ``ab (6 band + 6, 6 m)`` (``ab[d, j] = A[j + d, j]`` of ``A = D N_red D`` permuted),
+    the scale ``diag D (6 m,)`` and the permutation ``(6 m,)`` (position in the order -> unknown).
+    ``band`` is the largest image distance of a non-zero block in that order (:func:`bandwidth`).
+    """
+    n = N_red.shape[0]
+    s = _scale(N_red)
+    Ds = sp.diags(s)
+    perm = _permutation(order)
+    Ap = (Ds @ N_red @ Ds).tocsr()[perm][:, perm]
+    coo = sp.tril(Ap).tocoo()
+    ab = np.zeros((6 * band + 6, n))
+    ab[coo.row - coo.col, coo.col] = coo.data
+    return ab, s, perm
+
+
 def solve_reduced(solver: str, N_red: sp.csr_matrix, b: np.ndarray, order: np.ndarray, band: int) -> np.ndarray:
     """Solve ``N_red x = b`` (symmetric positive definite), Jacobi-scaled.
 
@@ -179,33 +210,25 @@ def solve_reduced(solver: str, N_red: sp.csr_matrix, b: np.ndarray, order: np.nd
     factorisation accurate for those directions.
     """
     n = N_red.shape[0]
-    dg = N_red.diagonal()
-    if np.any(dg <= 0):
-        raise ATError("the reduced normal matrix has a non-positive diagonal (an EO parameter without weight)")
-    s = 1.0 / np.sqrt(dg)
-    Ds = sp.diags(s)
-    A = (Ds @ N_red @ Ds).tocsr()
-    bs = b * s
     try:
-        if solver == "dense":
-            y = sla.cho_solve(sla.cho_factor(A.toarray()), bs)
+        if solver == "band":
+            ab, s, perm = band_storage(N_red, order, band)
+            yp = sla.solveh_banded(ab, (b * s)[perm], lower=True)
         else:
-            perm = (order[:, None] * 6 + np.arange(6)[None, :]).ravel()
-            Ap = A[perm][:, perm]
-            if solver == "band":
-                u = 6 * band + 5
-                coo = sp.tril(Ap).tocoo()
-                ab = np.zeros((u + 1, n))
-                ab[coo.row - coo.col, coo.col] = coo.data
-                yp = sla.solveh_banded(ab, bs[perm], lower=True)
-            elif solver == "sparse":
-                yp = splu(Ap.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(bs[perm])
-            else:
+            s = _scale(N_red)
+            Ds = sp.diags(s)
+            A = (Ds @ N_red @ Ds).tocsr()
+            bs = b * s
+            if solver == "dense":
+                return sla.cho_solve(sla.cho_factor(A.toarray()), bs) * s
+            if solver != "sparse":
                 raise ValueError(f"solver: expected 'dense', 'band' or 'sparse', got {solver!r}")
-            y = np.empty(n)
-            y[perm] = yp
+            perm = _permutation(order)
+            yp = splu(A[perm][:, perm].tocsc(), permc_spec="MMD_AT_PLUS_A").solve(bs[perm])
     except np.linalg.LinAlgError as e:
         raise ATError("the reduced normal matrix is not positive definite (datum not fixed?)") from e
+    y = np.empty(n)
+    y[perm] = yp
     return y * s
 
 
@@ -239,15 +262,8 @@ def eo_cofactor(N_red: sp.csr_matrix) -> np.ndarray:
     return sla.cho_solve(sla.cho_factor(A), np.diag(s)) * s[:, None]
 
 
-def diagonal_blocks(Q: np.ndarray, m: int) -> np.ndarray:
-    """The ``m`` diagonal 6 x 6 blocks of a ``(6m, 6m)`` matrix, ``(m, 6, 6)``."""
-    idx = np.arange(m)
-    return Q.reshape(m, 6, m, 6)[idx, :, idx, :]
-
-
-def point_covariance(ne: Normal, red: Reduced, Q_ee: np.ndarray, pat: schur.Pattern | None = None) -> np.ndarray:
-    """``Q_pp = N_pp^-1 + N_pp^-1 N_pe Q_ee N_ep N_pp^-1`` per point, ``(p, 3, 3)``."""
-    if pat is None:
-        pat = schur.pattern(ne.image, ne.point, len(ne.N_ee))
+def point_covariance(ne: Normal, red: Reduced, Q_blocks: np.ndarray, pat: schur.Pattern) -> np.ndarray:
+    """``Q_pp = N_pp^-1 + N_pp^-1 N_pe Q_ee N_ep N_pp^-1`` per point, ``(p, 3, 3)``; ``Q_blocks
+    (s, 6, 6)``: the blocks of ``Q_ee`` at the image pairs of ``pat`` (:mod:`.cofactor`)."""
     W = ne.N_ep @ red.N_pp_inv[ne.point]
-    return schur.point_cofactors(W, red.N_pp_inv, Q_ee, ne.image, pat)
+    return schur.point_cofactors(W, red.N_pp_inv, Q_blocks, pat)

@@ -110,8 +110,9 @@ def thin(block: Block, cells: int, per_cell: int) -> tuple[Block, np.ndarray]:
     return out, obs
 
 
-# the posterior covariance needs the dense inverse of the reduced normal matrix ((6 m)^2 doubles,
-# once per round): "auto" computes it up to this many images (0.29 GB, seconds per round)
+# up to this many images the posterior covariance comes from the dense inverse of the reduced
+# normal matrix ((6 m)^2 doubles, once per round: 0.29 GB, seconds per round); above, from the
+# banded factor's selected inverse (estimators.at.cofactor) when the solver is the band
 AUTO_COVARIANCE_MAX_IMAGES = 1000
 
 
@@ -136,7 +137,7 @@ class ATConfig:
     min_ray_angle_deg: float = 0.2  # drop points whose rays meet at a smaller angle (deg)
     depth_band: float = 2.0  # defer points whose initial depth is outside this factor of their images' median depth
     solver: str = "auto"  # "auto", "band", "sparse" or "dense" for the reduced normal matrix
-    covariance: str = "auto"  # "auto" (blocks up to AUTO_COVARIANCE_MAX_IMAGES images), "yes" or "no"
+    covariance: str = "auto"  # "auto" (dense up to AUTO_COVARIANCE_MAX_IMAGES images, then the band's), "yes" or "no"
 
     def __post_init__(self):
         check_positive("at.sigma_image_px", self.sigma_image_px)

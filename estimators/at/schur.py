@@ -124,22 +124,23 @@ def reduced_blocks(N_ee: np.ndarray, W: np.ndarray, U: np.ndarray, pat: Pattern)
 
 
 @numba.njit(cache=True, nogil=True)
-def _point_sums(W, Q, img, starts, counts, out):  # pragma: no cover - compiled (checked against a dense inverse)
+def _point_sums(W, Qb, starts, counts, slot, out):  # pragma: no cover - compiled (checked against a dense inverse)
     M = np.empty((6, 3))
+    k = 0
     for p in range(len(starts)):
         s0 = starts[p]
         L = counts[p]
         for x in range(L):
             a = s0 + x
-            i6 = 6 * img[a]
             for y in range(x, L):
                 b = s0 + y
-                j6 = 6 * img[b]
+                q = slot[k]
+                k += 1
                 for r in range(6):
                     for c in range(3):
                         acc = 0.0
                         for s in range(6):
-                            acc += Q[i6 + r, j6 + s] * W[b, s, c]
+                            acc += Qb[q, r, s] * W[b, s, c]
                         M[r, c] = acc
                 for r in range(3):
                     for c in range(3):
@@ -151,12 +152,14 @@ def _point_sums(W, Q, img, starts, counts, out):  # pragma: no cover - compiled 
                             out[p, c, r] += t
 
 
-def point_cofactors(W: np.ndarray, N_pp_inv: np.ndarray, Q_ee: np.ndarray, image, pat: Pattern) -> np.ndarray:
+def point_cofactors(W: np.ndarray, N_pp_inv: np.ndarray, Q_blocks: np.ndarray, pat: Pattern) -> np.ndarray:
     """``Q_pp = N_pp^-1 + N_pp^-1 N_pe Q_ee N_ep N_pp^-1`` per point, ``(p, 3, 3)``: the sum
     over the point's pairs of observations of ``W_a^T Q_ee(image a, image b) W_b``
-    (``W = N_ep N_pp^-1``)."""
+    (``W = N_ep N_pp^-1``). ``Q_blocks (s, 6, 6)``: the blocks of ``Q_ee`` at ``pat``'s image
+    pairs (``block_row``, ``block_col``), all the sum reads."""
     out = np.array(N_pp_inv, dtype=float)
     if pat.pairs:
         Wp = np.ascontiguousarray(W[pat.order], dtype=float)
-        _point_sums(Wp, np.ascontiguousarray(Q_ee), np.asarray(image)[pat.order], pat.starts, pat.counts, out)
+        Qb = np.ascontiguousarray(Q_blocks, dtype=float)
+        _point_sums(Wp, Qb, pat.starts, pat.counts, pat.slot, out)
     return out
