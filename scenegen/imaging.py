@@ -23,6 +23,7 @@ camera's (``sensor_rng(seed, "sensor-fpn")``): a frame depends only on the seed 
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import cv2
@@ -101,6 +102,22 @@ class FrameRenderer:
                 optics.psf_kernel(cam.pixel_pitch_m, r.f_number, lam, r.lens_mtf50_lp_mm, r.fill_factor)
                 for lam in optics.WAVELENGTH_M
             ]
+        self.field_kernels = self.field_weights = None
+        if r.optics and r.lens_mtf50_corner_lp_mm not in (0.0, r.lens_mtf50_lp_mm):  # centre to corner
+            sig = optics.field_sigmas_m(r.lens_mtf50_lp_mm, r.lens_mtf50_corner_lp_mm)
+            self.field_kernels = [
+                [
+                    optics.psf_kernel(
+                        cam.pixel_pitch_m, r.f_number, lam, r.lens_mtf50_lp_mm, r.fill_factor,
+                        radius_px=max(optics.default_radius_px(cam.pixel_pitch_m, r.f_number, lam),
+                                      math.ceil(4 * float(sig.max()) / cam.pixel_pitch_m)),
+                        lens_sigma=float(sg),
+                    )
+                    for lam in optics.WAVELENGTH_M
+                ]
+                for sg in sig
+            ]  # fmt: skip
+            self.field_weights = optics.field_weights(optics.field_height(cam))
         self.relative_illumination = optics.vignetting(cam, r.vignetting_lens_loss) if r.vignetting else None
         if r.sensor:
             self.spec = image_sensor.sensor_for(plan.scenario.camera.preset, cam.pixel_pitch_m)
@@ -242,7 +259,9 @@ class FrameRenderer:
         if r.motion_blur:
             lin, _ = motion_blur.smear(self.pinhole, lin, depth, self._poses(k, t_exp))
         lin, depth = self._remap(lin, depth)
-        if r.optics:
+        if self.field_kernels is not None:
+            lin = optics.apply_psf_field(lin, self.field_kernels, self.field_weights)
+        elif r.optics:
             lin = optics.apply_psf(lin, self.kernels)
         elif s.render.blur_sigma_px > 0:  # the clean stand-in, on display values as in the clean look
             disp = cv2.GaussianBlur(colour.srgb_from_linear_float(lin), (0, 0), s.render.blur_sigma_px)

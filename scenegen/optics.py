@@ -11,6 +11,15 @@ The PSF is the convolution of three terms on the sensor plane, sampled into pixe
 The system MTF is the product of the three MTFs (diffraction: ``(2/pi)(acos v - v sqrt(1 - v^2))``,
 ``v = f lambda N``; Gaussian; ``sinc(f w)``), which the tests check against the tap kernel.
 Vignetting: ``cos^4`` of the field angle times a lens term ``1 - loss (r / r_corner)^2``.
+
+**Centre to corner** (optional: ``lens_mtf50_corner_lp_mm``): a lens resolves less towards the
+edge of its field. The lens blur's sigma grows with the square of the field height ``rho``
+(``r / r_corner`` about the principal point), the way the Seidel field aberrations that dominate
+off axis (astigmatism, field curvature) grow, from the centre's MTF50 to the corner's:
+``sigma(rho) = sigma_c + (sigma_corner - sigma_c) rho^2``. The PSF is made at ``FIELD_RINGS``
+field heights and each output pixel takes the PSF interpolated linearly between its two
+neighbouring rings (the image convolved with each ring's kernel, blended per pixel: the PSF of
+every output pixel is then exactly the interpolated kernel).
 """
 
 from __future__ import annotations
@@ -33,6 +42,9 @@ LENS_DISTORTION = {
     "gd155000c-17mm": (-0.028, 0.0, 0.0, 0.0),
     "paper-b-vision": (-0.0156, 0.0, 0.0, 0.0),
 }
+
+
+FIELD_RINGS = 4  # field heights 0, 1/3, 2/3, 1 at which a centre-to-corner PSF is made
 
 
 def lens_sigma_m(mtf50_lp_mm: float) -> float:
@@ -62,8 +74,10 @@ def psf_kernel(
     mtf50_lp_mm: float,
     fill_factor: float = 1.0,
     radius_px: int | None = None,
+    lens_sigma: float | None = None,
 ) -> np.ndarray:
-    """The PSF as pixel taps ``(2 radius + 1, 2 radius + 1)``, float32, summing to 1."""
+    """The PSF as pixel taps ``(2 radius + 1, 2 radius + 1)``, float32, summing to 1;
+    ``lens_sigma`` (m) replaces the lens blur's sigma from ``mtf50_lp_mm`` when given."""
     if radius_px is None:
         radius_px = default_radius_px(pitch_m, f_number, wavelength_m)
     n = (2 * radius_px + 1) * SUPERSAMPLE
@@ -71,7 +85,7 @@ def psf_kernel(
     c = (np.arange(n) - (n - 1) / 2) * h
     X, Y = np.meshgrid(c, c)
     fine = airy(np.hypot(X, Y), wavelength_m, f_number)
-    s = lens_sigma_m(mtf50_lp_mm) / h  # in fine samples
+    s = (lens_sigma if lens_sigma is not None else lens_sigma_m(mtf50_lp_mm)) / h  # in fine samples
     fine = cv2.GaussianBlur(fine, (0, 0), s, borderType=cv2.BORDER_CONSTANT)
     # pixel aperture: a box of fill * pitch around each tap centre (whole fine samples)
     w = 2 * int(round((fill_factor * SUPERSAMPLE - 1) / 2)) + 1  # odd: centred on the tap
@@ -99,6 +113,49 @@ def apply_psf(image: np.ndarray, kernels: list[np.ndarray]) -> np.ndarray:
     out = np.empty_like(image)
     for ch in range(image.shape[2]):
         out[..., ch] = cv2.filter2D(image[..., ch], -1, kernels[ch], borderType=cv2.BORDER_REFLECT)
+    return out
+
+
+def field_sigmas_m(mtf50_lp_mm: float, mtf50_corner_lp_mm: float, rings: int = FIELD_RINGS) -> np.ndarray:
+    """The lens blur's sigma (m) at ``rings`` field heights ``0 .. 1`` (module docstring:
+    quadratic in the field height between the centre's and the corner's MTF50)."""
+    rho = np.linspace(0.0, 1.0, rings)
+    s_c, s_k = lens_sigma_m(mtf50_lp_mm), lens_sigma_m(mtf50_corner_lp_mm)
+    return s_c + (s_k - s_c) * rho**2
+
+
+def field_height(cam: Camera) -> np.ndarray:
+    """``rho (h, w)`` float32: each pixel's distance from the principal point over the farthest
+    corner's (0 on the axis, 1 at the corner farthest from it)."""
+    u = np.arange(cam.width_px, dtype=np.float32) - np.float32(cam.cx_px)
+    v = np.arange(cam.height_px, dtype=np.float32) - np.float32(cam.cy_px)
+    r = np.hypot(u[None, :], v[:, None])
+    return (r / r.max()).astype(np.float32)
+
+
+def field_weights(rho: np.ndarray, rings: int = FIELD_RINGS) -> np.ndarray:
+    """``(rings, h, w)`` float32: each pixel's weight of the PSF made at field height
+    ``i / (rings - 1)``, linear between its two neighbouring rings (a pixel's weights sum to 1)."""
+    t = np.clip(rho, 0.0, 1.0) * np.float32(rings - 1)
+    lo = np.minimum(np.floor(t).astype(np.int32), rings - 2)
+    f = (t - lo).astype(np.float32)  # weight of ring lo + 1
+    w = np.zeros((rings,) + rho.shape, np.float32)
+    for i in range(rings - 1):
+        at = lo == i
+        w[i][at] = 1.0 - f[at]
+        w[i + 1][at] = f[at]
+    return w
+
+
+def apply_psf_field(image: np.ndarray, ring_kernels: list[list[np.ndarray]], weights: np.ndarray) -> np.ndarray:
+    """Convolve ``image (h, w, c)`` float32 with a PSF that varies over the field:
+    ``ring_kernels[i][ch]`` is channel ch's kernel at field height ``i / (rings - 1)`` and
+    ``weights`` (:func:`field_weights`) blend the rings' results per pixel (edges mirrored)."""
+    out = np.zeros_like(image)
+    for i, ks in enumerate(ring_kernels):
+        w = weights[i]
+        for ch in range(image.shape[2]):
+            out[..., ch] += w * cv2.filter2D(image[..., ch], -1, ks[ch], borderType=cv2.BORDER_REFLECT)
     return out
 
 

@@ -62,7 +62,8 @@ class RealismConfig:
     optics: bool = False  # point spread function: diffraction, pixel aperture, lens MTF
     f_number: float = 5.6  # aperture (f/N)
     fill_factor: float = 1.0  # pixel aperture width as a fraction of the pitch
-    lens_mtf50_lp_mm: float = 90.0  # MTF50 of the lens alone (line pairs per mm on the sensor)
+    lens_mtf50_lp_mm: float = 90.0  # MTF50 of the lens alone (line pairs per mm on the sensor), on the axis
+    lens_mtf50_corner_lp_mm: float = 0.0  # the same at the image corner (scenegen.optics; 0: the axis's everywhere)
     vignetting: bool = False  # cos^4 falloff and the lens term
     vignetting_lens_loss: float = 0.15  # fraction of light the lens loses at the image corner
     distortion: bool = False  # Brown distortion of the lens class (scenegen.optics.LENS_DISTORTION)
@@ -214,7 +215,7 @@ _EXPOSURE = (
 # The preset's parameters that come with each camera effect when it is switched on alone
 # (the exposure decides both the noise and the smear).
 EFFECT_PARAMS: dict[str, tuple[str, ...]] = {
-    "optics": ("f_number", "fill_factor", "lens_mtf50_lp_mm"),
+    "optics": ("f_number", "fill_factor", "lens_mtf50_lp_mm", "lens_mtf50_corner_lp_mm"),
     "vignetting": ("vignetting_lens_loss",),
     "distortion": (),
     "motion_blur": _EXPOSURE,

@@ -298,6 +298,8 @@ def validate(s: Scenario) -> Scenario:
     _check_range("realism.f_number", r.f_number, 0.5, 64.0)
     _check_range("realism.fill_factor", r.fill_factor, 0.1, 1.0)
     _check_range("realism.lens_mtf50_lp_mm", r.lens_mtf50_lp_mm, 5.0, 1000.0)
+    if r.lens_mtf50_corner_lp_mm != 0.0:
+        _check_range("realism.lens_mtf50_corner_lp_mm", r.lens_mtf50_corner_lp_mm, 5.0, 1000.0)
     _check_range("realism.vignetting_lens_loss", r.vignetting_lens_loss, 0.0, 0.95)
     _check_range("realism.exposure_s", r.exposure_s, 1e-6, 1.0)
     _check_range("realism.gain_db", r.gain_db, 0.0, 48.0)

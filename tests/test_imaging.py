@@ -60,3 +60,22 @@ def test_the_clean_look_is_the_gaussian_blur_and_noise_of_its_render_table():
         r.noise_sigma_dn
     )
     assert np.array_equal(got, np.clip(np.rint(img), 0, 255).astype(np.uint8))
+
+
+def test_a_lens_softer_at_the_corner_blurs_the_corners_and_not_the_centre():
+    tables = realism.effect_alone("survey", "optics")
+    uniform = FrameRenderer(make_plan(tiny_scenario(realism=tables["realism"])))
+    field = dict(tables["realism"], lens_mtf50_corner_lp_mm=30.0)
+    soft = FrameRenderer(make_plan(tiny_scenario(realism=field)))
+    assert uniform.field_kernels is None and soft.field_kernels is not None
+    a = uniform.render(2)[0].astype(float).mean(axis=2)
+    b = soft.render(2)[0].astype(float).mean(axis=2)
+
+    def detail(im):  # high-pass energy
+        return float(np.mean((im[1:-1, 1:-1] * 4 - im[:-2, 1:-1] - im[2:, 1:-1] - im[1:-1, :-2] - im[1:-1, 2:]) ** 2))
+
+    h, w = a.shape
+    centre = np.s_[h // 2 - 30 : h // 2 + 30, w // 2 - 30 : w // 2 + 30]
+    corner = np.s_[:60, :60]
+    assert detail(b[centre]) == pytest.approx(detail(a[centre]), rel=0.05)
+    assert detail(b[corner]) < 0.7 * detail(a[corner])

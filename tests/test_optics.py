@@ -62,3 +62,40 @@ def test_vignetting_is_cos4_times_the_lens_term():
     c = v[24, 32]  # half a pixel from the centre
     assert c == pytest.approx(1.0, abs=1e-3)
     assert np.all(np.diff(v[24, 32:]) < 0)  # falls off monotonically outwards
+
+
+def test_the_psf_widens_from_centre_to_corner_as_the_lens_model_says():
+    """A point source on the axis and one off axis, through the field-dependent PSF: each spot's
+    MTF is the closed-form diffraction x Gaussian x box product (:func:`optics.mtf_analytic`) with
+    the lens sigma the field height gives by hand (quadratic from the centre's MTF50 to the
+    corner's); the uniform PSF's spot is the same everywhere."""
+    pitch, f_number, centre, corner = 3.45e-6, 5.6, 90.0, 40.0
+    cam = centred("t", 401, 301, pitch, 17e-3)
+    sig = optics.field_sigmas_m(centre, corner)
+    assert sig[0] == pytest.approx(optics.lens_sigma_m(centre)) and sig[-1] == pytest.approx(
+        optics.lens_sigma_m(corner)
+    )
+    lam = optics.WAVELENGTH_M[1]
+    kernels = [[optics.psf_kernel(pitch, f_number, lam, centre, lens_sigma=float(s), radius_px=12)] for s in sig]
+    rho = optics.field_height(cam)
+    assert rho[150, 200] == 0.0 and rho[0, 0] == pytest.approx(1.0)
+    # an off-axis pixel at two thirds of the field height (a ring of the PSF, to 0.2 %)
+    v0, u0 = 150 + 60, 200 + int(round(np.sqrt((2 / 3 * 250.0) ** 2 - 60.0**2)))
+    rho_px = float(rho[v0, u0])
+    assert abs(rho_px - 2 / 3) < 2e-3
+    img = np.zeros((301, 401, 1), np.float32)
+    img[150, 200] = img[v0, u0] = 1.0
+    weights = optics.field_weights(rho)
+    assert np.allclose(weights.sum(axis=0), 1.0) and weights[0][150, 200] == 1.0
+    out = optics.apply_psf_field(img, kernels, weights)[..., 0]
+    assert out.sum() == pytest.approx(2.0, rel=1e-3)
+    for (v, u), r in (((150, 200), 0.0), ((v0, u0), rho_px)):
+        spot = out[v - 12 : v + 13, u - 12 : u + 13]
+        s_lens = optics.lens_sigma_m(centre) + (optics.lens_sigma_m(corner) - optics.lens_sigma_m(centre)) * r * r
+        f50 = math.sqrt(math.log(2) / 2) / (math.pi * s_lens) / 1e3  # lp/mm of that sigma
+        for f in (0.1, 0.2, 0.3):
+            want = float(optics.mtf_analytic(f, pitch, f_number, lam, f50))
+            assert want - 0.005 < kernel_mtf(spot / spot.sum(), f) < want + 0.03, (r, f)
+    # the off-axis spot is measurably softer than the axis's
+    ratio = kernel_mtf(out[v0 - 12 : v0 + 13, u0 - 12 : u0 + 13], 0.25) / kernel_mtf(out[138:163, 188:213], 0.25)
+    assert ratio < 0.9
