@@ -37,6 +37,12 @@ def test_scenario_round_trip_and_validation():
         scenario.with_overrides("ci-at", {"realism": {"jpeg_quality": 0}})
     with pytest.raises(ScenarioError, match="realism.exposur"):
         scenario.with_overrides("ci-at", {"realism": {"exposur": "auto"}})
+    with pytest.raises(ScenarioError, match="realism.lens_mtf50_corner_lp_mm"):
+        scenario.with_overrides("ci-at", {"realism": {"lens_mtf50_corner_lp_mm": 2.0}})
+    assert (
+        scenario.with_overrides("ci-at", {"realism": {"lens_mtf50_corner_lp_mm": 50.0}}).realism.lens_mtf50_corner_lp_mm
+        == 50
+    )
 
 
 @pytest.mark.parametrize("effect", sorted(realism.EFFECTS))
