@@ -576,6 +576,11 @@ def render_dataset(
     for rel, data in meta.items():
         p = root / rel
         if not (p.is_file() and p.read_bytes() == data):
+            if rel == "scenario.json" and p.is_file() and _same_scenario(p, s):
+                # written by a version that lacked a field whose default s keeps: the same
+                # dataset, and rewriting it would change the dataset's content key and so
+                # throw away every result computed from it (matching, AT draws)
+                continue
             ds.atomic_write_bytes(p, data)
     records: dict[int, dict] = {}
     for k in want:

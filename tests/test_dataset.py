@@ -161,10 +161,17 @@ def test_dataset_of_an_older_version_without_a_defaulted_field_is_reused(tiny_da
     old = json.loads((out / "scenario.json").read_text())
     del old["render"]["depth"]  # written before render.depth existed; its default is the value used
     (out / "scenario.json").write_text(json.dumps(old))
+    older = (out / "scenario.json").read_bytes()
+    m = json.loads((out / "manifest.json").read_text())  # the older version's manifest listed that file
+    m["files"]["scenario.json"] = {"sha256": ds.sha256_file(out / "scenario.json"), "bytes": len(older)}
+    (out / "manifest.json").write_text(json.dumps(m))
+    key = ds.Dataset(out).content_key  # what its matching and AT results are keyed by
     s = scenario.from_dict(tiny_dataset.manifest["scenario"])
     res = render_dataset(s, out)
     assert res.complete and res.frames_rendered == 0
-    assert (out / "manifest.json").read_bytes() == (tiny_dataset.root / "manifest.json").read_bytes()
+    # the same dataset: its scenario file is kept, so everything computed from it stays valid
+    assert (out / "scenario.json").read_bytes() == older
+    assert ds.Dataset(out).content_key == key != tiny_dataset.content_key
     old["render"]["depth"] = False  # a different value is another dataset
     (out / "scenario.json").write_text(json.dumps(old))
     with pytest.raises(DatasetError, match="another scenario or seed"):
