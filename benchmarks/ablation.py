@@ -83,6 +83,8 @@ def ablate(name_or_path: str, out, preset: str = "survey", effects=None, seeds: 
     root = Path(out)
     rows = rows_for(preset, effects)
     table = []
+    res = {"format": "uavbench-ablation", "scenario": name_or_path, "preset": preset, "seeds": seeds,
+           "rows_planned": [n for n, _ in rows], "rows": table}  # fmt: skip
     for name, real in rows:
         f = root / "rows" / f"{name}.toml"
         ds.atomic_write_text(f, row_file(name_or_path, real, seeds))
@@ -102,23 +104,47 @@ def ablate(name_or_path: str, out, preset: str = "survey", effects=None, seeds: 
             if r:  # the tracks with no observation on a moving thing (a world with masks)
                 m["match.static_residual_median_px"] = r["median"]
                 m["match.static_residual_mean_px"] = r["mean_inliers"]
-        rt = rep["timing"]["render"]
-        frames = json.loads((root / "rows" / name / "manifest.json").read_text())["frames"]
-        m["render.seconds_per_frame"] = None if rt["reused"] else rt["wall_s"] / frames
+        m["render.seconds_per_frame"] = _render_time(root / "rows", name, rep)
         table.append({"row": name, "realism": real, "metrics": m})
-    res = {"format": "uavbench-ablation", "scenario": name_or_path, "preset": preset, "seeds": seeds, "rows": table}
+        # the table so far, after every row: a long ablation stopped part-way keeps its finished rows
+        _write(root, res)
+    return res
+
+
+def _write(root: Path, res: dict) -> None:
     ds.atomic_write_text(root / "ablation.json", ds.json_text(res))
     ds.atomic_write_text(root / "ablation.md", markdown(res))
-    return res
+
+
+def _render_time(rows: Path, name: str, rep: dict) -> float | None:
+    """Seconds per frame of the row's render: measured by this run, or kept from the run that
+    rendered it (``rows/NAME.render.json``, written when a run renders); None if neither."""
+    rt = rep["timing"]["render"]
+    f = rows / f"{name}.render.json"
+    if not rt["reused"]:
+        frames = json.loads((rows / name / "manifest.json").read_text())["frames"]
+        rec = {"seconds_per_frame": rt["wall_s"] / frames, "wall_s": rt["wall_s"], "frames": frames}
+        ds.atomic_write_text(f, ds.json_text(rec))
+        return rec["seconds_per_frame"]
+    try:
+        return float(json.loads(f.read_text())["seconds_per_frame"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def markdown(res: dict) -> str:
     cols = [c for c in COLUMNS if any(r["metrics"].get(c[0]) is not None for r in res["rows"])]
+    planned = res.get("rows_planned") or [r["row"] for r in res["rows"]]
     out = [
         f"# Ablation: {res['scenario']}, preset {res['preset']}",
         "",
+    ]
+    if len(res["rows"]) < len(planned):
+        left = ", ".join(planned[len(res["rows"]) :])
+        out += [f"**{len(res['rows'])} of {len(planned)} rows** so far (still to run: {left}).", ""]
+    out += [
         "Each row: the clean look with one effect of the preset switched on (its parameters as in the "
-        "preset), then the whole preset. Render time from that row's run (a kept render shows —); "
+        "preset), then the whole preset. Render time from the run that rendered the row (— if unknown); "
         "the rows share the tile textures of their world, so only the first row of a world pays for them.",
         "",
         "| row | " + " | ".join(c[1] for c in cols) + " |",

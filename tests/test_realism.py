@@ -79,3 +79,36 @@ def test_the_ablation_table_shows_the_outliers_by_cause_and_the_static_tracks_wh
     assert "true outliers: moving / water / repetitive / other" in md
     assert "| water | 0.20% | 1 / 2 / 3 / 4 | 0.040 |" in md
     assert "| clean | 0.10% | — | — |" in md
+
+
+def test_a_stopped_ablation_keeps_its_finished_rows_and_each_row_its_measured_render_time(tmp_path, monkeypatch):
+    import json
+
+    from benchmarks import ablation
+
+    calls = []
+
+    def fake_run(path, out, workers=None, progress=None, tile_cache=None):
+        name = out.name
+        calls.append(name)
+        if name == "optics":
+            raise RuntimeError("killed")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "manifest.json").write_text(json.dumps({"frames": 4}))
+        reused = calls.count(name) > 1  # a second ablation keeps the row's render
+        return {"metrics": {"match.true_outlier_fraction": {"value": 0.001}},
+                "timing": {"render": {"wall_s": 1.0 if reused else 10.0, "reused": reused}}}  # fmt: skip
+
+    monkeypatch.setattr(ablation, "run", fake_run)
+    with pytest.raises(RuntimeError, match="killed"):
+        ablation.ablate("ci-at", tmp_path, effects=["wind", "optics"])
+    md = (tmp_path / "ablation.md").read_text()
+    assert "**2 of 4 rows** so far (still to run: optics, survey)" in md
+    assert "| clean | 0.10% | 2.50 |" in md and "| wind |" in md
+    res = json.loads((tmp_path / "ablation.json").read_text())
+    assert [r["row"] for r in res["rows"]] == ["clean", "wind"]
+    # run again: the kept rows report the render time measured when they were rendered
+    with pytest.raises(RuntimeError, match="killed"):
+        ablation.ablate("ci-at", tmp_path, effects=["wind", "optics"])
+    res = json.loads((tmp_path / "ablation.json").read_text())
+    assert [r["metrics"]["render.seconds_per_frame"] for r in res["rows"]] == [2.5, 2.5]
