@@ -21,3 +21,25 @@ def test_the_attitude_priors_shrink_every_posterior_and_the_draws_are_scored():
     for case in res.values():
         for ax in metrics.EO_AXES:
             assert 0.2 < case[ax]["rmse"] / case[ax]["posterior"] < 3.0, ax
+
+
+def test_the_rendered_single_strip_cannot_do_without_its_attitudes(matched_tiny, monkeypatch):
+    """Mode a on the tiny rendered strip: with the attitude priors the draw adjusts; without
+    them nothing holds the roll about the flight line and the AT says so."""
+    import pytest
+
+    from estimators.at import bundle
+    from estimators.at.problem import ATError
+
+    real, seen = bundle.adjust, []
+
+    def adjust(block, cfg):
+        weighted_out = bool((block.eo_sigma[:, 3:] > 1.0).all())
+        res = real(block, cfg)  # raises for the positions-only block
+        seen.append((weighted_out, res.eo_cov is not None))
+        return res
+
+    monkeypatch.setattr(bundle, "adjust", adjust)
+    with pytest.raises(ATError, match="positive definite|singular|diverged|converge"):
+        attitude_priors.draws_rendered(matched_tiny[0], 1)
+    assert seen == [(False, True)]  # the block with its attitudes adjusted, with a covariance
