@@ -23,7 +23,6 @@ camera's (``sensor_rng(seed, "sensor-fpn")``): a frame depends only on the seed 
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import cv2
@@ -104,19 +103,9 @@ class FrameRenderer:
             ]
         self.field_kernels = self.field_weights = None
         if r.optics and r.lens_mtf50_corner_lp_mm not in (0.0, r.lens_mtf50_lp_mm):  # centre to corner
-            sig = optics.field_sigmas_m(r.lens_mtf50_lp_mm, r.lens_mtf50_corner_lp_mm)
-            self.field_kernels = [
-                [
-                    optics.psf_kernel(
-                        cam.pixel_pitch_m, r.f_number, lam, r.lens_mtf50_lp_mm, r.fill_factor,
-                        radius_px=max(optics.default_radius_px(cam.pixel_pitch_m, r.f_number, lam),
-                                      math.ceil(4 * float(sig.max()) / cam.pixel_pitch_m)),
-                        lens_sigma=float(sg),
-                    )
-                    for lam in optics.WAVELENGTH_M
-                ]
-                for sg in sig
-            ]  # fmt: skip
+            self.field_kernels = optics.field_kernels(
+                cam.pixel_pitch_m, r.f_number, r.lens_mtf50_lp_mm, r.lens_mtf50_corner_lp_mm, r.fill_factor
+            )
             self.field_weights = optics.field_weights(optics.field_height(cam))
         self.relative_illumination = optics.vignetting(cam, r.vignetting_lens_loss) if r.vignetting else None
         if r.sensor:

@@ -124,6 +124,25 @@ def field_sigmas_m(mtf50_lp_mm: float, mtf50_corner_lp_mm: float, rings: int = F
     return s_c + (s_k - s_c) * rho**2
 
 
+def field_kernels(
+    pitch_m: float, f_number: float, mtf50_lp_mm: float, mtf50_corner_lp_mm: float, fill_factor: float = 1.0
+) -> list[list[np.ndarray]]:
+    """The PSF of each field ring and colour channel (``[ring][channel]``, :func:`psf_kernel` with
+    the ring's lens sigma from :func:`field_sigmas_m`), all of one radius: the diffraction's, or
+    four of the widest lens sigmas if that is larger."""
+    sig = field_sigmas_m(mtf50_lp_mm, mtf50_corner_lp_mm)
+    return [
+        [
+            psf_kernel(
+                pitch_m, f_number, lam, mtf50_lp_mm, fill_factor, lens_sigma=float(s),
+                radius_px=max(default_radius_px(pitch_m, f_number, lam), math.ceil(4 * float(sig.max()) / pitch_m)),
+            )
+            for lam in WAVELENGTH_M
+        ]
+        for s in sig
+    ]  # fmt: skip
+
+
 def field_height(cam: Camera) -> np.ndarray:
     """``rho (h, w)`` float32: each pixel's distance from the principal point over the farthest
     corner's (0 on the axis, 1 at the corner farthest from it)."""

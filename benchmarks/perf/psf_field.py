@@ -31,14 +31,7 @@ def main(argv=None) -> int:
     f_number, centre = 5.6, 90.0
     img = np.random.default_rng(0).random((cam.height_px, cam.width_px, 3), dtype=np.float32)
     uniform = [optics.psf_kernel(cam.pixel_pitch_m, f_number, lam, centre) for lam in optics.WAVELENGTH_M]
-    sig = optics.field_sigmas_m(centre, a.corner)
-    rings = [
-        [
-            optics.psf_kernel(cam.pixel_pitch_m, f_number, lam, centre, lens_sigma=float(s))
-            for lam in optics.WAVELENGTH_M
-        ]
-        for s in sig
-    ]
+    rings = optics.field_kernels(cam.pixel_pitch_m, f_number, centre, a.corner)
     weights = optics.field_weights(optics.field_height(cam))
     print(f"{cam.name} {cam.width_px} x {cam.height_px}, load average before: {os.getloadavg()}")
     med = {}
