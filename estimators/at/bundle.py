@@ -227,8 +227,8 @@ def _cofactor_method(cfg: ATConfig, m: int, solver: str) -> tuple[str, str]:
     ``""`` (not computed), and why not.
 
     Up to ``AUTO_COVARIANCE_MAX_IMAGES`` images the dense inverse (as it always was); above, the
-    banded factor's selected inverse when the solver is the band (1,143 images, band 68: 3.4 s
-    where the dense inverse took 27 s, equal to 1.1e-8 of each block's scale); a block too wide
+    banded factor's selected inverse when the solver is the band (1,143 images, band 68: 2.1 s
+    where the dense inverse took 22.6 s, equal to 1.1e-8 of each block's scale); a block too wide
     for the band gets the dense inverse only when asked for (``covariance = "yes"``).
     """
     if cfg.covariance == "no":
