@@ -46,7 +46,7 @@ def true_eo(d: ds.Dataset) -> np.ndarray:
     return d.eo("eo/true.csv")[2]
 
 
-def _prior(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarray, np.ndarray]:
+def prior_draw(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarray, np.ndarray]:
     """GPS/IMU EO and sigmas: the dataset's own for draw 0, a fresh draw otherwise."""
     _, _, eo, sig = eo_prior(d)
     if draw == 0:
@@ -265,7 +265,7 @@ def _seed_task(root: str, mode: str, k: int, cfg: ATConfig, ikey: str) -> dict:
     draw's inputs key (:func:`_inputs_key`)."""
     d = ds.Dataset(root)
     eo_true = true_eo(d)
-    prior, sig = _prior(d, eo_true, k)
+    prior, sig = prior_draw(d, eo_true, k)
     if mode == "a":
         full, block, obs, X_true, tp_truth = _mode_a_inputs(d, cfg, ikey)
         block = replace(block, eo_prior=prior)

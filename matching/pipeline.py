@@ -383,7 +383,7 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     ]
     ds.atomic_write_text(out / "pairs.csv", "\n".join(pair_lines) + "\n")
     lm_truth = _write_landmarks(out, b, marks)
-    _write_colmap(out / "colmap", b, feats, tracks)
+    write_colmap(out / "colmap", b, feats, tracks)
     fin = np.all(np.isfinite(err), axis=1)
     e = np.linalg.norm(err[fin], axis=1)
     lens = np.array([len(t) for t in tracks])
@@ -581,7 +581,7 @@ def _rows_text(head: list[bytes], values: np.ndarray) -> bytes:
     return flat[flat != 0].tobytes()
 
 
-def _write_colmap(folder: Path, b: Block, feats, tracks) -> None:
+def write_colmap(folder: Path, b: Block, feats, tracks) -> None:
     """COLMAP text import: one keypoint file per image (``NAME.txt``: ``N 128`` then
     ``x y scale orientation`` and 128 descriptor bytes per line, COLMAP pixel convention)
     holding the features in tracks, and ``matches.txt`` (``NAME1 NAME2``, index pairs,

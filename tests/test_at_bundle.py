@@ -11,7 +11,7 @@ from conftest import AT_SIG as SIG
 from conftest import strip_eo, synthetic_block
 
 from estimators.at import normal
-from estimators.at.bundle import _Problem, adjust, initial_points
+from estimators.at.bundle import Problem, adjust, initial_points
 from estimators.at.problem import ATConfig, ATError, Block
 
 
@@ -24,7 +24,7 @@ def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
     block, X_true = synthetic_block(rng, eo_true)
     cfg = ATConfig(robust="none")
     X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
-    pb = _Problem(block, ok[block.point])
+    pb = Problem(block, ok[block.point])
     ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
     N, b = normal.full_matrix(ne)
     full = np.linalg.solve(N, b)
@@ -42,7 +42,7 @@ def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_b
     block, _ = synthetic_block(rng, eo_true)
     cfg = ATConfig(robust="none")
     X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
-    pb = _Problem(block, ok[block.point])
+    pb = Problem(block, ok[block.point])
     ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
     red = normal.reduce(ne, pb.pattern)
     g = normal.image_graph(red.N_red, block.images)
@@ -54,6 +54,32 @@ def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_b
     for o, b in ((order, band), (o_rcm, b_rcm)):
         dx = normal.solve_reduced("band", red.N_red, red.b_red, o, b)
         np.testing.assert_allclose(dx, dense, rtol=1e-7, atol=1e-9 * np.abs(dense).max())
+
+
+def test_the_band_written_from_the_blocks_is_the_sparse_matrix_s_band(rng):
+    """The band solver reads the reduced system's blocks straight into LAPACK's band storage;
+    the sparse matrix (scaled, permuted, its lower triangle scattered) is the independent
+    construction: the same numbers, the same image graph, the same step."""
+    eo_true = strip_eo(strips=3, n=12, gap=30.0)
+    block, _ = synthetic_block(rng, eo_true)
+    cfg = ATConfig(robust="none")
+    X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
+    pb = Problem(block, ok[block.point])
+    ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
+    red = normal.reduce(normal.damped(ne, 1e-3), pb.pattern)
+    sparse = red.N_red.copy()
+    assert (normal.image_graph(red, block.images) != normal.image_graph(sparse, block.images)).nnz == 0
+    for xy in (None, block.eo_prior[:, :2]):
+        _, order, band, _ = normal.choose_solver("band", sparse, block.images, xy)
+        ab, s, perm = normal.band_storage(red, order, band)
+        ab2, s2, perm2 = normal.band_storage(sparse, order, band)
+        assert np.array_equal(ab, ab2) and np.array_equal(s, s2) and np.array_equal(perm, perm2)
+        assert np.array_equal(
+            normal.solve_reduced("band", red, red.b_red, order, band),
+            normal.solve_reduced("band", sparse, red.b_red, order, band),
+        )
+        with pytest.raises(ValueError, match="outside the band"):
+            normal.band_storage(red, order, band - 1)
 
 
 def test_a_point_observed_twice_in_one_image_is_refused(rng):
@@ -129,7 +155,7 @@ def test_the_adjusted_points_are_at_their_optimum_under_huber(rng):
     cfg = ATConfig(sigma_image_px=0.3, reject_k=0.0, estimate_image_sigma=False, max_rounds=2)
     res = adjust(block, cfg)
     assert res.rounds == 2  # the last round was Huber's
-    pb = _Problem(block, res.used & ~res.rejected)
+    pb = Problem(block, res.used & ~res.rejected)
     X = res.X_w[pb.points]
     more = pb.refine_points(res.eo, X, res.sigma_image_px * PIX, cfg, iterations=5)
     assert np.abs(more - X).max() < 1e-6

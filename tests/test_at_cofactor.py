@@ -9,7 +9,7 @@ import pytest
 from conftest import strip_eo, synthetic_block
 
 from estimators.at import bundle, cofactor, normal
-from estimators.at.bundle import _Problem, adjust, initial_points
+from estimators.at.bundle import Problem, adjust, initial_points
 from estimators.at.problem import ATConfig
 
 
@@ -52,7 +52,7 @@ def _block(rng, strips=3, n=10):
 
 def test_the_band_blocks_equal_the_dense_inverse_on_a_gcp_free_block(rng):
     block, X0, ok, cfg = _block(rng)
-    pb = _Problem(block, ok[block.point])
+    pb = Problem(block, ok[block.point])
     ne, _ = pb.normal(block.eo_prior, X0[pb.points], cfg.sigma_image_px * block.pixel_m, cfg)
     red = normal.reduce(ne, pb.pattern)
     _, order, band, _ = normal.choose_solver("band", red.N_red, pb.m, block.eo_prior[:, :2])

@@ -11,7 +11,7 @@ from conftest import AT_PIX as PIX
 from conftest import strip_eo, synthetic_block
 
 from estimators.at import cofactor, normal, observations
-from estimators.at.bundle import _huber_k, _prior_residual, _Problem, _robust, initial_points
+from estimators.at.bundle import Problem, _huber_k, _prior_residual, _robust, initial_points
 from estimators.at.collinearity import jacobians, project
 from estimators.at.problem import ATConfig
 
@@ -29,7 +29,7 @@ def _problem(rng, lone_image=False, gross=0.1):
     block = replace(block, xy_m=xy)
     cfg = ATConfig()
     X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
-    pb = _Problem(block, ok[block.point])
+    pb = Problem(block, ok[block.point])
     return pb, X0[pb.points], cfg
 
 

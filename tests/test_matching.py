@@ -224,10 +224,10 @@ def test_colmap_feature_rows_are_the_joined_decimal_text():
 
 
 def test_colmap_export_writes_what_the_plain_loops_write(tmp_path):
-    """`_write_colmap` (vectorised) against the per-feature, per-pair loops it replaced."""
+    """`write_colmap` (vectorised) against the per-feature, per-pair loops it replaced."""
     from types import SimpleNamespace
 
-    from matching.pipeline import _write_colmap
+    from matching.pipeline import write_colmap
 
     rng = np.random.default_rng(21)
     n_img, n_feat = 6, 300
@@ -241,7 +241,7 @@ def test_colmap_export_writes_what_the_plain_loops_write(tmp_path):
         tracks.append(np.column_stack([ims, rng.integers(0, n_feat, len(ims))]))
     b = SimpleNamespace(names=[f"{k:06d}.png" for k in range(n_img)])
     (tmp_path / "new" / "features").mkdir(parents=True)
-    _write_colmap(tmp_path / "new", b, feats, tracks)
+    write_colmap(tmp_path / "new", b, feats, tracks)
 
     used: dict = {}
     for t in tracks:

@@ -330,6 +330,13 @@ def test_peer_gtsam_at_minimises_the_cost_our_last_round_minimised(matched_tiny,
     assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
     assert s["peer"]["iterations"] > 0 and s["peer"]["solve_s"] > 0
     assert "same cost as our last round" in (root / "peers" / "gtsam-at" / "report.md").read_text().lower()
+    # our solver alone on the peer's same-cost problem (for the solve-time comparison) reaches
+    # our AT's optimum to within its own stopping tolerance, with no rejection and no covariance
+    o = s["ours_same_problem"]
+    d = o["largest_difference_to_ours"]
+    assert d["eo_position_m"] < 1e-3 and np.radians(d["eo_angle_deg"]) < 1e-5 and d["ground_m"] < 1e-2, d
+    assert o["rejected"] == 0 and o["observations"] == s["same_cost"]["observations"] and o["solve_s"] > 0
+    assert "ours, the same problem" in (root / "peers" / "gtsam-at" / "report.md").read_text()
 
 
 def test_evo_recomputes_our_trajectory_and_eo_scores(matched_tiny, tiny_nav_dataset, tmp_path):

@@ -5,11 +5,12 @@ metrics and the summary rows."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimators.at.bundle import initial_points
+from estimators.at.bundle import adjust, initial_points
 from estimators.at.collinearity import project
 from estimators.at.problem import ATConfig, Block
 from scenegen import dataset as ds
@@ -119,6 +120,44 @@ def ours_record(case: ATCase, res, secs: float) -> dict:
         "rejected": int(res.rejected.sum()),
         "solve_s": secs,
     }
+
+
+def ours_same_problem(case: ATCase, block: Block, res) -> dict:
+    """Our solver alone on the problem a peer's same-cost solve is given (``res``'s final
+    observations and image sigma, from the GPS/IMU EO): no rejection, the image sigma held, no
+    posterior covariance, so its solve time compares with the peer's. Our AT's first round is
+    least squares (far from the optimum every residual is large), the next the Huber cost the
+    peers minimise; a point it defers at the start (rays too narrow or a depth out of its
+    images' band with the GPS/IMU EO) is intersected again after the first round. Returns the row of a peer summary
+    with its largest difference to ``res``."""
+    final = res.used & ~res.rejected
+    sub = replace(block, image=block.image[final], point=block.point[final], xy_m=block.xy_m[final])
+    cfg = replace(
+        case.cfg, sigma_image_px=res.sigma_image_px, estimate_image_sigma=False, reject_k=0.0, covariance="no"
+    )
+    t0 = time.perf_counter()
+    r = adjust(sub, cfg)
+    secs = time.perf_counter() - t0
+    sol = {"eo": r.eo, "X_w": r.X_w}
+    return {
+        **ours_record(case, r, secs),
+        "sigma_image_px": res.sigma_image_px,
+        "largest_difference_to_ours": largest_difference(sol, res.eo, res.X_w, res.point_used & r.point_used),
+    }
+
+
+def same_problem_sentence(s: dict, peer: str) -> str:
+    """The solve times of the peer's same-cost solve and ours on the same problem, and their ratio."""
+    o, p = s.get("ours_same_problem"), s.get("same_cost")
+    if not o or not p:
+        return ""
+    d = o["largest_difference_to_ours"]
+    return (
+        f"Our solver alone on the same problem (same observations, sigma and start; no rejection, no "
+        f"covariance): {o['solve_s']:.2f} s, {o['iterations']} iterations in {o['rounds']} rounds, within "
+        f"{d['eo_position_m'] * 1e3:.4f} mm, {d['eo_angle_deg'] * 3600:.5f} arcsec and {d['ground_m'] * 1e3:.4f} mm "
+        f"of our AT's optimum; {peer} took {p['solve_s']:.2f} s ({p['solve_s'] / o['solve_s']:.1f} x ours)."
+    )
 
 
 def inputs_record(case: ATCase) -> dict:

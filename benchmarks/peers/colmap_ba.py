@@ -53,6 +53,8 @@ from .at_peers import (
     metric_table,
     our_cost,
     ours_record,
+    ours_same_problem,
+    same_problem_sentence,
     same_start,
     scores,
     write_peer,
@@ -207,7 +209,7 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     except ATError as e:  # a single strip: nothing holds the roll about its axis without attitudes
         ours_pos, why = None, str(e)
     ours_pos_s = time.perf_counter() - t0
-    same = None
+    same = same_ours = None
     if ours_pos is not None:
         final = ours_pos.used & ~ours_pos.rejected
         Xs = same_start(case, pos_block, ours_pos)
@@ -215,10 +217,12 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         ours_cost = our_cost(pos_block, final, ours_pos.eo, ours_pos.X_w, ours_pos.sigma_image_px,
                              cfg.huber_k if robust else None)  # fmt: skip
         diff = largest_difference(same, ours_pos.eo, ours_pos.X_w, ours_pos.point_used)
+        same_ours = ours_same_problem(case, pos_block, ours_pos)
         say(
             f"colmap-ba: same cost as our positions-only last round: within {diff['eo_position_m'] * 1e3:.4f} mm, "
             f'{diff["eo_angle_deg"] * 3600:.5f}" (EO) and {diff["ground_m"] * 1e3:.4f} mm (ground) of ours '
-            f"(cost {same['error']:.8g} against {ours_cost:.8g} at ours)"
+            f"(cost {same['error']:.8g} against {ours_cost:.8g} at ours); solve {same['solve_s']:.2f} s, "
+            f"ours on the same problem {same_ours['solve_s']:.2f} s"
         )
     else:
         say(f"colmap-ba: our AT without attitude priors: {why}; no same-cost comparison")
@@ -243,6 +247,7 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         },
         "ours": ours_record(case, ours, ours_s),
         "ours_positions_only": ours_record(case, ours_pos, ours_pos_s) if ours_pos is not None else {"failed": why},
+        "ours_same_problem": same_ours,
         "wall_s": time.perf_counter() - t_start,
     }
     return write_peer(case, OUT, summary, report(summary))
@@ -256,8 +261,9 @@ def report(s: dict) -> str:
             ("ours_positions_only", "ours, GPS positions only"),
             ("peer", "COLMAP"),
             ("same_cost", "COLMAP, our final observations and sigma"),
+            ("ours_same_problem", "ours, the same problem"),
         )
-        if s[c[0]] is not None and "failed" not in s[c[0]]
+        if s.get(c[0]) is not None and "failed" not in s[c[0]]
     )
     lines = [
         f"# COLMAP's pose-prior bundle adjuster (pycolmap {s['pycolmap']}) on our AT's block (mode a, draw 0)",
@@ -289,6 +295,7 @@ def report(s: dict) -> str:
         f"{d['ground_m'] * 1e3:.4f} mm in the ground points of ours; the cost (ours, whitened, computed by our "
         f"collinearity at both solutions) {s['same_cost']['error']:.11g} at COLMAP's against "
         f"{s['same_cost']['error_at_ours']:.11g} at ours (termination {s['same_cost']['termination']}).",
+        same_problem_sentence(s, "COLMAP"),
         f"Wall time {s['wall_s']:.1f} s (the two COLMAP solves and our two ATs).",
     ]
     return "\n".join(lines) + "\n"

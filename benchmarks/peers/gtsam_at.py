@@ -44,7 +44,9 @@ from .at_peers import (
     largest_difference,
     metric_table,
     ours_record,
+    ours_same_problem,
     pixels,
+    same_problem_sentence,
     same_start,
     scores,
     wrap,
@@ -214,6 +216,7 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     X_ours = np.where(np.isfinite(ours.X_w), ours.X_w, 0.0)
     at_ours = solve(block, final, ours.point_used, X_ours, ours.sigma_image_px, cfg.huber_k, robust, eo_start=ours.eo)
     diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
+    same_ours = ours_same_problem(case, block, ours)
     moved = largest_difference(at_ours, ours.eo, ours.X_w, ours.point_used) | {
         "error_at_ours": at_ours["error_start"],
         "error_after": at_ours["error"],
@@ -244,6 +247,7 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
             "started_at_ours": moved,
         },
         "ours": ours_record(case, ours, ours_s),
+        "ours_same_problem": same_ours,
         "wall_s": time.perf_counter() - t_start,
     }
     return write_peer(case, OUT, summary, report(summary))
@@ -251,6 +255,8 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
 
 def report(s: dict) -> str:
     cols = (("ours", "ours"), ("peer", "GTSAM"), ("same_cost", "GTSAM, our final observations and sigma"))
+    if s.get("ours_same_problem"):
+        cols += (("ours_same_problem", "ours, the same problem"),)
     lines = [
         f"# GTSAM {s['gtsam']} on our AT's block (mode a, draw 0)",
         "",
@@ -262,8 +268,9 @@ def report(s: dict) -> str:
         "",
     ]
     post = s["peer"].get("posterior_sigma_rms", {})
-    row = ("| posterior sigma RMS (GTSAM, a-priori scale) X Y Z / GP Z | m | | "
-           + " ".join(f"{post[a]:.4f}" for a in ("X", "Y", "Z", "GP_Z")) + " | |") if post else ""  # fmt: skip
+    vals = " ".join(f"{post[a]:.4f}" for a in ("X", "Y", "Z", "GP_Z")) if post else ""
+    row = f"| posterior sigma RMS (GTSAM, a-priori scale) X Y Z / GP Z | m | | {vals} |" + " |" * (len(cols) - 2)
+    row = row if post else ""
     lines += metric_table(s, cols, row)
     d = s["same_cost"]["largest_difference_to_ours"]
     m = s["same_cost"]["started_at_ours"]
@@ -276,6 +283,7 @@ def report(s: dict) -> str:
         f"against {m['error_at_ours']:.6g} at our solution. Started at our solution, GTSAM moves it by "
         f"{m['eo_position_m'] * 1e3:.4f} mm, {m['eo_angle_deg'] * 3600:.5f} arcsec and {m['ground_m'] * 1e3:.4f} mm "
         f"(error {m['error_after']:.6g}, {m['iterations']} iterations).",
+        same_problem_sentence(s, "GTSAM"),
         f"Wall time {s['wall_s']:.1f} s (the three GTSAM solves, the peer's marginals, and our AT).",
     ]
     return "\n".join(lines) + "\n"

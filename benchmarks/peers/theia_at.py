@@ -56,6 +56,8 @@ from .at_peers import (
     metric_table,
     our_cost,
     ours_record,
+    ours_same_problem,
+    same_problem_sentence,
     same_start,
     scores,
     wrap,
@@ -200,6 +202,7 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         same["settings"] = "Theia's defaults (the run to the optimum gave no usable solution)"
     ours_cost = our_cost(block, final, ours.eo, ours.X_w, ours.sigma_image_px, cfg.huber_k if robust else None)
     diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
+    same_ours = ours_same_problem(case, block, ours)
     say(
         f"theia-at: same cost as our last round: within {diff['eo_position_m'] * 1e3:.4f} mm, "
         f'{diff["eo_angle_deg"] * 3600:.5f}" (EO) and {diff["ground_m"] * 1e3:.4f} mm (ground) of ours '
@@ -224,6 +227,7 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
             "largest_difference_to_ours": diff,
         },
         "ours": ours_record(case, ours, ours_s),
+        "ours_same_problem": same_ours,
         "wall_s": time.perf_counter() - t_start,
     }
     return write_peer(case, OUT, summary, report(summary))
@@ -231,6 +235,8 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
 
 def report(s: dict) -> str:
     cols = (("ours", "ours"), ("peer", "Theia"), ("same_cost", "Theia, our final observations and sigma"))
+    if s.get("ours_same_problem"):
+        cols += (("ours_same_problem", "ours, the same problem"),)
     lines = [
         f"# TheiaSfM's bundle adjuster (pytheia {s['pytheia']}) on our AT's block (mode a, draw 0)",
         "",
@@ -252,6 +258,7 @@ def report(s: dict) -> str:
         f"{d['ground_m'] * 1e3:.4f} mm in the ground points of ours; our cost (whitened, our collinearity) "
         f"{s['same_cost']['error']:.11g} at Theia's solution against {s['same_cost']['error_at_ours']:.11g} at ours "
         f"(Theia's solver: {s['same_cost'].get('settings', '')}; usable solution: {s['same_cost']['success']}).",
+        same_problem_sentence(s, "Theia"),
         f"Wall time {s['wall_s']:.1f} s (the two Theia solves and our AT).",
     ]
     return "\n".join(lines) + "\n"

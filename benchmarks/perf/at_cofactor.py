@@ -42,7 +42,7 @@ def main(argv=None) -> int:
                       "timings_s": res.timings_s, "sigma_image_estimated_px": res.sigma_image_estimated_px,
                       "covariance_skipped": res.covariance_skipped}, indent=1), flush=True)  # fmt: skip
     # the final reduced matrix, both ways
-    pb = bundle._Problem(block, res.used)
+    pb = bundle.Problem(block, res.used)
     ne, _ = pb.normal(res.eo, res.X_w[pb.points], res.sigma_image_px * block.pixel_m, cfg)
     red = normal.reduce(ne, pb.pattern)
     solver, order, band, how = normal.choose_solver("auto", red.N_red, pb.m, block.eo_prior[:, :2])

@@ -90,7 +90,7 @@ def draws_rendered(root, n: int, progress=None) -> dict:
     (draw k as ``uavbench run``'s draw k): :func:`_both`'s table."""
     from dataclasses import replace
 
-    from benchmarks.at import _prior, mode_a_block, true_eo
+    from benchmarks.at import mode_a_block, prior_draw, true_eo
     from estimators.at.problem import ATConfig
     from scenegen import dataset as ds
 
@@ -98,7 +98,7 @@ def draws_rendered(root, n: int, progress=None) -> dict:
     cfg = ATConfig()
     _, block, _, _, _ = mode_a_block(d, cfg)
     eo_true = true_eo(d)
-    blocks = (replace(block, eo_prior=_prior(d, eo_true, k)[0]) for k in range(n))
+    blocks = (replace(block, eo_prior=prior_draw(d, eo_true, k)[0]) for k in range(n))
     return _both(blocks, replace(cfg, thin_per_cell=0), eo_true, progress)  # the block is thinned
 
 

@@ -69,7 +69,7 @@ def _huber_k(cfg: ATConfig) -> float:
     return cfg.huber_k if cfg.robust == "huber" else 0.0
 
 
-class _Problem:
+class Problem:
     """The active part of a block, with compact point indices."""
 
     def __init__(self, block: Block, active: np.ndarray):
@@ -150,7 +150,7 @@ class _Problem:
         return normal.Normal(N_ee, N_ep, N_pp, b_e, b_p, self.image, self.point), w
 
 
-def _line_search(pb: _Problem, eo, X, dE, dX, cost: float, sig, cfg, extrapolate: bool):
+def _line_search(pb: Problem, eo, X, dE, dX, cost: float, sig, cfg, extrapolate: bool):
     """The step length along a (damped) Gauss-Newton step: 1 if it lowers the cost, then
     doubled while the cost keeps falling (up to 16); else halved (down to 1/8). ``None``
     if no length lowers the cost. Points are re-intersected (2 GN steps, EO held) at
@@ -180,7 +180,7 @@ def _line_search(pb: _Problem, eo, X, dE, dX, cost: float, sig, cfg, extrapolate
     return None
 
 
-def _iterate(pb: _Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, solver_state: dict):
+def _iterate(pb: Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, solver_state: dict):
     cost = pb.cost(eo, X, sig, cfg)
     lam = 0.0
     it = 0
@@ -192,10 +192,10 @@ def _iterate(pb: _Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, s
             if solver_state.get("round") != rnd:
                 solver_state["round"] = rnd
                 solver_state["solver"], solver_state["order"], solver_state["band"], solver_state["how"] = (
-                    normal.choose_solver(cfg.solver, red.N_red, pb.m, pb.block.eo_prior[:, :2])
+                    normal.choose_solver(cfg.solver, red, pb.m, pb.block.eo_prior[:, :2])
                 )
             dx = normal.solve_reduced(
-                solver_state["solver"], red.N_red, red.b_red, solver_state["order"], solver_state["band"]
+                solver_state["solver"], red, red.b_red, solver_state["order"], solver_state["band"]
             )
             dX = normal.back_substitute(nd, red, dx)
             step = _line_search(pb, eo, X, dx.reshape(-1, 6), dX, cost, sig, cfg, extrapolate=lam == 0.0)
@@ -375,7 +375,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         t0 = time.perf_counter()
         it_last = 0
         while True:
-            pb = _Problem(block, in_adj[block.point] & ~rejected)
+            pb = Problem(block, in_adj[block.point] & ~rejected)
             _check_enough(block, in_adj, in_adj[block.point] & ~rejected, cfg, "after dropping diverging points")
             eo, Xc, it, converged, bad = _iterate(pb, eo, X[pb.points], sig, rcfg, history, rnd, solver_state)
             X[pb.points] = Xc
@@ -408,7 +408,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
             pat = pb.pattern
             t1 = time.perf_counter()
             Qd, Qp = cofactor.eo_cofactor_blocks(
-                red.N_red, pat.block_row, pat.block_col, method, solver_state["order"], solver_state["band"]
+                red, pat.block_row, pat.block_col, method, solver_state["order"], solver_state["band"]
             )
             timings["cofactors"] = timings.get("cofactors", 0.0) + time.perf_counter() - t1
             r_i = r_total - float(np.sum(6.0 - np.einsum("mii,mi->m", Qd, pb.prior_w)))

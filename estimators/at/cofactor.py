@@ -103,18 +103,19 @@ def dense_blocks(Q: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarra
 
 
 def eo_cofactor_blocks(
-    N_red: sp.csr_matrix, rows: np.ndarray, cols: np.ndarray, method: str, order=None, band: int = 0
+    A: normal.Reduced | sp.spmatrix, rows: np.ndarray, cols: np.ndarray, method: str, order=None, band: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
     """The diagonal blocks ``(m, 6, 6)`` of ``Q_ee = N_red^-1`` and its blocks at image pairs
-    ``(rows[k], cols[k])``, ``(k, 6, 6)``; ``method`` ``"dense"`` (the whole inverse) or
-    ``"band"`` (the selected inverse in the solver's ``order`` and ``band``, in images)."""
-    m = N_red.shape[0] // 6
+    ``(rows[k], cols[k])``, ``(k, 6, 6)``; ``A`` the reduced system or ``N_red`` as a sparse
+    matrix; ``method`` ``"dense"`` (the whole inverse) or ``"band"`` (the selected inverse in
+    the solver's ``order`` and ``band``, in images)."""
+    m = A.m if isinstance(A, normal.Reduced) else A.shape[0] // 6
     diag = np.arange(m)
     if method == "dense":
-        Q = normal.eo_cofactor(N_red)
+        Q = normal.eo_cofactor(A.N_red if isinstance(A, normal.Reduced) else A)
         return dense_blocks(Q, diag, diag), dense_blocks(Q, rows, cols)
     if method != "band":
         raise ValueError(f"method: expected 'dense' or 'band', got {method!r}")
-    ab, scale, _ = normal.band_storage(N_red, order, band)
+    ab, scale, _ = normal.band_storage(A, order, band)
     zb = band_inverse(ab)
     return band_blocks(zb, scale, order, diag, diag), band_blocks(zb, scale, order, rows, cols)

@@ -20,6 +20,7 @@ matrix.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -97,9 +98,24 @@ def _block_sparse(blocks: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape)
 
 @dataclass(frozen=True)
 class Reduced:
-    N_red: sp.csr_matrix  # (6m, 6m) eq. (12)
+    """The reduced system (eqs. 12-13): ``N_red`` as its non-zero 6 x 6 blocks (both triangles,
+    each image pair once), ``b_red`` and the points' inverse normal blocks."""
+
+    blocks: np.ndarray  # (k, 6, 6) the blocks of N_red ...
+    rows: np.ndarray  # (k,) ... at image rows ...
+    cols: np.ndarray  # (k,) ... and image columns
     b_red: np.ndarray  # (6m,) eq. (13)
     N_pp_inv: np.ndarray  # (p, 3, 3)
+
+    @property
+    def m(self) -> int:
+        return len(self.b_red) // 6
+
+    @cached_property
+    def N_red(self) -> sp.csr_matrix:
+        """``(6m, 6m)`` eq. (12) as a sparse matrix (built when first asked for: the band solver
+        and its selected inverse read the blocks)."""
+        return _block_sparse(self.blocks, self.rows, self.cols, (6 * self.m, 6 * self.m))
 
 
 def reduce(ne: Normal, pat: schur.Pattern | None = None) -> Reduced:
@@ -114,15 +130,19 @@ def reduce(ne: Normal, pat: schur.Pattern | None = None) -> Reduced:
         raise ATError("a ground point's 3 x 3 normal block is singular (its rays do not intersect)") from e
     W = ne.N_ep @ N_pp_inv[ne.point]  # N_ep N_pp^-1 per observation
     blocks, rows, cols = schur.reduced_blocks(ne.N_ee, W, ne.N_ep, pat)
-    N_red = _block_sparse(blocks, rows, cols, (6 * m, 6 * m))
     b_red = ne.b_e.ravel() - sum_by(ne.image, (W @ ne.b_p[ne.point][:, :, None])[:, :, 0], m).ravel()
-    return Reduced(N_red, b_red, N_pp_inv)
+    return Reduced(blocks, rows, cols, b_red, N_pp_inv)
 
 
-def image_graph(N_red: sp.csr_matrix, m: int) -> sp.csr_matrix:
-    """Image adjacency (m, m): images that share a ground point."""
-    coo = N_red.tocoo()
-    g = sp.csr_matrix((np.ones(len(coo.row)), (coo.row // 6, coo.col // 6)), shape=(m, m))
+def image_graph(A: Reduced | sp.spmatrix, m: int) -> sp.csr_matrix:
+    """Image adjacency (m, m): images that share a ground point (``A`` the reduced system or
+    ``N_red`` as a sparse matrix)."""
+    if isinstance(A, Reduced):
+        r, c = A.rows, A.cols
+    else:
+        coo = A.tocoo()
+        r, c = coo.row // 6, coo.col // 6
+    g = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(m, m))
     g.data[:] = 1.0
     return g
 
@@ -144,16 +164,16 @@ def along_track_order(xy: np.ndarray) -> np.ndarray:
     return np.argsort(P @ vt[0], kind="stable")
 
 
-def choose_solver(requested: str, N_red: sp.csr_matrix, m: int, xy: np.ndarray | None = None):
+def choose_solver(requested: str, A: Reduced | sp.spmatrix, m: int, xy: np.ndarray | None = None):
     """Pick the reduced solver: ``band`` when the ordered band is narrow, else ``sparse``.
 
     The images are ordered by reverse Cuthill-McKee or, with their positions ``xy (m, 2)``,
     along the block's long axis when that gives the narrower band: ten strips side by side
     (2,000 images) have a band of 393 images after RCM and 225 along the block, a third of
     the banded Cholesky's work. Returns the solver name, the image order, the band (in
-    images) and the name of the order.
+    images) and the name of the order. ``A`` is the reduced system or ``N_red`` as a sparse matrix.
     """
-    g = image_graph(N_red, m)
+    g = image_graph(A, m)
     order = np.asarray(reverse_cuthill_mckee(g, symmetric_mode=True), dtype=int)
     band, how = bandwidth(g, order), "RCM"
     if xy is not None and m > 2:
@@ -184,37 +204,76 @@ def _permutation(order: np.ndarray) -> np.ndarray:
     return (np.asarray(order)[:, None] * 6 + np.arange(6)[None, :]).ravel()
 
 
-def band_storage(N_red: sp.csr_matrix, order: np.ndarray, band: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def band_storage(A: Reduced | sp.spmatrix, order: np.ndarray, band: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The Jacobi-scaled ``N_red`` in the image ``order`` as LAPACK's lower band storage.
 
-    Returns ``ab (6 band + 6, 6 m)`` (``ab[d, j] = A[j + d, j]`` of ``A = D N_red D`` permuted),
-    the scale ``diag D (6 m,)`` and the permutation ``(6 m,)`` (position in the order -> unknown).
-    ``band`` is the largest image distance of a non-zero block in that order (:func:`bandwidth`).
+    ``A`` is the reduced system (its blocks are written straight into the band) or ``N_red``
+    as a sparse matrix. Returns ``ab (6 band + 6, 6 m)`` (``ab[d, j] = A[j + d, j]`` of
+    ``A = D N_red D`` permuted), the scale ``diag D (6 m,)`` and the permutation ``(6 m,)``
+    (position in the order -> unknown). ``band`` is the largest image distance of a non-zero
+    block in that order (:func:`bandwidth`).
     """
-    n = N_red.shape[0]
-    s = _scale(N_red)
-    Ds = sp.diags(s)
     perm = _permutation(order)
-    Ap = (Ds @ N_red @ Ds).tocsr()[perm][:, perm]
+    if isinstance(A, Reduced):
+        s = _block_scale(A)
+        return _band_from_blocks(A.blocks, A.rows, A.cols, s.reshape(-1, 6), order, band), s, perm
+    n = A.shape[0]
+    s = _scale(A)
+    Ds = sp.diags(s)
+    Ap = (Ds @ A @ Ds).tocsr()[perm][:, perm]
     coo = sp.tril(Ap).tocoo()
     ab = np.zeros((6 * band + 6, n))
     ab[coo.row - coo.col, coo.col] = coo.data
     return ab, s, perm
 
 
-def solve_reduced(solver: str, N_red: sp.csr_matrix, b: np.ndarray, order: np.ndarray, band: int) -> np.ndarray:
-    """Solve ``N_red x = b`` (symmetric positive definite), Jacobi-scaled.
+def _block_scale(red: Reduced) -> np.ndarray:
+    """:func:`_scale` from the diagonal blocks."""
+    dg = np.zeros((red.m, 6))
+    on = red.rows == red.cols
+    dg[red.rows[on]] = np.einsum("kii->ki", red.blocks[on])
+    if np.any(dg <= 0):
+        raise ATError("the reduced normal matrix has a non-positive diagonal (an EO parameter without weight)")
+    return 1.0 / np.sqrt(dg.ravel())
+
+
+def _band_from_blocks(blocks, rows, cols, s: np.ndarray, order, band: int) -> np.ndarray:
+    """Lower band storage of ``D N_red D`` (``s (m, 6)``: ``diag D`` per image) in ``order`` from
+    the blocks of ``N_red``: no sparse matrix, and the same products ``(s_i N_ij) s_j`` as the
+    sparse path, so the same numbers."""
+    m = len(order)
+    inv = np.empty(m, dtype=np.int64)
+    inv[np.asarray(order)] = np.arange(m)
+    pr, pc = inv[rows], inv[cols]
+    low = pr >= pc  # each pair's block below the diagonal in the order (the diagonal blocks too)
+    if np.any(pr[low] - pc[low] > band):
+        raise ValueError("band storage: a block lies outside the band")
+    blk, r, c, pr, pc = blocks[low], rows[low], cols[low], pr[low], pc[low]
+    vals = (s[r][:, :, None] * blk) * s[c][:, None, :]
+    i = np.arange(6)
+    R = 6 * pr[:, None, None] + i[None, :, None]  # row in the order
+    C = 6 * pc[:, None, None] + i[None, None, :]  # column in the order
+    keep = (R >= C) & np.ones_like(vals, dtype=bool)
+    ab = np.zeros((6 * band + 6, 6 * m))
+    ab[(R - C)[keep], np.broadcast_to(C, vals.shape)[keep]] = vals[keep]
+    return ab
+
+
+def solve_reduced(solver: str, A: Reduced | sp.spmatrix, b: np.ndarray, order: np.ndarray, band: int) -> np.ndarray:
+    """Solve ``N_red x = b`` (symmetric positive definite), Jacobi-scaled; ``A`` is the reduced
+    system or ``N_red`` as a sparse matrix.
 
     Without ground control the datum rests on the GPS/IMU weights alone, which are
     ~1e-11 of the image weights; scaling rows and columns to a unit diagonal keeps the
     factorisation accurate for those directions.
     """
-    n = N_red.shape[0]
+    n = len(b)
     try:
         if solver == "band":
-            ab, s, perm = band_storage(N_red, order, band)
+            ab, s, perm = band_storage(A, order, band)
             yp = sla.solveh_banded(ab, (b * s)[perm], lower=True)
         else:
+            N_red = A.N_red if isinstance(A, Reduced) else A
             s = _scale(N_red)
             Ds = sp.diags(s)
             A = (Ds @ N_red @ Ds).tocsr()
