@@ -462,6 +462,7 @@ def test_peer_colmap_ba_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert s["peer"]["observations"] > 0 and s["peer"]["solve_s"] > 0
     assert set(s["peer"]["eo"]) >= {"X", "Y", "Z", "omega", "phi", "kappa"}
     assert s["same_cost"] is None and "singular" in s["ours_positions_only"]["failed"]
+    assert s["same_cost_defaults"] is None and s["ours_same_problem"] is None
     text = (root / "peers" / "colmap-ba" / "report.md").read_text()
     assert "no attitude prior" in text.lower() and "no same-cost comparison" in text.lower()
     assert (
@@ -562,6 +563,12 @@ def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert same["largest_difference_to_ours"]["eo_position_m"] < 0.05
     assert max(s["peer"]["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0
     assert "same cost as our last round" in (root / "peers" / "theia-at" / "report.md").read_text().lower()
+    # our solver alone on the same problem lands as near Theia's optimum as our AT does (the same
+    # flat roll valley: centimetres in position); Theia with its defaults is placed against it too
+    # (measured: it stops 0.57 m short in that valley)
+    assert s["ours_same_problem"]["largest_difference_to_optimum"]["eo_position_m"] < 0.05
+    assert np.isfinite(s["same_cost_defaults"]["largest_difference_to_optimum"]["eo_position_m"])
+    assert "Theia with its default settings" in (root / "peers" / "theia-at" / "report.md").read_text()
 
 
 def test_pyins_conventions_are_ours(rng):

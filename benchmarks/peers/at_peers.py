@@ -122,14 +122,15 @@ def ours_record(case: ATCase, res, secs: float) -> dict:
     }
 
 
-def ours_same_problem(case: ATCase, block: Block, res) -> dict:
+def ours_same_problem(case: ATCase, block: Block, res, optimum: dict | None = None) -> dict:
     """Our solver alone on the problem a peer's same-cost solve is given (``res``'s final
     observations and image sigma, from the GPS/IMU EO): no rejection, the image sigma held, no
     posterior covariance, so its solve time compares with the peer's. Our AT's first round is
     least squares (far from the optimum every residual is large), the next the Huber cost the
     peers minimise; a point it defers at the start (rays too narrow or a depth out of its
-    images' band with the GPS/IMU EO) is intersected again after the first round. Returns the row of a peer summary
-    with its largest difference to ``res``."""
+    images' band with the GPS/IMU EO) is intersected again after the first round. Returns the
+    row of a peer summary with its largest difference to ``res`` and, given the peer's solve to
+    the optimum (``{"eo", "X_w"}``), to that."""
     final = res.used & ~res.rejected
     sub = replace(block, image=block.image[final], point=block.point[final], xy_m=block.xy_m[final])
     cfg = replace(
@@ -139,25 +140,45 @@ def ours_same_problem(case: ATCase, block: Block, res) -> dict:
     r = adjust(sub, cfg)
     secs = time.perf_counter() - t0
     sol = {"eo": r.eo, "X_w": r.X_w}
-    return {
+    out = {
         **ours_record(case, r, secs),
         "sigma_image_px": res.sigma_image_px,
         "largest_difference_to_ours": largest_difference(sol, res.eo, res.X_w, res.point_used & r.point_used),
     }
+    if optimum is not None:
+        out["largest_difference_to_optimum"] = to_optimum(sol, optimum, res.point_used & r.point_used)
+    return out
+
+
+def to_optimum(sol: dict, optimum: dict, points: np.ndarray) -> dict:
+    """:func:`largest_difference` of a solution to the peer's solve to the optimum."""
+    return largest_difference(sol, optimum["eo"], optimum["X_w"], points)
+
+
+def _diff_text(d: dict) -> str:
+    return f"{d['eo_position_m'] * 1e3:.3f} mm, {d['eo_angle_deg'] * 3600:.3f} arcsec, {d['ground_m'] * 1e3:.3f} mm"
 
 
 def same_problem_sentence(s: dict, peer: str) -> str:
-    """The solve times of the peer's same-cost solve and ours on the same problem, and their ratio."""
-    o, p = s.get("ours_same_problem"), s.get("same_cost")
+    """The solve times on the same problem: ours, the peer to the optimum and (where run) the
+    peer with its own defaults, each with its distance to the peer's optimum; the ratios."""
+    o, p, q = s.get("ours_same_problem"), s.get("same_cost"), s.get("same_cost_defaults")
     if not o or not p:
         return ""
-    d = o["largest_difference_to_ours"]
-    return (
-        f"Our solver alone on the same problem (same observations, sigma and start; no rejection, no "
-        f"covariance): {o['solve_s']:.2f} s, {o['iterations']} iterations in {o['rounds']} rounds, within "
-        f"{d['eo_position_m'] * 1e3:.4f} mm, {d['eo_angle_deg'] * 3600:.5f} arcsec and {d['ground_m'] * 1e3:.4f} mm "
-        f"of our AT's optimum; {peer} took {p['solve_s']:.2f} s ({p['solve_s'] / o['solve_s']:.1f} x ours)."
+    d = o.get("largest_difference_to_optimum") or o["largest_difference_to_ours"]
+    where = "the peer's optimum" if "largest_difference_to_optimum" in o else "our AT's optimum"
+    text = (
+        f"Solve times on the same problem (our final observations, sigma and start; no rejection, no "
+        f"covariance): ours {o['solve_s']:.2f} s ({o['iterations']} iterations in {o['rounds']} rounds, within "
+        f"{_diff_text(d)} of {where} in EO position, attitude and ground points); {peer} to the optimum "
+        f"{p['solve_s']:.2f} s ({p['solve_s'] / o['solve_s']:.1f} x ours)"
     )
+    if q:
+        text += (
+            f"; {peer} with its default settings {q['solve_s']:.2f} s ({q['solve_s'] / o['solve_s']:.1f} x ours, "
+            f"within {_diff_text(q['largest_difference_to_optimum'])} of its optimum)"
+        )
+    return text + "."
 
 
 def inputs_record(case: ATCase) -> dict:

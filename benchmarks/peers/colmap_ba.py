@@ -57,6 +57,7 @@ from .at_peers import (
     same_problem_sentence,
     same_start,
     scores,
+    to_optimum,
     write_peer,
 )
 
@@ -209,7 +210,7 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     except ATError as e:  # a single strip: nothing holds the roll about its axis without attitudes
         ours_pos, why = None, str(e)
     ours_pos_s = time.perf_counter() - t0
-    same = same_ours = None
+    same = same_ours = same_def = None
     if ours_pos is not None:
         final = ours_pos.used & ~ours_pos.rejected
         Xs = same_start(case, pos_block, ours_pos)
@@ -217,7 +218,11 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         ours_cost = our_cost(pos_block, final, ours_pos.eo, ours_pos.X_w, ours_pos.sigma_image_px,
                              cfg.huber_k if robust else None)  # fmt: skip
         diff = largest_difference(same, ours_pos.eo, ours_pos.X_w, ours_pos.point_used)
-        same_ours = ours_same_problem(case, pos_block, ours_pos)
+        # and with COLMAP's own defaults (where an ordinary user of COLMAP stops), to the same optimum?
+        same_def = solve(pos_block, final, ours_pos.point_used, Xs, ours_pos.sigma_image_px, cfg.huber_k, robust,
+                         tight=False)  # fmt: skip
+        same_def["largest_difference_to_optimum"] = to_optimum(same_def, same, ours_pos.point_used)
+        same_ours = ours_same_problem(case, pos_block, ours_pos, same)
         say(
             f"colmap-ba: same cost as our positions-only last round: within {diff['eo_position_m'] * 1e3:.4f} mm, "
             f'{diff["eo_angle_deg"] * 3600:.5f}" (EO) and {diff["ground_m"] * 1e3:.4f} mm (ground) of ours '
@@ -247,6 +252,12 @@ def run_colmap_ba(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         },
         "ours": ours_record(case, ours, ours_s),
         "ours_positions_only": ours_record(case, ours_pos, ours_pos_s) if ours_pos is not None else {"failed": why},
+        "same_cost_defaults": None
+        if same_def is None
+        else {
+            **rec(same_def, ours_pos.point_used),
+            "largest_difference_to_optimum": same_def["largest_difference_to_optimum"],
+        },
         "ours_same_problem": same_ours,
         "wall_s": time.perf_counter() - t_start,
     }
@@ -261,6 +272,7 @@ def report(s: dict) -> str:
             ("ours_positions_only", "ours, GPS positions only"),
             ("peer", "COLMAP"),
             ("same_cost", "COLMAP, our final observations and sigma"),
+            ("same_cost_defaults", "the same, COLMAP's default settings"),
             ("ours_same_problem", "ours, the same problem"),
         )
         if s.get(c[0]) is not None and "failed" not in s[c[0]]

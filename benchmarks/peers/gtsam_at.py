@@ -216,7 +216,7 @@ def run_gtsam_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
     X_ours = np.where(np.isfinite(ours.X_w), ours.X_w, 0.0)
     at_ours = solve(block, final, ours.point_used, X_ours, ours.sigma_image_px, cfg.huber_k, robust, eo_start=ours.eo)
     diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
-    same_ours = ours_same_problem(case, block, ours)
+    same_ours = ours_same_problem(case, block, ours, same)
     moved = largest_difference(at_ours, ours.eo, ours.X_w, ours.point_used) | {
         "error_at_ours": at_ours["error_start"],
         "error_after": at_ours["error"],

@@ -60,6 +60,7 @@ from .at_peers import (
     same_problem_sentence,
     same_start,
     scores,
+    to_optimum,
     wrap,
     write_peer,
 )
@@ -202,7 +203,10 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
         same["settings"] = "Theia's defaults (the run to the optimum gave no usable solution)"
     ours_cost = our_cost(block, final, ours.eo, ours.X_w, ours.sigma_image_px, cfg.huber_k if robust else None)
     diff = largest_difference(same, ours.eo, ours.X_w, ours.point_used)
-    same_ours = ours_same_problem(case, block, ours)
+    # and with Theia's own defaults (where an ordinary user stops; 2 threads: varies run to run)
+    same_def = solve(block, final, ours.point_used, Xs, ours.sigma_image_px, cfg.huber_k, robust, tight=False)
+    same_def["largest_difference_to_optimum"] = to_optimum(same_def, same, ours.point_used)
+    same_ours = ours_same_problem(case, block, ours, same)
     say(
         f"theia-at: same cost as our last round: within {diff['eo_position_m'] * 1e3:.4f} mm, "
         f'{diff["eo_angle_deg"] * 3600:.5f}" (EO) and {diff["ground_m"] * 1e3:.4f} mm (ground) of ours '
@@ -227,6 +231,10 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
             "largest_difference_to_ours": diff,
         },
         "ours": ours_record(case, ours, ours_s),
+        "same_cost_defaults": {
+            **rec(same_def, ours.point_used),
+            "largest_difference_to_optimum": same_def["largest_difference_to_optimum"],
+        },
         "ours_same_problem": same_ours,
         "wall_s": time.perf_counter() - t_start,
     }
@@ -235,8 +243,14 @@ def run_theia_at(root, cfg: ATConfig = ATConfig(), progress=None) -> dict:
 
 def report(s: dict) -> str:
     cols = (("ours", "ours"), ("peer", "Theia"), ("same_cost", "Theia, our final observations and sigma"))
-    if s.get("ours_same_problem"):
-        cols += (("ours_same_problem", "ours, the same problem"),)
+    cols += tuple(
+        c
+        for c in (
+            ("same_cost_defaults", "the same, Theia's default settings"),
+            ("ours_same_problem", "ours, the same problem"),
+        )
+        if s.get(c[0])
+    )
     lines = [
         f"# TheiaSfM's bundle adjuster (pytheia {s['pytheia']}) on our AT's block (mode a, draw 0)",
         "",
