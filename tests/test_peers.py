@@ -569,6 +569,11 @@ def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
     assert s["ours_same_problem"]["largest_difference_to_optimum"]["eo_position_m"] < 0.05
     assert np.isfinite(s["same_cost_defaults"]["largest_difference_to_optimum"]["eo_position_m"])
     assert "Theia with its default settings" in (root / "peers" / "theia-at" / "report.md").read_text()
+    from benchmarks.peers.table import write_table
+
+    rows = {r["solver"]: r for r in write_table(root)["at"]}
+    assert rows["ours, TheiaSfM's same-cost problem"]["solve_s"] == s["ours_same_problem"]["solve_s"]
+    assert "TheiaSfM, the same, its default settings" in rows
 
 
 def test_pyins_conventions_are_ours(rng):

@@ -60,6 +60,13 @@ def collect(root) -> dict:
         if s.get("same_cost"):
             at.append(_at_row(f"{label}, our final observations and sigma", model + "; the cost of our last round",
                               s["same_cost"]))  # fmt: skip
+        if s.get("same_cost_defaults"):
+            at.append(_at_row(f"{label}, the same, its default settings", model + "; the cost of our last round",
+                              s["same_cost_defaults"]))  # fmt: skip
+        if s.get("ours_same_problem"):
+            ours_model = "GPS positions only" if name == "colmap-ba" else full  # our attitude prior on omega-phi-kappa
+            how = "; the observations and sigma of our last round, our solver alone (no rejection, no covariance)"
+            at.append(_at_row(f"ours, {label}'s same-cost problem", ours_model + how, s["ours_same_problem"]))
     for name, label, how in (
         ("colmap", "COLMAP end to end", "its own features and incremental mapping, GPS priors"),
         ("colmap-gravity", "COLMAP end to end, gravity", "its own features, global mapping with the IMU's gravity, "
