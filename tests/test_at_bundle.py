@@ -19,13 +19,18 @@ def _rmse(a):
     return np.sqrt(np.nanmean(np.asarray(a) ** 2, axis=0))
 
 
-def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
-    eo_true = strip_eo(strips=2, n=10)
-    block, X_true = synthetic_block(rng, eo_true)
+def _normal_at_the_prior(block):
+    """The least-squares normal equations at the GPS/IMU EO and the points intersected from it."""
     cfg = ATConfig(robust="none")
     X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
     pb = Problem(block, ok[block.point])
-    ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
+    return pb, pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)[0]
+
+
+def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
+    eo_true = strip_eo(strips=2, n=10)
+    block, X_true = synthetic_block(rng, eo_true)
+    pb, ne = _normal_at_the_prior(block)
     N, b = normal.full_matrix(ne)
     full = np.linalg.solve(N, b)
     red = normal.reduce(ne)
@@ -40,10 +45,7 @@ def test_schur_reduced_solve_equals_the_full_normal_solve(rng):
 def test_side_by_side_strips_are_ordered_along_the_block_when_that_narrows_the_band(rng):
     eo_true = strip_eo(strips=6, n=14, gap=30.0)
     block, _ = synthetic_block(rng, eo_true)
-    cfg = ATConfig(robust="none")
-    X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
-    pb = Problem(block, ok[block.point])
-    ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
+    pb, ne = _normal_at_the_prior(block)
     red = normal.reduce(ne, pb.pattern)
     g = normal.image_graph(red.N_red, block.images)
     _, o_rcm, b_rcm, _ = normal.choose_solver("band", red.N_red, block.images)
@@ -62,10 +64,7 @@ def test_the_band_written_from_the_blocks_is_the_sparse_matrix_s_band(rng):
     construction: the same numbers, the same image graph, the same step."""
     eo_true = strip_eo(strips=3, n=12, gap=30.0)
     block, _ = synthetic_block(rng, eo_true)
-    cfg = ATConfig(robust="none")
-    X0, ok, _ = initial_points(block, block.eo_prior, np.ones(len(block.image), bool), cfg)
-    pb = Problem(block, ok[block.point])
-    ne, _ = pb.normal(block.eo_prior, X0[pb.points], PIX, cfg)
+    pb, ne = _normal_at_the_prior(block)
     red = normal.reduce(normal.damped(ne, 1e-3), pb.pattern)
     sparse = red.N_red.copy()
     assert (normal.image_graph(red, block.images) != normal.image_graph(sparse, block.images)).nnz == 0
