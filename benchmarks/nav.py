@@ -27,7 +27,7 @@ from estimators.nav.vision import sigma_from_resections
 from matching.pipeline import checked_outputs
 from scenegen import dataset as ds
 from scenegen import parallel
-from scenegen.earth import radii
+from scenegen.earth import C_en, ecef_from_lla
 from scenegen.interchange import tum_text
 from scenegen.rotations import C_nb_from_rpy
 from scenegen.sensors import draw_imu_errors, imu_measurements, sensor_rng
@@ -54,18 +54,16 @@ def truth_of(d: ds.Dataset):
 
 def nav_errors(lat, lon, h, rpy, truth, idx) -> np.ndarray:
     """Errors (n, 6) of estimated positions (rad, rad, m) and Z-Y-X attitudes (rad) against the
-    truth samples ``idx``: N, E, D (m, on the local radii of curvature), roll, pitch, yaw (deg)."""
+    truth samples ``idx``: N, E, D (m) and roll, pitch, yaw (deg).
+
+    The position error is the ECEF difference rotated into the truth's local NED frame: exact
+    (its norm is the Euclidean distance, the one evo measures between the TUM files in ``w``),
+    where differences of latitude and longitude on the local radii of curvature are first order
+    (3.9e-6 of a 77 m INS-only error on ci-nav)."""
     _, lla, _, rpy_t = truth
-    R_M, R_N = radii(lla[idx, 0])
-    ht = lla[idx, 2]
-    return np.column_stack(
-        [
-            (lat - lla[idx, 0]) * (R_M + ht),
-            (lon - lla[idx, 1]) * (R_N + ht) * np.cos(lla[idx, 0]),
-            -(h - ht),
-            np.degrees((rpy - rpy_t[idx] + np.pi) % (2 * np.pi) - np.pi),
-        ]
-    )
+    dr = ecef_from_lla(np.column_stack([lat, lon, h])) - ecef_from_lla(lla[idx])
+    ned = np.einsum("nji,nj->ni", C_en(lla[idx, 0], lla[idx, 1]), dr)  # C_ne = C_en^T
+    return np.column_stack([ned, np.degrees((rpy - rpy_t[idx] + np.pi) % (2 * np.pi) - np.pi)])
 
 
 def _errors(log, truth, idx):

@@ -358,10 +358,10 @@ def test_evo_recomputes_our_trajectory_and_eo_scores(matched_tiny, tiny_nav_data
     assert set(rows) == {"at mode a", "nav ins_only", "nav with_dop", "nav without_dop"}
     for name, r in rows.items():
         assert r["evo"]["poses"] == r["evo"]["of"] > 3, name  # every estimate associated with its truth
-        # AT: the same numbers in the same frame; navigation: ours from latitude and longitude
-        # on the local radii (second-order terms of the tens of metres INS-only drifts)
-        tol = 1e-9 if name == "at mode a" else (1e-4 if name == "nav ins_only" else 1e-6)
-        assert abs(r["translation_relative_difference"]) < tol, (name, r)
+        # AT: the same numbers in the same frame; navigation: ours from the ECEF difference, the
+        # Euclidean distance evo measures in w (latitude and longitude differences on the local
+        # radii, first order, were 4e-6 off on the tens of metres of the INS-only drift)
+        assert abs(r["translation_relative_difference"]) < 1e-9, (name, r)
         assert r["evo"]["rotation_deg"]["rmse"] == pytest.approx(r["ours"]["rotation_rmse_deg"], rel=0.05), name
     assert (at_root / "peers" / "evo" / "report.md").is_file()
 
