@@ -71,6 +71,27 @@ def test_run_writes_every_report_file(tiny_run):
     assert all(g["passed"] for g in rep["gates"])
 
 
+def test_stage_throughput_is_read_from_the_run(tiny_run):
+    """``python -m benchmarks.perf.stages --report DIR``: each stage's wall time is the report's,
+    its rate the manifest's frames (render) and the matching summary's images and pairs over it."""
+    from benchmarks.perf.stages import main, stages, text
+
+    out, rep = tiny_run
+    s = stages(out)
+    frames = json.loads((out / "manifest.json").read_text())["frames"]
+    summ = json.loads((out / "matching" / "summary.json").read_text())
+    r, m = s["stages"]["render"], s["stages"]["match"]
+    assert r["wall_s"] == rep["timing"]["render"]["wall_s"] and not r["kept"]
+    assert r["s_per_frame"] == pytest.approx(r["wall_s"] / frames)
+    assert m["s_per_image"] == pytest.approx(rep["timing"]["match"]["wall_s"] / summ["images"])
+    assert m["s_per_pair"] == pytest.approx(summ["wall_s"]["pairs"] / summ["pairs"])
+    est = "at" if "at" in rep["timing"] else "nav"
+    assert s["stages"][est]["wall_s"] == rep["timing"][est]["wall_s"]
+    assert s["total_wall_s"] == pytest.approx(sum(t["wall_s"] for t in rep["timing"].values()))
+    assert "frames per s" in text(s) and main(["--report", str(out)]) == 0
+    assert json.loads((out / "stages.json").read_text())["stages"]["render"]["wall_s"] == r["wall_s"]
+
+
 def test_gate_passes_inside_and_fails_outside_naming_the_metric(tiny_run, tiny_file, tmp_path):
     out, rep = tiny_run
     assert all(r.passed for r in gate(out))
