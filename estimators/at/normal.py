@@ -193,7 +193,10 @@ def choose_solver(requested: str, A: Reduced | sp.spmatrix, m: int, xy: np.ndarr
 
 def _scale(N_red: sp.csr_matrix) -> np.ndarray:
     """Jacobi scale ``1 / sqrt(diag N_red)``; refuses a parameter without weight."""
-    dg = N_red.diagonal()
+    return _scale_from_diagonal(N_red.diagonal())
+
+
+def _scale_from_diagonal(dg: np.ndarray) -> np.ndarray:
     if np.any(dg <= 0):
         raise ATError("the reduced normal matrix has a non-positive diagonal (an EO parameter without weight)")
     return 1.0 / np.sqrt(dg)
@@ -232,9 +235,7 @@ def _block_scale(red: Reduced) -> np.ndarray:
     dg = np.zeros((red.m, 6))
     on = red.rows == red.cols
     dg[red.rows[on]] = np.einsum("kii->ki", red.blocks[on])
-    if np.any(dg <= 0):
-        raise ATError("the reduced normal matrix has a non-positive diagonal (an EO parameter without weight)")
-    return 1.0 / np.sqrt(dg.ravel())
+    return _scale_from_diagonal(dg.ravel())
 
 
 def _band_from_blocks(blocks, rows, cols, s: np.ndarray, order, band: int) -> np.ndarray:
@@ -253,9 +254,9 @@ def _band_from_blocks(blocks, rows, cols, s: np.ndarray, order, band: int) -> np
     i = np.arange(6)
     R = 6 * pr[:, None, None] + i[None, :, None]  # row in the order
     C = 6 * pc[:, None, None] + i[None, None, :]  # column in the order
-    keep = (R >= C) & np.ones_like(vals, dtype=bool)
+    keep = R >= C  # (k, 6, 6): the diagonal blocks' upper triangles stay out
     ab = np.zeros((6 * band + 6, 6 * m))
-    ab[(R - C)[keep], np.broadcast_to(C, vals.shape)[keep]] = vals[keep]
+    ab[(R - C)[keep], np.broadcast_to(C, keep.shape)[keep]] = vals[keep]
     return ab
 
 
