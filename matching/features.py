@@ -16,6 +16,13 @@ import numpy as np
 
 from .config import MatchConfig
 
+# OpenCV's SIFT builds its first octave on the image doubled by a half-pixel-centred resize
+# (pixel u of the doubled image samples the input at u / 2 - 0.25) and reports keypoints at
+# u / 2, and every later octave is a subsampling of that one: each keypoint lies this far right
+# of and below the place it found, in both axes. Subtracted once it is described (the
+# descriptor is sampled where OpenCV found it); docs/matching.md, tests/test_matching.py.
+SIFT_UPSCALE_SHIFT_PX = 0.25
+
 
 @dataclass(frozen=True)
 class Features:
@@ -69,8 +76,11 @@ def extract(gray: np.ndarray, cfg: MatchConfig) -> Features:
     quota = max(1, cfg.max_features // (cfg.grid * cfg.grid))
     keep = bucket(xy, resp, w, h, cfg.grid, quota)
     kps, desc = det.compute(gray, [kps[i] for i in keep])
+    xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
+    if cfg.detector == "sift":
+        xy -= np.float32(SIFT_UPSCALE_SHIFT_PX)
     return Features(
-        np.array([k.pt for k in kps], np.float32).reshape(-1, 2),
+        xy,
         np.array([k.size for k in kps], np.float32),
         np.array([k.angle for k in kps], np.float32),
         np.array([k.response for k in kps], np.float32),

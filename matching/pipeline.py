@@ -35,7 +35,7 @@ from .tracks import build_tracks, cap_per_image
 from .truth import backproject, depth_at, project_w, true_pose_residuals
 
 OUT = "matching"
-FEATURE_FORMAT = 2  # version of the feature-cache layout; part of every cache key
+FEATURE_FORMAT = 3  # feature-cache version (3: SIFT keypoints without their 0.25 px shift); in every key
 OUTPUTS = ("tiepoints.csv", "tiepoints_truth.csv", "tracks_truth.csv", "pairs.csv", "landmarks.csv",
            "landmarks_truth.csv")  # fmt: skip
 LANDMARK_OUTPUTS = ("landmarks.csv", "landmarks_truth.csv")

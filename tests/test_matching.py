@@ -66,6 +66,32 @@ def test_sift_matches_from_one_matrix_product_equal_opencvs_brute_force(tiny_dat
     np.testing.assert_array_equal(putative(fa3, fb2, cfg), _putative_bf(fa3, fb2, cfg))
 
 
+@pytest.mark.parametrize("detector", ["sift", "akaze"])
+def test_features_of_blobs_sit_on_their_centres(detector, rng):
+    """Gaussian blobs at known sub-pixel centres (OpenCV's convention: pixel centres at
+    integers) on a grey ground: every detector's keypoints lie on them without a bias.
+    OpenCV's SIFT with its default upscale puts them 0.25 px right and below in both axes."""
+    h, w = 480, 640
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    img = np.full((h, w), 110.0)
+    centres, sigmas = [], []
+    for cy in range(30, h - 30, 45):
+        for cx in range(30, w - 30, 45):
+            c = np.array([cx, cy]) + rng.uniform(-0.5, 0.5, 2)
+            s = rng.uniform(1.2, 4.0)  # SIFT's first two octaves
+            img += 110 * np.exp(-((xx - c[0]) ** 2 + (yy - c[1]) ** 2) / (2 * s * s))
+            centres.append(c)
+            sigmas.append(s)
+    centres = np.array(centres)
+    f = extract(np.clip(np.rint(img), 0, 255).astype(np.uint8), MatchConfig(detector=detector, grid=1))
+    d = f.xy[:, None, :] - centres[None]
+    err = d[np.arange(len(f.xy)), np.argmin(np.hypot(d[..., 0], d[..., 1]), axis=1)]
+    on = np.hypot(err[:, 0], err[:, 1]) < 1.0
+    assert on.sum() > 0.8 * len(centres)
+    assert np.all(np.abs(err[on].mean(axis=0)) < 0.02), err[on].mean(axis=0)
+    assert np.all(err[on].std(axis=0) < 0.05)
+
+
 def test_summary_meets_the_error_targets(matched):
     _, s = matched
     assert s["tracks"] > 300 and s["pairs_verified"] >= 0.9 * s["pairs"]
