@@ -74,14 +74,13 @@ def test_features_of_blobs_sit_on_their_centres(detector, rng):
     h, w = 480, 640
     yy, xx = np.mgrid[0:h, 0:w].astype(float)
     img = np.full((h, w), 110.0)
-    centres, sigmas = [], []
+    centres = []
     for cy in range(30, h - 30, 45):
         for cx in range(30, w - 30, 45):
             c = np.array([cx, cy]) + rng.uniform(-0.5, 0.5, 2)
             s = rng.uniform(1.2, 4.0)  # SIFT's first two octaves
             img += 110 * np.exp(-((xx - c[0]) ** 2 + (yy - c[1]) ** 2) / (2 * s * s))
             centres.append(c)
-            sigmas.append(s)
     centres = np.array(centres)
     f = extract(np.clip(np.rint(img), 0, 255).astype(np.uint8), MatchConfig(detector=detector, grid=1))
     d = f.xy[:, None, :] - centres[None]
