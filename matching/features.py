@@ -37,13 +37,14 @@ class Features:
 
 
 def _detector(name: str):
+    """OpenCV's detector ``name`` and how far (px, both axes) it reports keypoints from their place."""
     if name == "sift":
-        return cv2.SIFT_create()
+        return cv2.SIFT_create(), SIFT_UPSCALE_SHIFT_PX
     if name == "orb":
-        return cv2.ORB_create(nfeatures=100_000, fastThreshold=5)
+        return cv2.ORB_create(nfeatures=100_000, fastThreshold=5), 0.0
     # OpenCV 5 moved AKAZE to the contrib module xfeatures2d
     make = cv2.AKAZE_create if hasattr(cv2, "AKAZE_create") else cv2.xfeatures2d.AKAZE_create
-    return make(threshold=1e-4)
+    return make(threshold=1e-4), 0.0
 
 
 def bucket(xy: np.ndarray, response: np.ndarray, width: int, height: int, grid: int, quota: int) -> np.ndarray:
@@ -60,7 +61,7 @@ def bucket(xy: np.ndarray, response: np.ndarray, width: int, height: int, grid: 
 
 def extract(gray: np.ndarray, cfg: MatchConfig) -> Features:
     """Detect on the whole image, keep the strongest per grid cell, describe the kept ones."""
-    det = _detector(cfg.detector)
+    det, shift_px = _detector(cfg.detector)
     kps = det.detect(gray, None)
     if not kps:
         return Features(
@@ -76,11 +77,8 @@ def extract(gray: np.ndarray, cfg: MatchConfig) -> Features:
     quota = max(1, cfg.max_features // (cfg.grid * cfg.grid))
     keep = bucket(xy, resp, w, h, cfg.grid, quota)
     kps, desc = det.compute(gray, [kps[i] for i in keep])
-    xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
-    if cfg.detector == "sift":
-        xy -= np.float32(SIFT_UPSCALE_SHIFT_PX)
     return Features(
-        xy,
+        np.array([k.pt for k in kps], np.float32).reshape(-1, 2) - np.float32(shift_px),
         np.array([k.size for k in kps], np.float32),
         np.array([k.angle for k in kps], np.float32),
         np.array([k.response for k in kps], np.float32),
