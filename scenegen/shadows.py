@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 
 from .light import Sun
@@ -46,6 +47,14 @@ class Bins:
         key = iy * self.nx + ix
         self.order = np.argsort(key, kind="stable")
         self.keys = key[self.order]
+        self._starts = None
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(nx * ny + 1,) where each cell's points begin in :attr:`order` (cells row by row)."""
+        if self._starts is None:
+            self._starts = np.searchsorted(self.keys, np.arange(self.nx * self.ny + 1), side="left")
+        return self._starts
 
     def near(self, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
         """Indices of the points whose cell meets the box."""
@@ -73,29 +82,56 @@ def _ray_box(p_z_lo: float, p_z_hi: float, cot, cx: float, cy: float, z_lo: floa
 
 def crowns_block(points_w: np.ndarray, sun: Sun, x, y, z, radius, rz, bins: Bins | None = None) -> np.ndarray:
     """True where the ray from ``points_w (n, 3)`` towards the sun meets one of the crowns
-    (ellipsoids centred at ``x, y, z`` with semi-axes ``radius, radius, rz``, (m,) arrays)."""
-    p = np.asarray(points_w, dtype=float)
-    s = sun.direction_w
-    hit = np.zeros(len(p), dtype=bool)
+    (ellipsoids centred at ``x, y, z`` with semi-axes ``radius, radius, rz``, (m,) arrays).
+
+    Per crown, the points of the bins its ray box (:func:`_ray_box`) meets are tested
+    exactly (the ray-quadric test of :func:`_crowns_hits`, compiled; a point already in a
+    shadow is not tested again): a tile's leaf clumps are thousands of ellipsoids over a
+    million texels."""
+    p = np.ascontiguousarray(points_w, dtype=np.float64)
+    s = np.asarray(sun.direction_w, dtype=np.float64)
+    hit = np.zeros(len(p), dtype=np.bool_)
     if len(x) == 0 or len(p) == 0:
         return hit
     bins = bins or Bins(p)
+    e = np.column_stack([np.asarray(v, dtype=np.float64) for v in (x, y, z, radius, rz)])
     zlo, zhi = float(p[:, 2].min()), float(p[:, 2].max())
     cot = s[:2] / max(s[2], 1e-6)  # horizontal travel per metre of rise
-    for cx, cy, cz, r, h in zip(x, y, z, radius, rz):
-        cand = bins.near(*_ray_box(zlo, zhi, cot, cx, cy, cz - h, cz + h, r))
-        if len(cand) == 0:
-            continue
-        q = (p[cand] - [cx, cy, cz]) / [r, r, h]
-        d = s / np.array([r, r, h])
-        a = d @ d
-        b = q @ d
-        c = np.einsum("ij,ij->i", q, q) - 1.0
-        disc = b * b - a * c
-        ok = disc >= 0
-        t_far = (-b + np.sqrt(np.where(ok, disc, 0.0))) / a
-        hit[cand[ok & (t_far > EPS_M)]] = True
+    # every crown's box of ray origins (_ray_box's, for all the crowns at once)
+    rises = np.clip(np.column_stack([e[:, 2] - e[:, 4] - zhi, e[:, 2] + e[:, 4] - zlo, np.zeros(len(e))]), 0, None)
+    xs, ys = e[:, :1] - rises * cot[0], e[:, 1:2] - rises * cot[1]
+    boxes = np.column_stack([xs.min(1) - e[:, 3], xs.max(1) + e[:, 3], ys.min(1) - e[:, 3], ys.max(1) + e[:, 3]])
+    grid = np.array([bins.cell, bins.ix0, bins.iy0, bins.nx, bins.ny], dtype=np.float64)
+    _crowns_hits(p, bins.order, bins.starts, grid, e, boxes, s, EPS_M, hit)
     return hit
+
+
+@numba.njit(cache=True, nogil=True)
+def _crowns_hits(p, order, starts, grid, e, boxes, s, eps, hit):
+    """``hit[i] = True`` where the ray ``p[i] + t s`` (t > eps) meets ellipsoid k (centre
+    ``e[k, :3]``, semi-axes ``e[k, 3], e[k, 3], e[k, 4]``), for the points of the bins (``grid``
+    = cell, ix0, iy0, nx, ny of :class:`Bins`) that meet ``boxes[k]`` (x0, x1, y0, y1)."""
+    cell, ix0, iy0, nx, ny = grid[0], int(grid[1]), int(grid[2]), int(grid[3]), int(grid[4])
+    for k in range(e.shape[0]):
+        a0 = max(int(np.floor(boxes[k, 0] / cell)) - ix0, 0)
+        b0 = min(int(np.floor(boxes[k, 1] / cell)) - ix0, nx - 1)
+        c0 = max(int(np.floor(boxes[k, 2] / cell)) - iy0, 0)
+        d0 = min(int(np.floor(boxes[k, 3] / cell)) - iy0, ny - 1)
+        if a0 > b0 or c0 > d0:
+            continue
+        cx, cy, cz, r, h = e[k, 0], e[k, 1], e[k, 2], e[k, 3], e[k, 4]
+        dx, dy, dz = s[0] / r, s[1] / r, s[2] / h
+        a = dx * dx + dy * dy + dz * dz
+        for row in range(c0, d0 + 1):
+            for t in range(starts[row * nx + a0], starts[row * nx + b0 + 1]):
+                i = order[t]
+                if hit[i]:
+                    continue
+                qx, qy, qz = (p[i, 0] - cx) / r, (p[i, 1] - cy) / r, (p[i, 2] - cz) / h
+                b = qx * dx + qy * dy + qz * dz
+                disc = b * b - a * (qx * qx + qy * qy + qz * qz - 1.0)
+                if disc >= 0.0 and (-b + math.sqrt(disc)) / a > eps:
+                    hit[i] = True
 
 
 def building_planes(xy: np.ndarray, z0: float, z1: float, ridge: float, axis: np.ndarray):

@@ -75,3 +75,41 @@ def test_relief_wall_shadow_by_the_horizon_field():
     xs = np.array([-d + 0.6, -d - 0.6, -1.0])
     pts = np.column_stack([xs, np.zeros(3), np.zeros(3)])
     assert hz.blocks(pts).tolist() == [True, False, True]
+
+
+def _crowns_block_brute_force(pts, sun, x, y, z, r, rz):
+    """Every point against every ellipsoid, no bins, in arrays (the independent construction)."""
+    s = sun.direction_w
+    c = np.column_stack([x, y, z])
+    ax = np.column_stack([r, r, rz])
+    q = (pts[:, None, :] - c[None]) / ax[None]  # (n, m, 3)
+    d = s[None, :] / ax  # (m, 3)
+    a = (d * d).sum(-1)
+    b = (q * d[None]).sum(-1)
+    disc = b * b - a * ((q * q).sum(-1) - 1.0)
+    t_far = (-b + np.sqrt(np.clip(disc, 0.0, None))) / a
+    return ((disc >= 0) & (t_far > 0.05)).any(axis=1)
+
+
+@pytest.mark.parametrize("el_deg", [12.0, 50.0, 85.0])
+def test_crown_shadows_through_the_bins_are_every_ellipsoid_tested_against_every_point(el_deg):
+    """The binned, compiled search (boxes of ray origins, points already shaded skipped) finds
+    exactly the points a test of every point against every crown finds: a wrong box, cell or
+    skip loses or adds shadow."""
+    rng = np.random.default_rng(7)
+    m, n = 300, 20000  # clumps of a forest patch over a bumpy patch of ground
+    x, y = rng.uniform(-15, 15, m), rng.uniform(-15, 15, m)
+    r, rz = rng.uniform(0.3, 2.5, m), rng.uniform(0.3, 2.0, m)
+    z = rng.uniform(1.0, 14.0, m)
+    pts = np.column_stack([rng.uniform(-40, 40, n), rng.uniform(-40, 40, n), rng.uniform(-1.0, 3.0, n)])
+    # and points on the crowns' own surfaces and inside them (a crown's vertices, its neighbours')
+    k = rng.integers(0, m, 4000)
+    u = rng.normal(size=(4000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    u *= rng.uniform(0.5, 1.0, (4000, 1))
+    pts = np.vstack([pts, np.column_stack([x[k], y[k], z[k]]) + u * np.column_stack([r[k], r[k], rz[k]])])
+    sun = Sun(math.radians(rng.uniform(0, 360)), math.radians(el_deg))
+    got = crowns_block(pts, sun, x, y, z, r, rz)
+    want = _crowns_block_brute_force(pts, sun, x, y, z, r, rz)
+    assert 0.02 < want.mean() < 0.9  # shadow and light both present
+    np.testing.assert_array_equal(got, want)
