@@ -70,14 +70,16 @@ class Bins:
         return np.concatenate([self.order[u:v] for u, v in zip(lo, hi)]) if len(rows) else np.zeros(0, np.int64)
 
 
-def _ray_box(p_z_lo: float, p_z_hi: float, cot, cx: float, cy: float, z_lo: float, z_hi: float, reach: float):
-    """The horizontal box of the ray origins whose rays towards the sun can pass a caster
-    at (cx, cy) between heights z_lo and z_hi, for origins between heights p_z_lo, p_z_hi."""
-    rises = np.array([z_lo - p_z_hi, z_hi - p_z_lo, 0.0])
+def _ray_box(p_z_lo: float, p_z_hi: float, cot, cx, cy, z_lo, z_hi, reach):
+    """The horizontal box (x0, x1, y0, y1) of the ray origins whose rays towards the sun can
+    pass a caster at (cx, cy) between heights z_lo and z_hi, for origins between heights
+    p_z_lo, p_z_hi; the caster's values are scalars or (m,) arrays (a box per caster)."""
+    cx, cy, z_lo, z_hi, reach = (np.asarray(v, dtype=float) for v in (cx, cy, z_lo, z_hi, reach))
+    rises = np.stack([z_lo - p_z_hi, z_hi - p_z_lo, np.zeros_like(z_lo)], axis=-1)
     rises = np.clip(rises, 0.0, None)
-    xs = cx - rises * cot[0]
-    ys = cy - rises * cot[1]
-    return xs.min() - reach, xs.max() + reach, ys.min() - reach, ys.max() + reach
+    xs = cx[..., None] - rises * cot[0]
+    ys = cy[..., None] - rises * cot[1]
+    return xs.min(-1) - reach, xs.max(-1) + reach, ys.min(-1) - reach, ys.max(-1) + reach
 
 
 def crowns_block(points_w: np.ndarray, sun: Sun, x, y, z, radius, rz, bins: Bins | None = None) -> np.ndarray:
@@ -97,21 +99,17 @@ def crowns_block(points_w: np.ndarray, sun: Sun, x, y, z, radius, rz, bins: Bins
     e = np.column_stack([np.asarray(v, dtype=np.float64) for v in (x, y, z, radius, rz)])
     zlo, zhi = float(p[:, 2].min()), float(p[:, 2].max())
     cot = s[:2] / max(s[2], 1e-6)  # horizontal travel per metre of rise
-    # every crown's box of ray origins (_ray_box's, for all the crowns at once)
-    rises = np.clip(np.column_stack([e[:, 2] - e[:, 4] - zhi, e[:, 2] + e[:, 4] - zlo, np.zeros(len(e))]), 0, None)
-    xs, ys = e[:, :1] - rises * cot[0], e[:, 1:2] - rises * cot[1]
-    boxes = np.column_stack([xs.min(1) - e[:, 3], xs.max(1) + e[:, 3], ys.min(1) - e[:, 3], ys.max(1) + e[:, 3]])
-    grid = np.array([bins.cell, bins.ix0, bins.iy0, bins.nx, bins.ny], dtype=np.float64)
-    _crowns_hits(p, bins.order, bins.starts, grid, e, boxes, s, EPS_M, hit)
+    x0, x1, y0, y1 = _ray_box(zlo, zhi, cot, e[:, 0], e[:, 1], e[:, 2] - e[:, 4], e[:, 2] + e[:, 4], e[:, 3])
+    boxes = np.column_stack([x0, x1, y0, y1])  # every crown's, at once
+    _crowns_hits(p, bins.order, bins.starts, bins.cell, bins.ix0, bins.iy0, bins.nx, bins.ny, e, boxes, s, EPS_M, hit)
     return hit
 
 
 @numba.njit(cache=True, nogil=True)
-def _crowns_hits(p, order, starts, grid, e, boxes, s, eps, hit):
+def _crowns_hits(p, order, starts, cell, ix0, iy0, nx, ny, e, boxes, s, eps, hit):
     """``hit[i] = True`` where the ray ``p[i] + t s`` (t > eps) meets ellipsoid k (centre
-    ``e[k, :3]``, semi-axes ``e[k, 3], e[k, 3], e[k, 4]``), for the points of the bins (``grid``
-    = cell, ix0, iy0, nx, ny of :class:`Bins`) that meet ``boxes[k]`` (x0, x1, y0, y1)."""
-    cell, ix0, iy0, nx, ny = grid[0], int(grid[1]), int(grid[2]), int(grid[3]), int(grid[4])
+    ``e[k, :3]``, semi-axes ``e[k, 3], e[k, 3], e[k, 4]``), for the points of the bins
+    (``cell, ix0, iy0, nx, ny`` of :class:`Bins`) that meet ``boxes[k]`` (x0, x1, y0, y1)."""
     for k in range(e.shape[0]):
         a0 = max(int(np.floor(boxes[k, 0] / cell)) - ix0, 0)
         b0 = min(int(np.floor(boxes[k, 1] / cell)) - ix0, nx - 1)
