@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import cv2
+import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -12,32 +13,50 @@ from .config import MatchConfig
 from .features import Features
 
 
+@numba.njit(cache=True, nogil=True)
+def _scan_distances(P, a2, b2, s, ra, r1, r2, cb, c1, c2):
+    """One pass over the rows ``s ..`` of the distance matrix ``|a|^2 + |b|^2 - 2 P`` (``P``
+    the chunk's products): each row's nearest column and its two smallest distances into
+    ``ra, r1, r2``, and each column's running nearest row and two smallest into ``cb, c1,
+    c2``. The first of equal distances stays nearest, and an equal one is the second."""
+    two = np.float32(2.0)
+    for i in range(P.shape[0]):
+        ai = a2[s + i]
+        best = np.float32(np.inf)
+        second = np.float32(np.inf)
+        bi = -1
+        for j in range(P.shape[1]):
+            d = (ai + b2[j]) - two * P[i, j]
+            if d < best:
+                second = best
+                best = d
+                bi = j
+            elif d < second:
+                second = d
+            if d < c1[j]:
+                c2[j] = c1[j]
+                c1[j] = d
+                cb[j] = s + i
+            elif d < c2[j]:
+                c2[j] = d
+        ra[s + i] = bi
+        r1[s + i] = best
+        r2[s + i] = second
+
+
 def _two_nearest(A: np.ndarray, B: np.ndarray, chunk: int = 1024):
     """For every row of ``A`` its nearest row of ``B`` and the squared distances to the
     nearest and the second nearest; and the same for every row of ``B`` in ``A``. Squared
-    distances ``|a|^2 + |b|^2 - 2 a.b`` from one matrix product per chunk of ``A``'s rows."""
+    distances ``|a|^2 + |b|^2 - 2 a.b`` from one matrix product per chunk of ``A``'s rows,
+    scanned once by a compiled loop (the numbers are integers float32 holds exactly, see
+    :func:`_exact_in_float32`, so the order of the sums does not matter)."""
     a2 = np.einsum("ij,ij->i", A, A)
     b2 = np.einsum("ij,ij->i", B, B)
     na, nb = len(A), len(B)
-    ra, r1, r2 = np.empty(na, int), np.empty(na, A.dtype), np.empty(na, A.dtype)
-    cb, c1, c2 = np.full(nb, -1), np.full(nb, np.inf, A.dtype), np.full(nb, np.inf, A.dtype)
-    cols = np.arange(nb)
+    ra, r1, r2 = np.empty(na, np.int64), np.empty(na, A.dtype), np.empty(na, A.dtype)
+    cb, c1, c2 = np.full(nb, -1, np.int64), np.full(nb, np.inf, A.dtype), np.full(nb, np.inf, A.dtype)
     for s in range(0, na, chunk):
-        D = a2[s : s + chunk, None] + b2[None, :] - 2 * (A[s : s + chunk] @ B.T)
-        rows = np.arange(len(D))
-        i1 = np.argmin(D, axis=1)
-        d1 = D[rows, i1]
-        D[rows, i1] = np.inf
-        ra[s : s + chunk], r1[s : s + chunk], r2[s : s + chunk] = i1, d1, D.min(axis=1)
-        D[rows, i1] = d1
-        j1 = np.argmin(D, axis=0)
-        e1 = D[j1, cols]
-        D[j1, cols] = np.inf
-        e2 = D.min(axis=0)
-        better = e1 < c1  # the first of equals stays, as in a scan of the rows in order
-        c2 = np.where(better, np.minimum(c1, e2), np.minimum(c2, e1))
-        cb = np.where(better, j1 + s, cb)
-        c1 = np.where(better, e1, c1)
+        _scan_distances(A[s : s + chunk] @ B.T, a2, b2, s, ra, r1, r2, cb, c1, c2)
     return (ra, r1, r2), (cb, c1, c2)
 
 
@@ -143,39 +162,99 @@ def depth_consistent(cam: Camera, xa, xb, R, t, band: float) -> np.ndarray:
     return ok & (za < band * med) & (za > med / band)
 
 
-def _sampson_px(R, t, na, nb, f_px):
-    """Sampson distances (px) of normalised correspondences under E = [t]x R."""
-    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
-    E = tx @ R
-    a = np.column_stack([na, np.ones(len(na))])
-    b = np.column_stack([nb, np.ones(len(nb))])
+def _skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _homogeneous(n: np.ndarray) -> np.ndarray:
+    return np.column_stack([n, np.ones(len(n))])
+
+
+def _sampson_parts(E, a, b):
+    """``E a``, ``E^T b``, the epipolar products ``b^T E a`` and the Sampson denominators of
+    homogeneous normalised correspondences ``a``, ``b`` (n, 3)."""
     Ea = a @ E.T
     Etb = b @ E
     num = np.sum(b * Ea, axis=1)
     den = np.sqrt(Ea[:, 0] ** 2 + Ea[:, 1] ** 2 + Etb[:, 0] ** 2 + Etb[:, 1] ** 2)
-    return f_px * num / np.maximum(den, 1e-15)
+    return Ea, Etb, num, np.maximum(den, 1e-15)
 
 
-def _refine(R0, t0, na, nb, f_px):
-    from scipy.optimize import least_squares
+def _sampson_jacobian(E, dE, a, b, f_px):
+    """Derivatives (n, k) of the Sampson distances (px) under ``E`` along the ``k`` directions
+    ``dE (k, 3, 3)``: ``r = f (b^T E a) / d`` with ``d^2 = (Ea)_1^2 + (Ea)_2^2 + (E^T b)_1^2
+    + (E^T b)_2^2``, so ``dr = f (b^T dE a - r/f d dd) / d`` and ``d dd = ((Ea)_1 (dE a)_1 +
+    (Ea)_2 (dE a)_2 + (E^T b)_1 (dE^T b)_1 + (E^T b)_2 (dE^T b)_2) / d``."""
+    Ea, Etb, num, den = _sampson_parts(E, a, b)
+    J = np.empty((len(a), len(dE)))
+    for k, D in enumerate(dE):
+        Da = a @ D.T
+        Dtb = b @ D
+        dnum = np.sum(b * Da, axis=1)
+        dden = (Ea[:, 0] * Da[:, 0] + Ea[:, 1] * Da[:, 1] + Etb[:, 0] * Dtb[:, 0] + Etb[:, 1] * Dtb[:, 1]) / den
+        J[:, k] = f_px * (dnum - num * dden / den) / den
+    return J
+
+
+def _so3_left_jacobian(w) -> np.ndarray:
+    """``J`` with ``exp([w + e]x) = exp([J e]x) exp([w]x)`` to first order in ``e``."""
+    th = float(np.linalg.norm(w))
+    W = _skew(w)
+    if th < 1e-5:  # the series' next terms are below 1e-11
+        return np.eye(3) + W / 2 + W @ W / 6
+    return np.eye(3) + (1 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * (W @ W)
+
+
+def _pose_model(R0, t0, na, nb, f_px):
+    """The Sampson distances (px) as functions of 5 parameters ``p`` near ``(R0, t0)``: a
+    rotation vector ``p[:3]`` applied to ``R0`` and two tangent coordinates ``p[3:]`` of the
+    direction of ``t`` at ``t0``. Returns ``(residuals(p), jacobian(p), R(p), t(p))``; the
+    Jacobian is analytic (tests/test_matching.py checks it against finite differences)."""
     from scipy.spatial.transform import Rotation
 
     t0 = t0 / np.linalg.norm(t0)
-
     # t on the sphere: t = rot(t0 -> z) applied to (sin a cos b, sin a sin b, cos a)
+    axis = np.cross([0, 0, 1.0], t0)
+    s = np.linalg.norm(axis)
+    base = np.eye(3) if s < 1e-12 else Rotation.from_rotvec(axis / s * np.arctan2(s, t0[2])).as_matrix()
+    a, b = _homogeneous(na), _homogeneous(nb)
+
+    def v_of(p):
+        return base @ np.array([p[3], p[4], 1.0])
+
     def t_of(p):
-        dt = np.array([p[3], p[4], 0.0])
-        axis = np.cross([0, 0, 1.0], t0)
-        s = np.linalg.norm(axis)
-        base = np.eye(3) if s < 1e-12 else Rotation.from_rotvec(axis / s * np.arctan2(s, t0[2])).as_matrix()
-        v = base @ (np.array([0, 0, 1.0]) + dt)
+        v = v_of(p)
         return v / np.linalg.norm(v)
 
-    def res(p):
-        return _sampson_px(Rotation.from_rotvec(p[:3]).as_matrix() @ R0, t_of(p), na, nb, f_px)
+    def R_of(p):
+        return Rotation.from_rotvec(p[:3]).as_matrix() @ R0
 
-    r = least_squares(res, np.zeros(5), loss="soft_l1", f_scale=1.0, x_scale=1e-3)
-    return Rotation.from_rotvec(r.x[:3]).as_matrix() @ R0, t_of(r.x), float(np.sum(r.fun**2))
+    def residuals(p):
+        _, _, num, den = _sampson_parts(_skew(t_of(p)) @ R_of(p), a, b)
+        return f_px * num / den
+
+    def jacobian(p):
+        R = R_of(p)
+        v = v_of(p)
+        vn = np.linalg.norm(v)
+        t = v / vn
+        T = _skew(t)
+        Jl = _so3_left_jacobian(p[:3])
+        P = (np.eye(3) - np.outer(t, t)) / vn  # d t / d v
+        dE = [T @ _skew(Jl[:, k]) @ R for k in range(3)]  # dR/dw_k = [J_l e_k]x R
+        dE += [_skew(P @ base[:, k]) @ R for k in range(2)]  # dt/dp_k = P base e_k
+        return _sampson_jacobian(T @ R, np.array(dE), a, b, f_px)
+
+    return residuals, jacobian, R_of, t_of
+
+
+def _refine(R0, t0, na, nb, f_px):
+    """Robust least squares on the Sampson distances from ``(R0, t0)``: ``(R, t, cost)``."""
+    from scipy.optimize import least_squares
+
+    residuals, jacobian, R_of, t_of = _pose_model(R0, t0, na, nb, f_px)
+    r = least_squares(residuals, np.zeros(5), jac=jacobian, loss="soft_l1", f_scale=1.0, x_scale=1e-3)
+    return R_of(r.x), t_of(r.x), float(np.sum(r.fun**2))
 
 
 def relative_pose(cam: Camera, xa, xb, E):

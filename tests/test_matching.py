@@ -4,10 +4,11 @@ and against an independent triangulation."""
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from matching.config import MatchConfig
 from matching.features import Features, extract
-from matching.match import _putative_bf, putative, relative_pose, verify
+from matching.match import _pose_model, _putative_bf, _refine, _two_nearest, putative, relative_pose, verify
 from matching.pipeline import load_block, match_dataset
 from scenegen.rotations import angle_between
 
@@ -36,6 +37,57 @@ def test_relative_pose_from_two_rendered_frames(tiny_dataset):
     t_true /= np.linalg.norm(t_true)
     assert np.degrees(angle_between(R, R_true)) < 0.05
     assert np.degrees(np.arccos(np.clip(t @ t_true, -1, 1))) < 1.0
+
+
+def _two_view(rng, n=300):
+    """Normalised correspondences of ``n`` random points seen from two poses, and the pose
+    (``x_b = R x_a + t``, |t| = 1) built from Rodrigues' formula, not from the code under test."""
+    X = np.column_stack([rng.uniform(-40, 40, n), rng.uniform(-30, 30, n), rng.uniform(180, 220, n)])
+    w = rng.normal(0, 0.05, 3)
+    th = np.linalg.norm(w)
+    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / th
+    R = np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+    t = np.array([-25.0, 3.0, 1.5])
+    Xb = X @ R.T + t
+    return X[:, :2] / X[:, 2:], Xb[:, :2] / Xb[:, 2:], R, t / np.linalg.norm(t)
+
+
+@pytest.mark.parametrize("p_scale", [0.0, 1e-7, 0.2])
+def test_relative_pose_jacobian_is_the_finite_difference_of_the_sampson_distances(rng, p_scale):
+    """The analytic Jacobian of the refinement (rotation vector away from zero included, where
+    the SO(3) left Jacobian matters) against central differences of its residuals."""
+    na, nb, R, t = _two_view(rng)
+    R0 = R @ Rotation.from_rotvec([0.002, -0.004, 0.01]).as_matrix()  # a start off the truth
+    t0 = t + np.array([0.0, 0.05, -0.03])
+    residuals, jacobian, _, _ = _pose_model(R0, t0, na + rng.normal(0, 2e-5, na.shape), nb, 3000.0)
+    p = rng.normal(0, 1, 5) * p_scale
+    J = jacobian(p)
+    h = 1e-6
+    Jfd = np.column_stack([(residuals(p + h * e) - residuals(p - h * e)) / (2 * h) for e in np.eye(5)])
+    assert np.abs(J - Jfd).max() < 1e-5 * np.abs(Jfd).max()
+
+
+def test_relative_pose_refinement_reaches_the_true_pose_from_a_perturbed_start(rng):
+    na, nb, R, t = _two_view(rng)
+    R0 = R @ Rotation.from_rotvec([0.0, 0.001, 0.002]).as_matrix()
+    R_est, t_est, cost = _refine(R0, t + np.array([0.0, 0.02, -0.01]), na, nb, 3000.0)
+    assert np.abs(R_est - R).max() < 1e-9 and np.linalg.norm(t_est - t) < 1e-8 and cost < 1e-12
+
+
+def test_two_nearest_equal_a_sort_of_the_whole_distance_matrix(rng):
+    """The compiled scan against the full float64 distance matrix sorted both ways, with
+    descriptors of 0-2 (ties everywhere) and chunks of 7 rows."""
+    A = rng.integers(0, 3, (60, 16)).astype(np.float32)
+    B = rng.integers(0, 3, (45, 16)).astype(np.float32)
+    B[3] = B[4] = A[2]  # a row with two equal nearest columns
+    D = ((A[:, None, :].astype(float) - B[None, :, :]) ** 2).sum(axis=2)
+    (ra, r1, r2), (cb, c1, c2) = _two_nearest(A, B, chunk=7)
+    Dr, Dc = np.sort(D, axis=1), np.sort(D, axis=0)
+    np.testing.assert_array_equal(ra, np.argmin(D, axis=1))  # the first of equals
+    np.testing.assert_array_equal(cb, np.argmin(D, axis=0))
+    np.testing.assert_array_equal(np.column_stack([r1, r2]), Dr[:, :2])
+    np.testing.assert_array_equal(np.column_stack([c1, c2]), Dc[:2].T)
+    assert r1[2] == r2[2] == 0 and ra[2] == 3
 
 
 def test_sift_matches_from_one_matrix_product_equal_opencvs_brute_force(tiny_dataset, rng):
