@@ -57,21 +57,27 @@ def ncc(gray: np.ndarray, a_uv: np.ndarray, b_uv: np.ndarray, half: int = HALF_P
     return out
 
 
-def classify(gray_of, img_idx, uv, proj, bad, mask_cause, moving_codes, water_code) -> np.ndarray:
+def classify(gray_of, img_idx, uv, proj, bad, mask_cause, moving_codes, water_code, map_fn=map) -> np.ndarray:
     """The outlier cause (module docstring) of every observation: ``img_idx`` (n,) image of each,
     ``uv`` (n, 2) measured pixel, ``proj`` (n, 2) the true point's projection there (NaN when it
     has none), ``bad`` (n,) outlier flags, ``mask_cause`` (n,) mask code under it (-1: no masks).
     ``gray_of(k)`` reads image k in grey (the pipeline's reader: an unreadable image is its error);
-    called for the images that hold outliers the masks do not explain."""
+    called for the images that hold outliers the masks do not explain, one task per image through
+    ``map_fn`` (an executor's ``map`` spreads them over processes: ``gray_of`` must then pickle)."""
     out = np.where(bad, OTHER, INLIER)
     out[bad & np.isin(mask_cause, [c for c in moving_codes if c != water_code])] = MOVING
     out[bad & (mask_cause == water_code) & np.isin(water_code, moving_codes)] = WATER
     left = np.flatnonzero(out == OTHER)
-    for k in np.unique(img_idx[left]):
-        sel = left[img_idx[left] == k]
-        r = ncc(gray_of(int(k)), uv[sel], proj[sel])
+    sels = [left[img_idx[left] == k] for k in np.unique(img_idx[left])]
+    tasks = [(gray_of, int(img_idx[sel[0]]), uv[sel], proj[sel]) for sel in sels]
+    for sel, r in zip(sels, map_fn(_ncc_task, tasks), strict=True):
         out[sel[r >= REPETITIVE_NCC]] = REPETITIVE
     return out
+
+
+def _ncc_task(args) -> np.ndarray:
+    gray_of, k, a_uv, b_uv = args
+    return ncc(gray_of(k), a_uv, b_uv)
 
 
 def counts(cause: np.ndarray) -> dict[str, int]:

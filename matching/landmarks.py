@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import zipfile
+
 import cv2
 import numpy as np
 
@@ -28,3 +31,28 @@ def detect_markers(gray: np.ndarray, dictionary: str) -> dict[int, np.ndarray]:
             continue
         out[int(i)] = c
     return {k: v for k, v in out.items() if v is not None}
+
+
+def to_bytes(marks: dict[int, np.ndarray], key: str) -> bytes:
+    """An ``.npz`` of an image's detections (``ids`` (m,), ``corners`` (m, 4, 2) px) and the
+    cache ``key`` they were made for."""
+    ids = np.array(sorted(marks), dtype=np.int64)
+    corners = np.array([marks[i] for i in ids.tolist()], dtype=np.float64).reshape(-1, 4, 2)
+    buf = io.BytesIO()
+    np.savez(buf, ids=ids, corners=corners, key=np.array(key))
+    return buf.getvalue()
+
+
+def cached(path, key: str) -> dict[int, np.ndarray] | None:
+    """The detections cached at ``path`` if the file is whole and was made for ``key``, else
+    None (missing, truncated, damaged or stale: detect again)."""
+    try:
+        with np.load(path) as z:
+            if "key" not in z.files or str(z["key"]) != key:
+                return None
+            ids, corners = z["ids"], z["corners"]
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        return None
+    if ids.ndim != 1 or corners.shape != (len(ids), 4, 2):
+        return None
+    return {int(i): c for i, c in zip(ids.tolist(), corners, strict=True)}

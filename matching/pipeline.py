@@ -7,7 +7,9 @@ Work per image and per pair runs in a process pool; images are loaded per task.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
+import functools
 import io
 import json
 import time
@@ -28,6 +30,7 @@ from scenegen.scenario import from_dict as scenario_from_dict
 
 from . import causes
 from . import features as feat
+from . import landmarks as lm
 from .config import MatchConfig
 from .landmarks import detect_markers
 from .match import depth_consistent, putative, relative_pose, verify
@@ -38,6 +41,7 @@ OUT = "matching"
 # feature-cache version per detector, in every key (3: SIFT keypoints without their 0.25 px
 # shift; ORB 4: keypoints where its pyramid levels put them)
 FEATURE_FORMAT = {"sift": 3, "akaze": 3, "orb": 4}
+MARKER_FORMAT = 1  # the marker detector's version in the cache key (marker_cache_key)
 OUTPUTS = ("tiepoints.csv", "tiepoints_truth.csv", "tracks_truth.csv", "pairs.csv", "landmarks.csv",
            "landmarks_truth.csv")  # fmt: skip
 LANDMARK_OUTPUTS = ("landmarks.csv", "landmarks_truth.csv")
@@ -122,6 +126,10 @@ def _gray(root: Path, name: str) -> np.ndarray:
     return img
 
 
+def _gray_of_index(root: Path, names: tuple[str, ...], k: int) -> np.ndarray:
+    return _gray(root, names[k])
+
+
 def _feature_path(root: Path, k: int) -> Path:
     return root / OUT / "features" / f"{k:06d}.npz"
 
@@ -134,14 +142,39 @@ def feature_cache_key(image_sha256: str, cfg: MatchConfig) -> str:
     ).strip()
 
 
+def marker_cache_key(image_sha256: str, dictionary: str) -> str:
+    """What an image's cached marker detections depend on: the image's content, the marker
+    dictionary and the detector's version (``MARKER_FORMAT``: raise it when
+    :func:`landmarks.detect_markers` changes)."""
+    return ds.json_text({"image": image_sha256, "dictionary": dictionary, "format": MARKER_FORMAT}).strip()
+
+
+def _marker_path(root: Path, k: int) -> Path:
+    return root / OUT / "markers" / f"{k:06d}.npz"
+
+
+def _markers(root: Path, k: int, gray_of, dictionary: str | None, key: str | None) -> dict:
+    """Image k's marker detections, from its cache entry when that was made for ``key``;
+    else detected (on ``gray_of()``) and kept."""
+    if not dictionary:
+        return {}
+    path = _marker_path(root, k)
+    marks = lm.cached(path, key)
+    if marks is None:  # missing, damaged, or of other inputs: detect again
+        marks = detect_markers(gray_of(), dictionary)
+        ds.atomic_write_bytes(path, lm.to_bytes(marks, key))
+    return marks
+
+
 def _extract_task(args):
-    root, k, name, cfg, dictionary, key = args
-    gray = _gray(root, name)
+    """Image k's features and marker detections, each from its cache when it was made from
+    the same inputs: an image whose both entries stand is not read at all."""
+    root, k, name, cfg, dictionary, key, marker_key = args
+    gray = functools.cache(lambda: _gray(root, name))
     path = _feature_path(root, k)
     if feat.cached(path, key) is None:  # missing, damaged, or of other inputs: recompute
-        ds.atomic_write_bytes(path, feat.to_bytes(feat.extract(gray, cfg), key))
-    marks = detect_markers(gray, dictionary) if dictionary else {}
-    return k, marks
+        ds.atomic_write_bytes(path, feat.to_bytes(feat.extract(gray(), cfg), key))
+    return k, _markers(root, k, gray, dictionary, marker_key)
 
 
 def _pair_path(root: Path, i: int, j: int) -> Path:
@@ -236,7 +269,7 @@ def match_dataset(
         pool = executor or stack.enter_context(parallel.pool(workers))
         prog = Progress("match: features", n, progress_stream)
         keys = [feature_cache_key(d.sha256(f"images/{b.names[k]}"), cfg) for k in range(n)]
-        tasks = [(root, k, b.names[k], cfg, b.dictionary, keys[k]) for k in range(n)]
+        tasks = [(root, k, b.names[k], cfg, b.dictionary, keys[k], _marker_key(d, b, k)) for k in range(n)]
         for k, mk in pool.map(_extract_task, tasks):
             marks[k] = mk
             prog.update()
@@ -291,7 +324,7 @@ def match_dataset(
             X[task[6]] = Xk
             prog.update()
         clock["tracks"] = time.perf_counter()
-    summary = _write_outputs(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts)
+        summary = _write_outputs(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, pool.map)
     clock["write"] = time.perf_counter()
     summary["wall_s"] = {
         "features_and_landmarks": clock["features"] - clock["t0"],
@@ -334,18 +367,29 @@ def checked_outputs(d: ds.Dataset, landmarks_only: bool = False) -> dict[str, st
     return dict(s["files"])
 
 
-def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts) -> dict:
+def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, map_fn=map) -> dict:
+    """Write the stage's files and return its summary; ``map_fn`` runs the outliers' per-image
+    look-ups (:func:`causes.classify`), one task per image. The COLMAP export, which needs
+    nothing computed here, is written by a thread meanwhile (it runs while this one waits on
+    those tasks)."""
+    with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="uavbench-colmap") as writer:
+        colmap = writer.submit(write_colmap, out / "colmap", b, feats, tracks)
+        summary = _write_tables(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, map_fn)
+        colmap.result()  # its error, if any, is the stage's
+    return summary
+
+
+def _write_tables(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, map_fn) -> dict:
     cam = b.camera
-    obs_rows, names, img = [], [], []
-    for tid, t in enumerate(tracks):
-        for im, ft in t:
-            uv = feats[im].xy[ft].astype(float)
-            names.append(b.names[im])
-            img.append(int(im))
-            obs_rows.append([tid, *uv, *photo_mm_from_px(cam, uv)])
-    obs = np.array(obs_rows)
-    tid = obs[:, 0].astype(int)
-    img_idx = np.array(img)
+    tid = np.repeat(np.arange(len(tracks)), [len(t) for t in tracks])
+    im_ft = np.concatenate([np.asarray(t, dtype=np.int64).reshape(-1, 2) for t in tracks])
+    img_idx = im_ft[:, 0]
+    uv = np.empty((len(im_ft), 2))
+    for k in np.unique(img_idx):
+        sel = img_idx == k
+        uv[sel] = feats[k].xy[im_ft[sel, 1]]
+    names = [b.names[k] for k in img_idx.tolist()]
+    obs = np.column_stack([tid, uv, photo_mm_from_px(cam, uv)])
     proj = np.full((len(obs), 2), np.nan)
     for k in np.unique(img_idx):
         sel = img_idx == k
@@ -354,7 +398,15 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     bad = ~np.all(np.isfinite(err), axis=1) | (np.linalg.norm(np.nan_to_num(err, nan=1e9), axis=1) > cfg.outlier_px)
     cause = observation_causes(b, img_idx, obs[:, 1:3])
     outlier_cause = causes.classify(
-        lambda k: _gray(b.root, b.names[k]), img_idx, obs[:, 1:3], proj, bad, cause, b.moving, masks.WATER
+        functools.partial(_gray_of_index, b.root, tuple(b.names)),
+        img_idx,
+        obs[:, 1:3],
+        proj,
+        bad,
+        cause,
+        b.moving,
+        masks.WATER,
+        map_fn=map_fn,
     )
     on_moving = np.isin(cause, b.moving)
     track_moving = np.zeros(len(tracks), dtype=bool)
@@ -387,7 +439,6 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     ]
     ds.atomic_write_text(out / "pairs.csv", "\n".join(pair_lines) + "\n")
     lm_truth = _write_landmarks(out, b, marks)
-    write_colmap(out / "colmap", b, feats, tracks)
     fin = np.all(np.isfinite(err), axis=1)
     e = np.linalg.norm(err[fin], axis=1)
     lens = np.array([len(t) for t in tracks])
@@ -520,8 +571,12 @@ def _write_landmarks(out: Path, b: Block, marks: dict) -> np.ndarray:
 
 
 def _landmark_task(args):
-    root, k, name, dictionary = args
-    return k, detect_markers(_gray(root, name), dictionary)
+    root, k, name, dictionary, marker_key = args
+    return k, _markers(root, k, lambda: _gray(root, name), dictionary, marker_key)
+
+
+def _marker_key(d: ds.Dataset, b: Block, k: int) -> str | None:
+    return marker_cache_key(d.sha256(f"images/{b.names[k]}"), b.dictionary) if b.dictionary else None
 
 
 def detect_landmarks(
@@ -541,7 +596,7 @@ def detect_landmarks(
     n = len(b.names)
     prog = Progress("landmarks", n, progress_stream)
     marks: dict[int, dict] = {}
-    tasks = [(d.root, k, b.names[k], b.dictionary) for k in range(n)]
+    tasks = [(d.root, k, b.names[k], b.dictionary, _marker_key(d, b, k)) for k in range(n)]
     with contextlib.ExitStack() as stack:
         ex = executor or stack.enter_context(parallel.pool(workers))
         for k, mk in ex.map(_landmark_task, tasks, chunksize=4):

@@ -100,10 +100,21 @@ def csv_text(
 ) -> str:
     """CSV with a header line; numbers as Python's shortest round-trip repr, the
     columns ``int_cols`` (indices into ``rows``) as integers."""
-    lines = [",".join(header)]
-    for k, row in enumerate(np.asarray(rows, dtype=float)):
-        vals = [str(int(v)) if i in int_cols else repr(float(v)) for i, v in enumerate(row)]
-        lines.append(",".join(([first[k]] if first is not None else []) + vals))
+    a = np.asarray(rows, dtype=float)
+    a = a.reshape(len(a), -1) if a.size else np.zeros((len(a), 0))
+    if first is not None and len(first) < len(a):
+        raise ValueError(f"csv_text: {len(first)} first fields for {len(a)} rows")
+    cols = [iter(first)] if first is not None else []  # each column's fields
+    for i in range(a.shape[1]):
+        c = a[:, i]
+        if i in int_cols:  # str(int(v)): truncated toward zero
+            if not np.all(np.abs(c) < 2.0**63):
+                raise ValueError(f"csv_text: integer column {i} holds NaN, inf or a value beyond int64")
+            cols.append(map(str, c.astype(np.int64).tolist()))
+        else:  # repr(float(v)): the shortest round-trip repr
+            cols.append(map(repr, c.tolist()))
+    body = [",".join(f) for f in zip(*cols)] if cols else [""] * len(a)
+    lines = [",".join(header), *body]
     return "\n".join(lines) + "\n"
 
 

@@ -226,3 +226,34 @@ def test_an_older_dataset_without_a_world_table_had_that_effect_off(tmp_path):
             assert _same_scenario(p, s) is same, (look, table)
         p.write_text(json.dumps(scenario.to_dict(s)))
         assert _same_scenario(p, s)
+
+
+def test_csv_text_writes_every_number_as_the_row_by_row_definition(rng):
+    """The column-wise writer against the plain definition (``str(int(v))`` in the integer
+    columns, ``repr(float(v))`` elsewhere, the names first), on integers of both signs,
+    fractions the int columns truncate, NaN and every exponent."""
+    n = 2000
+    rows = np.column_stack(
+        [
+            rng.integers(-5, 10**6, n),
+            rng.normal(0, 1e3, n),
+            rng.normal(0, 1, n) * 10.0 ** rng.integers(-300, 300, n),
+            -rng.uniform(0, 3, n),
+            np.where(rng.random(n) < 0.3, np.nan, rng.normal(size=n)),
+        ]
+    )
+    names = [f"{k:06d}.png" for k in range(n)]
+    header = ["image", "a", "b", "c", "d", "e"]
+
+    def plain(rows, first, int_cols):
+        lines = [",".join(header if first is not None else header[1:])]
+        for k, row in enumerate(rows):
+            vals = [str(int(v)) if i in int_cols else repr(float(v)) for i, v in enumerate(row)]
+            lines.append(",".join(([first[k]] if first is not None else []) + vals))
+        return "\n".join(lines) + "\n"
+
+    assert ds.csv_text(header, rows, names, int_cols=(0, 3)) == plain(rows, names, (0, 3))
+    assert ds.csv_text(header[1:], rows, int_cols=(0,)) == plain(rows, None, (0,))
+    assert ds.csv_text(header, rows[:0], [], int_cols=(0,)) == "image,a,b,c,d,e\n"
+    with pytest.raises(ValueError, match="integer column 4"):
+        ds.csv_text(header, rows, names, int_cols=(4,))

@@ -337,6 +337,38 @@ def test_feature_cache_is_keyed_by_the_image_content(work, capsys):
     assert (feats / "000003.npz").stat().st_mtime_ns == stamp3  # reused, not rewritten
 
 
+def test_marker_cache_is_keyed_by_the_image_content(nav_work, capsys):
+    """The marker detections' cache: a replaced image is detected again, a truncated entry is
+    detected again to the same bytes, the others are reused; the landmarks are those of a
+    detection from scratch."""
+    marks = nav_work / "matching" / "markers"
+    code, err, _ = cli(capsys, "match", nav_work, "--landmarks-only", "--workers", "1")
+    assert code == 0, err
+    fresh = (nav_work / "matching" / "landmarks.csv").read_text()
+    m2 = (marks / "000002.npz").read_bytes()
+    stamp3 = (marks / "000003.npz").stat().st_mtime_ns
+    (marks / "000002.npz").write_bytes(m2[: len(m2) // 2])
+    code, err, _ = cli(capsys, "match", nav_work, "--landmarks-only", "--workers", "1")
+    assert code == 0, err
+    assert (marks / "000002.npz").read_bytes() == m2 and (marks / "000003.npz").stat().st_mtime_ns == stamp3
+    assert (nav_work / "matching" / "landmarks.csv").read_text() == fresh
+    m0 = (marks / "000000.npz").read_bytes()
+    img = ds.decode_png((nav_work / "images/000000.png").read_bytes())
+    (nav_work / "images/000000.png").write_bytes(ds.encode_png(np.ascontiguousarray(img[::-1, ::-1])))  # turned
+    remanifest(nav_work, "images/000000.png")
+    code, err, _ = cli(capsys, "match", nav_work, "--landmarks-only", "--workers", "1")
+    assert code == 0, err
+    assert (marks / "000000.npz").read_bytes() != m0
+    h, w = img.shape[:2]
+    rows = [r.split(",") for r in (nav_work / "matching" / "landmarks.csv").read_text().splitlines()[1:]]
+    turned = {(r[1], r[2]): (float(r[3]), float(r[4])) for r in rows if r[0] == "000000.png"}
+    before = {(r[1], r[2]): (float(r[3]), float(r[4])) for r in (x.split(",") for x in fresh.splitlines()[1:])
+              if r[0] == "000000.png"}  # fmt: skip
+    assert turned and set(turned) == set(before)  # the same markers, found where the turn puts them
+    for k, (u, v) in before.items():
+        assert abs(turned[k][0] - (w - 1 - u)) < 0.3 and abs(turned[k][1] - (h - 1 - v)) < 0.3
+
+
 def test_columns_are_read_by_header_name(work):
     """A tiepoints.csv with its columns reordered (header too) gives the same block."""
     from estimators.at.inputs import tiepoint_block
