@@ -183,8 +183,8 @@ def _sampson_parts(E, a, b):
 def _sampson_jacobian(E, dE, a, b, f_px):
     """Derivatives (n, k) of the Sampson distances (px) under ``E`` along the ``k`` directions
     ``dE (k, 3, 3)``: ``r = f (b^T E a) / d`` with ``d^2 = (Ea)_1^2 + (Ea)_2^2 + (E^T b)_1^2
-    + (E^T b)_2^2``, so ``dr = f (b^T dE a - r/f d dd) / d`` and ``d dd = ((Ea)_1 (dE a)_1 +
-    (Ea)_2 (dE a)_2 + (E^T b)_1 (dE^T b)_1 + (E^T b)_2 (dE^T b)_2) / d``."""
+    + (E^T b)_2^2``, so ``r' = f (b^T dE a - (b^T E a) d' / d) / d`` with ``d' = ((Ea)_1
+    (dE a)_1 + (Ea)_2 (dE a)_2 + (E^T b)_1 (dE^T b)_1 + (E^T b)_2 (dE^T b)_2) / d``."""
     Ea, Etb, num, den = _sampson_parts(E, a, b)
     J = np.empty((len(a), len(dE)))
     for k, D in enumerate(dE):
@@ -213,7 +213,7 @@ def _pose_model(R0, t0, na, nb, f_px):
     from scipy.spatial.transform import Rotation
 
     t0 = t0 / np.linalg.norm(t0)
-    # t on the sphere: t = rot(t0 -> z) applied to (sin a cos b, sin a sin b, cos a)
+    # t on the sphere: the rotation taking z to t0 applied to (p3, p4, 1), normalised
     axis = np.cross([0, 0, 1.0], t0)
     s = np.linalg.norm(axis)
     base = np.eye(3) if s < 1e-12 else Rotation.from_rotvec(axis / s * np.arctan2(s, t0[2])).as_matrix()
