@@ -128,13 +128,20 @@ def decode_png(data: bytes) -> np.ndarray:
     return storage.decode(data)
 
 
-def write_depth_exr(path: Path, depth: np.ndarray) -> None:
-    """float32 z-depth (m) as a single-channel ``Z`` OpenEXR (ZIP), atomically."""
+# the depth's compressions (both lossless): ZIP, which every OpenEXR reader has; HTJ2K (OpenEXR
+# 3.4's high-throughput JPEG 2000, bit-exact on float32), about a third of ZIP's size and twice
+# as fast to write, but unreadable before OpenEXR 3.4 (docs/throughput.md, docs/dataset.md)
+DEPTH_COMPRESSION = {"zip": "ZIP_COMPRESSION", "htj2k": "HTJ2K256_COMPRESSION"}
+
+
+def write_depth_exr(path: Path, depth: np.ndarray, compression: str = "zip") -> None:
+    """float32 z-depth (m) as a single-channel ``Z`` OpenEXR, atomically; ``compression`` one
+    of :data:`DEPTH_COMPRESSION`."""
     import OpenEXR
 
     d = np.ascontiguousarray(depth, dtype=np.float32)
     header = {
-        "compression": OpenEXR.ZIP_COMPRESSION,
+        "compression": getattr(OpenEXR, DEPTH_COMPRESSION[compression]),
         "type": OpenEXR.scanlineimage,
         "comment": "Z = z-depth along the optical axis (m), inf where no surface",
     }

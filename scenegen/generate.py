@@ -462,7 +462,7 @@ def write_frame(
     ds.atomic_write_bytes(root / img_rel, storage.encode(rgb, r.image_format, r.jpeg_quality))
     files = {img_rel: ds.sha256_file(root / img_rel)}
     if depth is not None:
-        ds.write_depth_exr(root / dep_rel, depth)
+        ds.write_depth_exr(root / dep_rel, depth, s.render.depth_compression)
         files[dep_rel] = ds.sha256_file(root / dep_rel)
     if mask is not None:
         mask_rel = f"masks/{frame_name(k)}.png"

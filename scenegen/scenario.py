@@ -97,6 +97,7 @@ class SensorConfig:
 class RenderConfig:
     image_format: str = "png"  # png (lossless 8-bit RGB)
     depth: bool = True  # write depth/NNNNNN.exr (needed for tie-point truth; not for navigation)
+    depth_compression: str = "zip"  # zip (any OpenEXR reader) | htj2k (lossless, ~3x smaller; OpenEXR >= 3.4 reads it)
     blur_sigma_px: float = 0.0  # optical blur, Gaussian sigma (px)
     noise_sigma_dn: float = 0.0  # sensor noise, Gaussian sigma (8-bit digital numbers)
     workers: int = 0  # render processes; 0: one per core
@@ -166,6 +167,7 @@ CHOICES = {
     "flight.kind": ("strips", "figure8"),
     "markers.placement": ("grid", "path", "none"),
     "render.image_format": ("png",),
+    "render.depth_compression": ("zip", "htj2k"),
     "realism.preset": PRESET_NAMES,
     "realism.exposure": ("manual", "auto"),
     "realism.image_format": ("png", "jpeg"),

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import TINY
+from conftest import TINY, tiny_scenario
 
 from scenegen import dataset as ds
 from scenegen import interchange, scenario
@@ -29,11 +29,33 @@ def test_reader_validates_and_reads(tiny_dataset):
     assert header[:2] == ["image", "t_s"] and names[0] == "000000.png" and v.shape == (5, 8)
 
 
-def test_depth_exr_round_trip(tmp_path):
-    d = np.random.default_rng(0).uniform(1, 300, (37, 53)).astype(np.float32)
+@pytest.mark.parametrize("compression", sorted(ds.DEPTH_COMPRESSION))
+def test_depth_exr_round_trip(tmp_path, compression):
+    """Both compressions give back every float32 bit (depths, inf, NaN, denormals, every
+    exponent), and the file says which it is."""
+    import OpenEXR
+
+    rng = np.random.default_rng(0)
+    d = rng.uniform(1, 300, (37, 53)).astype(np.float32)
     d[3, 4] = np.inf
-    ds.write_depth_exr(tmp_path / "d.exr", d)
-    assert np.array_equal(ds.read_depth_exr(tmp_path / "d.exr"), d)
+    d[5, :5] = [np.nan, -np.inf, 1e-45, -0.0, 3.4e38]
+    d[20:] = (rng.normal(0, 1, (17, 53)) * 10.0 ** rng.integers(-40, 38, (17, 53))).astype(np.float32)
+    ds.write_depth_exr(tmp_path / "d.exr", d, compression)
+    back = ds.read_depth_exr(tmp_path / "d.exr")
+    assert back.dtype == np.float32 and np.array_equal(back.view(np.uint32), d.view(np.uint32))
+    with OpenEXR.File(str(tmp_path / "d.exr")) as f:
+        assert f.header()["compression"] == getattr(OpenEXR, ds.DEPTH_COMPRESSION[compression])
+
+
+def test_htj2k_depth_of_a_render_is_the_zip_depth_smaller(tiny_dataset, tmp_path):
+    s = tiny_scenario(render={"depth_compression": "htj2k"})
+    render_dataset(s, tmp_path / "h", frames="0:2", workers=1)
+    for k in (0, 1):
+        a, b = tiny_dataset.root / f"depth/{k:06d}.exr", tmp_path / f"h/depth/{k:06d}.exr"
+        assert np.array_equal(ds.read_depth_exr(a).view(np.uint32), ds.read_depth_exr(b).view(np.uint32))
+        assert b.stat().st_size < 0.6 * a.stat().st_size
+        image = f"images/{k:06d}.png"
+        assert (tmp_path / "h" / image).read_bytes() == (tiny_dataset.root / image).read_bytes()
 
 
 def _copy(src, dst):

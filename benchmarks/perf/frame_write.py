@@ -52,6 +52,7 @@ def main(argv=None) -> int:
             f"image ({r.image_format}, as stored)": lambda: len(storage.encode(rgb, r.image_format, r.jpeg_quality)),
             "PNG, OpenCV's encoder": lambda: cv2.imencode(".png", bgr)[1].size,
             "depth EXR (ZIP)": lambda: (dataset.write_depth_exr(path, depth), path.stat().st_size)[1],
+            "depth EXR (HTJ2K)": lambda: (dataset.write_depth_exr(path, depth, "htj2k"), path.stat().st_size)[1],
         }
         times: dict[str, list[float]] = {name: [] for name in jobs}
         size: dict[str, int] = {}
