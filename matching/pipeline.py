@@ -385,15 +385,13 @@ def _write_tables(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, m
     im_ft = np.concatenate([np.asarray(t, dtype=np.int64).reshape(-1, 2) for t in tracks])
     img_idx = im_ft[:, 0]
     uv = np.empty((len(im_ft), 2))
+    proj = np.full((len(im_ft), 2), np.nan)  # the track's true point seen with the true pose
     for k in np.unique(img_idx):
         sel = img_idx == k
         uv[sel] = feats[k].xy[im_ft[sel, 1]]
+        proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]])
     names = [b.names[k] for k in img_idx.tolist()]
     obs = np.column_stack([tid, uv, photo_mm_from_px(cam, uv)])
-    proj = np.full((len(obs), 2), np.nan)
-    for k in np.unique(img_idx):
-        sel = img_idx == k
-        proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]])
     err = obs[:, 1:3] - proj
     bad = ~np.all(np.isfinite(err), axis=1) | (np.linalg.norm(np.nan_to_num(err, nan=1e9), axis=1) > cfg.outlier_px)
     cause = observation_causes(b, img_idx, obs[:, 1:3])

@@ -5,8 +5,8 @@ manifest records each file's sha256 whatever the format.
 
 PNG is written here rather than by OpenCV: every row with the *Up* filter (the difference to
 the row above, PNG filter type 2) and the zlib stream made by libdeflate at level 1, in one
-IDAT chunk. A full-size frame encodes about 2x faster than through OpenCV's libpng at its
-default level for a file of about the same size (docs/throughput.md), and any PNG reader
+IDAT chunk. A full-size frame encodes 1.5-1.8x faster than through OpenCV's libpng at its
+default level, for a file within a few % of its size (docs/throughput.md), and any PNG reader
 decodes the same pixels. libdeflate's output depends only on its input, level and version,
 not on the CPU, so the same image gives the same file bytes on every machine that has the
 same ``deflate`` release. JPEG goes through OpenCV's encoder.
