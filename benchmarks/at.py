@@ -85,6 +85,7 @@ def score(res, block: Block, eo_true: np.ndarray, X_true: np.ndarray) -> dict:
         "counts": {
             "images": block.images,
             "ground_points": int(res.point_used.sum()),
+            "ground_points_scored": int(gm.sum()),
             "image_points": int(res.used.sum()),
             "rejected": int(res.rejected.sum()),
             "iterations": res.iterations,
@@ -110,22 +111,49 @@ def mode_a_block(d: ds.Dataset, cfg: ATConfig):
     full = tiepoint_block(d)
     block, obs = thin(full, cfg.thin_cells, cfg.thin_per_cell)
     root = d.root / "matching"
+    tid, X_scored, tt = scored_track_truth(d)
+    pos = np.searchsorted(tid, block.point_ids)
+    if np.any(pos >= len(tid)) or np.any(tid[np.minimum(pos, len(tid) - 1)] != block.point_ids):
+        raise DatasetError(f"{root}/tracks_truth.csv: does not hold every track of tiepoints.csv")
+    if len(tt.names) != len(full.image):
+        raise DatasetError(f"{root}/tiepoints_truth.csv: {len(tt.names)} rows, tiepoints.csv has {len(full.image)}")
+    return full, block, obs, X_scored[pos].copy(), tt.cols("err_u_px", "err_v_px", "outlier")[obs]
+
+
+def scored_track_truth(d: ds.Dataset):
+    """``(track ids, X_true (n, 3), tiepoints_truth table)`` of ``matching/``: every track's
+    true point, NaN where it is not scored — on a moving thing (a swaying crown, a car: no true
+    position) or not seen (:func:`true_point_seen`)."""
+    root = d.root / "matching"
     tr = read_table(root / "tracks_truth.csv", finite=False)
     try:
         tid = np.array(tr.names, dtype=np.int64)
     except ValueError:
         raise DatasetError(f"{root}/tracks_truth.csv: the track column must hold integers") from None
-    tv = tr.cols("X_m", "Y_m", "Z_m")
-    pos = np.searchsorted(tid, block.point_ids)
-    if np.any(pos >= len(tid)) or np.any(tid[np.minimum(pos, len(tid) - 1)] != block.point_ids):
-        raise DatasetError(f"{root}/tracks_truth.csv: does not hold every track of tiepoints.csv")
-    X_true = tv[pos, :3].copy()
-    if tr.has("moving"):  # a point on a swaying crown or a car has no true position: not scored
-        X_true[tr.col("moving")[pos] == 1] = np.nan
+    if np.any(np.diff(tid) <= 0):
+        raise DatasetError(f"{root}/tracks_truth.csv: the tracks must be in increasing order")
+    X_true = tr.cols("X_m", "Y_m", "Z_m")[:, :3].copy()
+    if tr.has("moving"):
+        X_true[tr.col("moving") == 1] = np.nan
     tt = read_table(root / "tiepoints_truth.csv", finite=False)
-    if len(tt.names) != len(full.image):
-        raise DatasetError(f"{root}/tiepoints_truth.csv: {len(tt.names)} rows, tiepoints.csv has {len(full.image)}")
-    return full, block, obs, X_true, tt.cols("err_u_px", "err_v_px", "outlier")[obs]
+    X_true[~true_point_seen(tt.col("track"), tt.col("outlier"), tid)] = np.nan
+    return tid, X_true, tt
+
+
+def true_point_seen(obs_track, obs_outlier, track_ids) -> np.ndarray:
+    """Per track of ``track_ids``: does its true point (``tracks_truth.csv``: the depth under the
+    observation nearest a principal point) reproject within the outlier threshold into at least
+    two and at least half of its observations? A track most of whose observations miss its
+    truth is a feature of no 3D point: a notch between two crowns' silhouettes over the ground,
+    tracked as a point at the crowns' rim while the depth under its keypoint is the ground
+    10-15 m lower (its neighbouring images may still fall within the threshold at 400 m). Its
+    ground-point error measures the truth's pixel, not the estimator: not scored, like a point
+    on a moving thing (docs/at.md, "Which ground points are scored")."""
+    k = np.searchsorted(track_ids, np.asarray(obs_track, dtype=np.int64))
+    k = np.minimum(k, len(track_ids) - 1)
+    inl = np.bincount(k, weights=(np.asarray(obs_outlier) == 0), minlength=len(track_ids))
+    n = np.bincount(k, minlength=len(track_ids))
+    return (inl >= 2) & (2 * inl >= n)
 
 
 def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg: ATConfig):
@@ -215,6 +243,7 @@ def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
     for name, key in (
         ("images", "images"),
         ("ground points", "ground_points"),
+        ("ground points scored (docs/at.md)", "ground_points_scored"),
         ("image points", "image_points"),
         ("iterations", "iterations"),
     ):
@@ -222,7 +251,7 @@ def _table(run: dict, agg: dict | None, paper: dict | None, title: str) -> str:
         if agg and agg["seeds"] > 1:
             row += " |"
         if paper:
-            row += f" | {paper[key]} | |"
+            row += f" | {paper.get(key, '-')} | |"
         lines.append(row)
     lines.append("")
     lines.append(
@@ -316,7 +345,7 @@ def _write_seed0(out, mode: str, block: Block, res) -> None:
 SEED0_FILES = {"a": ("eo_adjusted.csv", "points.csv", "residuals.csv"), "b": ("eo_adjusted_b.csv",)}
 
 
-CACHE_FORMAT = 3  # version of the per-draw cache; part of its key
+CACHE_FORMAT = 5  # version of the per-draw cache; part of its key (5: ground points scored only where seen)
 
 
 def _inputs_key(d: ds.Dataset, mode: str, cfg: ATConfig) -> str:

@@ -11,8 +11,8 @@ unit and its Monte-Carlo statistics, and the stage reports side by side with the
      "plots": [relative PNG paths], "timing": {STAGE: {"wall_s", "peak_rss_mb", "reused"}}}
 
 Metric names: ``at.MODE.{before,after}.AXIS.rmse`` (AXIS X Y Z m, omega phi kappa deg,
-GP_X GP_Y GP_Z m), ``at.MODE.posterior.AXIS``, ``at.MODE.{images,ground_points,image_points,
-rejected,iterations}``, ``at.MODE.sigma0``, ``at.MODE.sigma_image_estimated_px``,
+GP_X GP_Y GP_Z m), ``at.MODE.posterior.AXIS``, ``at.MODE.{images,ground_points,ground_points_scored,
+image_points,rejected,iterations}``, ``at.MODE.sigma0``, ``at.MODE.sigma_image_estimated_px``,
 ``at.MODE.empirical_over_posterior.GROUP``; ``nav.RUN.AXIS.{mean,variance}`` (RUN ins_only,
 with_dop, without_dop; AXIS N E D m, roll pitch yaw deg), ``nav.RUN.position_rmse``,
 ``nav.RUN.nees_mean``, ``nav.with_dop_better_fraction``; ``match.*`` and ``landmarks.*``
@@ -45,7 +45,7 @@ def at_metrics(at: dict) -> dict:
         for axis in runs[0]["posterior_sigma_rms"]:
             unit = "deg" if axis in ("omega", "phi", "kappa") else "m"
             _metric(out, f"at.{mode}.posterior.{axis}", [x["posterior_sigma_rms"].get(axis) for x in runs], unit)
-        for c in ("images", "ground_points", "image_points", "rejected", "iterations"):
+        for c in ("images", "ground_points", "ground_points_scored", "image_points", "rejected", "iterations"):
             _metric(out, f"at.{mode}.{c}", [x["counts"][c] for x in runs], "count")
         _metric(out, f"at.{mode}.sigma0", [x["sigma0"] for x in runs], "1")
         _metric(out, f"at.{mode}.sigma_image_estimated_px", [x["sigma_image_estimated_px"] for x in runs], "px")

@@ -12,7 +12,7 @@ from scenegen import scenario
 from scenegen.generate import render_dataset
 
 TINY = {
-    "extends": "ci-at",
+    "extends": "ci-at-clean",
     "name": "tiny",
     "flight": {"strip_count": 1, "strip_length_m": 40.0},
     "markers": {"spacing_m": 12.0},
@@ -58,7 +58,7 @@ def synthetic_block(rng, eo_true, prior=None, sigma_px=1.0, pix=AT_PIX, size=AT_
 
 def tiny_scenario(**over) -> scenario.Scenario:
     base = {k: v for k, v in TINY.items() if k != "extends"}
-    return scenario.with_overrides("ci-at", base, over)
+    return scenario.with_overrides("ci-at-clean", base, over)
 
 
 @pytest.fixture
@@ -93,7 +93,7 @@ def tiny_nav_dataset(tmp_path_factory):
     from matching.pipeline import detect_landmarks
     from scenegen.dataset import Dataset
 
-    s = scenario.with_overrides("ci-nav", {"name": "tiny-nav", "flight": {"frame_rate_hz": 1.0}})
+    s = scenario.with_overrides("ci-nav-clean", {"name": "tiny-nav", "flight": {"frame_rate_hz": 1.0}})
     out = tmp_path_factory.mktemp("nav") / "ds"
     assert render_dataset(s, out, workers=2).complete
     summary = detect_landmarks(out, workers=2)

@@ -257,3 +257,37 @@ def test_the_at_says_why_it_gave_no_covariance(rng):
     assert res.eo_cov is None and "covariance = 'no'" in res.covariance_skipped
     res = adjust(block, ATConfig())
     assert res.eo_cov is not None and res.covariance_skipped == ""
+
+
+def test_a_track_whose_truth_only_its_best_observation_sees_is_not_scored(matched_tiny, tmp_path):
+    """A ground point is scored only where its true point reprojects within 3 px into two or more
+    and half or more of its observations (a notch between two crowns' silhouettes tracks the crowns' rim while
+    the depth under its keypoint is the ground): the rule, then on a matched dataset."""
+    import shutil
+
+    from benchmarks.at import mode_a_block, true_point_seen
+    from scenegen.dataset import Dataset
+
+    obs = [0, 0, 1, 1, 1, 2, 2, 3, 4, 4, 4, 4, 4, 5, 5, 5, 5]
+    out = [0, 1, 0, 0, 1, 1, 1, 0, 0, 0, 1, 1, 1, 0, 0, 1, 1]
+    seen = true_point_seen(obs, out, np.arange(6))
+    assert seen.tolist() == [False, True, False, False, False, True]  # two and half, or not scored
+    root = tmp_path / "ds"
+    shutil.copytree(matched_tiny[0], root)
+    cfg = ATConfig()
+    _, block, _, X_true, _ = mode_a_block(Dataset(root), cfg)
+    assert np.isfinite(X_true[:, 0]).mean() > 0.9  # the tiny world has no moving thing
+    p = root / "matching" / "tiepoints_truth.csv"
+    lines = p.read_text().splitlines()
+    rows = [ln.split(",") for ln in lines[1:]]
+    pick = [int(t) for t in block.point_ids[np.isfinite(X_true[:, 0])][:3]]
+    first = {}
+    for r in rows:  # every observation of the picked tracks but the first becomes a true outlier
+        t = int(r[1])
+        if t in pick and first.setdefault(t, r) is not r:
+            r[4] = "1"
+    p.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    _, block2, _, X2, _ = mode_a_block(Dataset(root), cfg)
+    gone = np.isin(block2.point_ids, pick)
+    assert gone.sum() == 3 and np.all(np.isnan(X2[gone]))
+    np.testing.assert_array_equal(X2[~gone], X_true[~gone])

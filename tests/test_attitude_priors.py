@@ -7,7 +7,7 @@ from benchmarks.studies import attitude_priors
 
 
 def test_the_attitude_priors_shrink_every_posterior_and_the_draws_are_scored():
-    res = attitude_priors.draws("ci-at", 2)
+    res = attitude_priors.draws("ci-at-clean", 2)
     assert set(res) == {"with_attitude", "positions_only"}
     for case in res.values():
         assert set(case) == set(metrics.EO_AXES)

@@ -131,7 +131,7 @@ def test_a_view_without_crops_is_unchanged():
 
 @pytest.fixture(scope="module")
 def spec():
-    s = scenario.with_overrides("ci-at", {"realism": {"preset": "survey"}})
+    s = scenario.with_overrides("ci-at-clean", {"realism": {"preset": "survey"}})
     return generate.make_plan(s).terrain
 
 

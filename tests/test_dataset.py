@@ -153,7 +153,7 @@ def test_interrupted_run_resumes_to_identical_bytes(tiny_dataset, tmp_path):
 
 def test_killed_process_resumes_to_identical_bytes(tiny_dataset, tmp_path):
     (tmp_path / "tiny.toml").write_text(
-        'extends = "ci-at"\nname = "tiny"\n[flight]\nstrip_count = 1\nstrip_length_m = 40.0\n'
+        'extends = "ci-at-clean"\nname = "tiny"\n[flight]\nstrip_count = 1\nstrip_length_m = 40.0\n'
         "[markers]\nspacing_m = 12.0\n"
     )
     assert TINY["flight"]["strip_length_m"] == 40.0
@@ -258,7 +258,7 @@ def test_an_older_dataset_without_a_world_table_had_that_effect_off(tmp_path):
     from scenegen.generate import _same_scenario
 
     for look, same in (("survey", False), ("clean", True)):
-        s = scenario.with_overrides("ci-at", {"realism": {"preset": look}})
+        s = scenario.with_overrides("ci-at-clean", {"realism": {"preset": look}})
         for table in ("foliage", "water", "land_cover", "canopy"):
             d = scenario.to_dict(s)
             del d[table]

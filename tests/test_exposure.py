@@ -64,7 +64,7 @@ def test_the_meter_tracks_the_rendered_images(tiny_nav_dataset):
 
 
 def test_the_meter_ignores_rays_that_miss_the_ground():
-    s = scenario.load("ci-nav")
+    s = scenario.load("ci-nav-clean")
     p = make_plan(s)
     meter = exposure.Meter(p.scene(), p.camera)
     # C_wc = I: the optical axis is w's z, up; no ray meets the ground and nothing is metered

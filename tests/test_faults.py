@@ -422,7 +422,7 @@ def test_export_never_touches_a_folder_it_does_not_own(work, tiny_dataset, tmp_p
 def test_run_keeps_the_report_when_it_refuses(work, tmp_path, capsys):
     rep = work / "report.json"
     rep.write_text('{"format": "uavbench-report"}')
-    assert_refused(capsys, ["run", "ci-nav", "--out", work], "another scenario")
+    assert_refused(capsys, ["run", "ci-nav-clean", "--out", work], "another scenario")
     assert rep.is_file()
     sc = tmp_path / "tiny.toml"
     sc.write_text(_tiny_toml(work))
@@ -449,36 +449,36 @@ def _tiny_toml(root: Path) -> str:
 def test_render_refuses_bad_folders_before_writing(tmp_path, capsys):
     f = tmp_path / "afile"
     f.write_text("x")
-    assert_refused(capsys, ["render", "ci-at", "--out", f], "is a file")
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", f], "is a file")
     new = tmp_path / "new"
-    assert_refused(capsys, ["render", "ci-at", "--out", new, "--frames", "5:2"], "--frames")
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", new, "--frames", "5:2"], "--frames")
     assert not new.exists()
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
-    assert_refused(capsys, ["render", "ci-at", "--out", foreign], "not empty")
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", foreign], "not empty")
     assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
-    assert_refused(capsys, ["render", "ci-at", "--out", new, "--workers", "-1"], "--workers")
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", new, "--workers", "-1"], "--workers")
 
 
 # fmt: off
 SCENARIO_REFUSALS = [
-    ("inf", 'extends = "ci-at"\n[flight]\naltitude_m = inf\n', ["flight.altitude_m", "finite"]),
-    ("nan", 'extends = "ci-at"\n[flight]\nspeed_mps = nan\n', ["flight.speed_mps", "finite"]),
-    ("huge-int", 'extends = "ci-at"\n[flight]\naltitude_m = 1' + "0" * 400 + "\n", ["flight.altitude_m"]),
-    ("tiny-speed", 'extends = "ci-at"\n[flight]\nspeed_mps = 1e-9\n', ["flight.speed_mps", "limit"]),
-    ("too-many-frames", 'extends = "ci-at"\n[flight]\nframe_rate_hz = 99.0\nstrip_length_m = 20000.0\n',
+    ("inf", 'extends = "ci-at-clean"\n[flight]\naltitude_m = inf\n', ["flight.altitude_m", "finite"]),
+    ("nan", 'extends = "ci-at-clean"\n[flight]\nspeed_mps = nan\n', ["flight.speed_mps", "finite"]),
+    ("huge-int", 'extends = "ci-at-clean"\n[flight]\naltitude_m = 1' + "0" * 400 + "\n", ["flight.altitude_m"]),
+    ("tiny-speed", 'extends = "ci-at-clean"\n[flight]\nspeed_mps = 1e-9\n', ["flight.speed_mps", "limit"]),
+    ("too-many-frames", 'extends = "ci-at-clean"\n[flight]\nframe_rate_hz = 99.0\nstrip_length_m = 20000.0\n',
      ["flight.frame_rate_hz", "limit"]),
     ("empty", "", ["empty"]),
     ("binary", b"\x00\xff\xfe\x01", ["UTF-8"]),
     ("bad-toml", "[flight\n", ["not valid TOML"]),
-    ("unknown-key", 'extends = "ci-at"\n[flight]\naltitud_m = 3.0\n', ["flight.altitud_m", "unknown"]),
-    ("wrong-type", 'extends = "ci-at"\n[flight]\naltitude_m = "high"\n', ["flight.altitude_m", "number"]),
-    ("out-of-range", 'extends = "ci-at"\n[flight]\nsidelap = 1.5\n', ["flight.sidelap"]),
+    ("unknown-key", 'extends = "ci-at-clean"\n[flight]\naltitud_m = 3.0\n', ["flight.altitud_m", "unknown"]),
+    ("wrong-type", 'extends = "ci-at-clean"\n[flight]\naltitude_m = "high"\n', ["flight.altitude_m", "number"]),
+    ("out-of-range", 'extends = "ci-at-clean"\n[flight]\nsidelap = 1.5\n', ["flight.sidelap"]),
     ("bad-extends", 'extends = "no-such"\n', ["no-such"]),
-    ("bad-choice", 'extends = "ci-at"\n[flight]\nkind = "circle"\n', ["flight.kind"]),
-    ("run-seeds", 'extends = "ci-at"\n[run]\nseeds = 0\n', ["run.seeds"]),
-    ("gate-inf", 'extends = "ci-at"\n[gates]\n"x" = { min = 0.0, max = inf, unit = "m" }\n', ["gates.x.max"]),
+    ("bad-choice", 'extends = "ci-at-clean"\n[flight]\nkind = "circle"\n', ["flight.kind"]),
+    ("run-seeds", 'extends = "ci-at-clean"\n[run]\nseeds = 0\n', ["run.seeds"]),
+    ("gate-inf", 'extends = "ci-at-clean"\n[gates]\n"x" = { min = 0.0, max = inf, unit = "m" }\n', ["gates.x.max"]),
 ]
 # fmt: on
 
@@ -574,7 +574,7 @@ def test_render_prints_nothing_stray(tmp_path):
     import sys
 
     sc = tmp_path / "one.toml"
-    sc.write_text('extends = "ci-at"\n[flight]\nstrip_count = 1\nstrip_length_m = 30.0\n')
+    sc.write_text('extends = "ci-at-clean"\n[flight]\nstrip_count = 1\nstrip_length_m = 30.0\n')
     r = subprocess.run(
         [sys.executable, "-m", "benchmarks.cli", "render", str(sc), "--out", str(tmp_path / "d"), "--workers", "1"],
         capture_output=True, text=True, env={**os.environ, "PYOPENGL_PLATFORM": "osmesa"}, timeout=600,

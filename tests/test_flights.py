@@ -54,7 +54,7 @@ def test_paper_configurations(name, images, strips):
 
 
 def test_turn_too_wide_for_strip_spacing():
-    s = scenario.load("ci-at")
+    s = scenario.load("ci-at-clean")
     bad = scenario.from_dict(
         {**scenario.to_dict(s), "flight": {**scenario.to_dict(s)["flight"], "turn_radius_m": 30.0}}
     )

@@ -13,7 +13,7 @@ from scenegen.scene import Lighting, SceneModel
 from scenegen.shadows import crowns_block
 from scenegen.wind import Wind
 
-SPEC = make_plan(scenario.load("ci-at")).terrain
+SPEC = make_plan(scenario.load("ci-at-clean")).terrain
 
 
 def _forest_tile():

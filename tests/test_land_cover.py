@@ -44,7 +44,7 @@ def test_the_scale_free_field_has_the_spectrum_of_photographs_and_its_window_std
 
 @pytest.fixture(scope="module")
 def paper_spec():
-    return make_plan(scenario.load("paper-a-200m-1x800")).terrain
+    return make_plan(scenario.load("paper-a-200m-1x800-clean")).terrain
 
 
 def _class_windows(spec, i, j, k):
@@ -93,15 +93,15 @@ def test_every_texel_of_the_classes_the_photographs_do_not_show_is_the_clean_loo
 
 def test_survey_and_hard_repaint_the_land_cover_and_clean_does_not():
     for look, on in (("clean", False), ("survey", True), ("hard", True)):
-        s = scenario.with_overrides("ci-at", {"realism": {"preset": look}})
+        s = scenario.with_overrides("ci-at-clean", {"realism": {"preset": look}})
         assert s.land_cover.enabled is on
         assert make_plan(s).terrain.land_cover is on
-    off = scenario.with_overrides("ci-at", {"realism": {"preset": "survey"}, "land_cover": {"enabled": False}})
+    off = scenario.with_overrides("ci-at-clean", {"realism": {"preset": "survey"}, "land_cover": {"enabled": False}})
     assert not make_plan(off).terrain.land_cover
 
 
 def test_the_clean_tile_cache_key_is_the_one_before_the_land_cover_and_the_photographs_have_their_own():
-    spec = make_plan(scenario.load("ci-at")).terrain
+    spec = make_plan(scenario.load("ci-at-clean")).terrain
     key = lambda s: TileCache("/x", world_key(s, None, [], False)).dir.name  # noqa: E731
     assert key(spec) == "7a0c112a91544a5fa816"  # the folder at b2603d6: existing caches are still read
     assert key(dataclasses.replace(spec, land_cover=True)) != key(spec)
@@ -136,7 +136,7 @@ def test_ties_by_cover_counts_each_class_and_its_true_error(tmp_path):
 
     from benchmarks.studies.ties_by_cover import by_cover
 
-    s = scenario.load("ci-at")
+    s = scenario.load("ci-at-clean")
     spec = make_plan(s).terrain
     X, Y = np.meshgrid(np.arange(-300.0, 300.0, 7.0), np.arange(-300.0, 300.0, 7.0))
     cls = terrain.landcover_points(spec, X.ravel(), Y.ravel())

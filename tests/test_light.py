@@ -71,7 +71,7 @@ def _ci_nav_scene(preset: str):
     from scenegen import scenario
     from scenegen.generate import make_plan
 
-    return make_plan(scenario.with_overrides("ci-nav", {"realism": {"preset": preset}})).scene()
+    return make_plan(scenario.with_overrides("ci-nav-clean", {"realism": {"preset": preset}})).scene()
 
 
 def test_marker_texels_map_to_where_the_renderer_draws_them():

@@ -15,7 +15,7 @@ def test_a_moving_world_writes_a_mask_per_frame_that_matches_its_depth(tmp_path)
     from scenegen import scenario
 
     s = scenario.with_overrides(
-        "ci-at", {"flight": {"strip_count": 1, "strip_length_m": 40.0}, "wind": {"enabled": True}}
+        "ci-at-clean", {"flight": {"strip_count": 1, "strip_length_m": 40.0}, "wind": {"enabled": True}}
     )
     res = render_dataset(s, tmp_path / "ds", frames="0:2", workers=1)
     assert res.frames_rendered == 2
@@ -29,7 +29,7 @@ def test_a_moving_world_writes_a_mask_per_frame_that_matches_its_depth(tmp_path)
     # nothing drawn where the mask says so, and something everywhere else
     assert np.all(np.isfinite(depth[m != masks.NONE]))
     # a still world has no masks
-    still = scenario.with_overrides("ci-at", {"flight": {"strip_count": 1, "strip_length_m": 40.0}})
+    still = scenario.with_overrides("ci-at-clean", {"flight": {"strip_count": 1, "strip_length_m": 40.0}})
     render_dataset(still, tmp_path / "still", frames="0:1", workers=1)
     assert not (tmp_path / "still" / "masks").exists()
 

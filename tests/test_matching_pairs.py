@@ -16,13 +16,13 @@ def test_polygon_overlap_analytic():
 
 
 def test_footprint_of_a_nadir_camera():
-    plan = make_plan(scenario.load("paper-a-200m-1x800"))
+    plan = make_plan(scenario.load("paper-a-200m-1x800-clean"))
     fp = footprint(plan.camera, C_wc_from_opk([0, 0, 0]), np.array([0, 0, 200.0]), 0.0)
     assert np.isclose(np.ptp(fp[:, 0]), 99.68, atol=0.1) and np.isclose(np.ptp(fp[:, 1]), 83.49, atol=0.1)
 
 
 def test_pairs_from_measured_eo_cross_strips_and_truly_overlapping():
-    s = scenario.load("ci-at")
+    s = scenario.load("ci-at-clean")
     plan = make_plan(s)
     meta = metadata_files(plan)
     rows = [ln.split(",") for ln in meta["eo/measured.csv"].decode().splitlines()[1:]]

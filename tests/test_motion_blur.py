@@ -72,7 +72,7 @@ def test_the_first_and_last_exposures_continue_past_the_ends_of_the_flight():
     from scenegen.generate import make_plan
     from scenegen.imaging import FrameRenderer
 
-    plan = make_plan(scenario.load("ci-nav"))
+    plan = make_plan(scenario.load("ci-nav-clean"))
     traj, t = plan.flight.trajectory, plan.flight.exposure_t
     fake = SimpleNamespace(plan=plan)
     lever = np.asarray(plan.scenario.camera.lever_arm_m, dtype=float)

@@ -79,7 +79,7 @@ def lit_street():
     from scenegen.generate import make_plan
     from scenegen.imaging import FrameRenderer
 
-    s = scenario.with_overrides("ci-at", {"traffic": {"enabled": True, "flow_veh_h": 1500.0},
+    s = scenario.with_overrides("ci-at-clean", {"traffic": {"enabled": True, "flow_veh_h": 1500.0},
                                           "light": {"enabled": True, "sun": "direct", "azimuth_deg": 90.0,
                                                     "elevation_deg": 30.0}})  # fmt: skip
     plan = make_plan(s)

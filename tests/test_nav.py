@@ -356,7 +356,7 @@ def test_diagonal_intersection_is_projective():
 
 def test_filter_is_consistent_on_a_seeded_simulation():
     """Simulated IMU errors and landmark images from the truth: normalised errors near 1."""
-    s = scenario.with_overrides("ci-nav", {"flight": {"frame_rate_hz": 2.0}})
+    s = scenario.with_overrides("ci-nav-clean", {"flight": {"frame_rate_hz": 2.0}})
     plan = make_plan(s)
     files = metadata_files(plan)
     imu = np.loadtxt(io.BytesIO(files["imu/data.csv"]), delimiter=",", comments="#")
@@ -458,7 +458,7 @@ def test_the_landmark_gate_matches_a_monte_carlo_of_the_predicted_pose(rng):
 
     from estimators.nav.filter import _camera_pose_w, prediction_gate
 
-    plan = make_plan(scenario.load("ci-nav"))
+    plan = make_plan(scenario.load("ci-nav-clean"))
     files = metadata_files(plan)
     it = __import__("json").loads(files["imu/errors.json"])["initial_truth"]
     C_nb = C_nb_from_rpy([0.02, -0.01, 0.7])

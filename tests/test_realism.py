@@ -16,33 +16,31 @@ def test_presets_resolve_and_overrides_win():
 
 
 def test_the_wind_comes_with_the_preset_and_a_wrong_one_is_named():
-    assert not scenario.load("ci-at").wind.enabled
-    w = scenario.with_overrides("ci-at", {"realism": {"preset": "hard"}}).wind
+    assert not scenario.load("ci-at-clean").wind.enabled
+    w = scenario.with_overrides("ci-at-clean", {"realism": {"preset": "hard"}}).wind
     assert w.enabled and w.speed_mps == 8.0
-    w = scenario.with_overrides("ci-at", {"realism": {"preset": "survey"}, "wind": {"speed_mps": 5.0}}).wind
+    w = scenario.with_overrides("ci-at-clean", {"realism": {"preset": "survey"}, "wind": {"speed_mps": 5.0}}).wind
     assert w.enabled and w.speed_mps == 5.0  # overrides win
-    assert scenario.load("ci-at").wind == scenario.with_overrides("ci-at", {"wind": {}}).wind
+    assert scenario.load("ci-at-clean").wind == scenario.with_overrides("ci-at-clean", {"wind": {}}).wind
     for bad in ({"speed_mps": -1.0}, {"from_deg": 400.0}):
         with pytest.raises(ScenarioError, match="wind." + next(iter(bad))):
-            scenario.with_overrides("ci-at", {"wind": bad})
-    assert make_plan(scenario.load("ci-at")).wind is None
+            scenario.with_overrides("ci-at-clean", {"wind": bad})
+    assert make_plan(scenario.load("ci-at-clean")).wind is None
 
 
 def test_scenario_round_trip_and_validation():
-    s = scenario.with_overrides("ci-at", {"realism": {"preset": "hard", "jpeg_quality": 70}})
+    s = scenario.with_overrides("ci-at-clean", {"realism": {"preset": "hard", "jpeg_quality": 70}})
     assert s.realism.exposure == "auto" and s.realism.jpeg_quality == 70
     assert scenario.from_dict(scenario.to_dict(s)) == s
-    assert not scenario.load("ci-at").realism.physical
+    assert not scenario.load("ci-at-clean").realism.physical
     with pytest.raises(ScenarioError, match="realism.jpeg_quality"):
-        scenario.with_overrides("ci-at", {"realism": {"jpeg_quality": 0}})
+        scenario.with_overrides("ci-at-clean", {"realism": {"jpeg_quality": 0}})
     with pytest.raises(ScenarioError, match="realism.exposur"):
-        scenario.with_overrides("ci-at", {"realism": {"exposur": "auto"}})
+        scenario.with_overrides("ci-at-clean", {"realism": {"exposur": "auto"}})
     with pytest.raises(ScenarioError, match="realism.lens_mtf50_corner_lp_mm"):
-        scenario.with_overrides("ci-at", {"realism": {"lens_mtf50_corner_lp_mm": 2.0}})
-    assert (
-        scenario.with_overrides("ci-at", {"realism": {"lens_mtf50_corner_lp_mm": 50.0}}).realism.lens_mtf50_corner_lp_mm
-        == 50
-    )
+        scenario.with_overrides("ci-at-clean", {"realism": {"lens_mtf50_corner_lp_mm": 2.0}})
+    s = scenario.with_overrides("ci-at-clean", {"realism": {"lens_mtf50_corner_lp_mm": 50.0}})
+    assert s.realism.lens_mtf50_corner_lp_mm == 50
 
 
 @pytest.mark.parametrize("effect", sorted(realism.EFFECTS))
@@ -61,8 +59,8 @@ def test_effect_alone_switches_only_that_effect(effect):
         assert tables["light"]["sun"] == "date" and tables["wind"]["speed_mps"] == 3.0
     assert switched == {f for f in realism.EFFECTS[effect] if f != "image_format"}
     assert (one["image_format"] == "jpeg") == (effect == "jpeg")
-    s = scenario.with_overrides("ci-at", tables)  # valid tables
-    assert s != scenario.load("ci-at")
+    s = scenario.with_overrides("ci-at-clean", tables)  # valid tables
+    assert s != scenario.load("ci-at-clean")
 
 
 def test_the_ablation_table_shows_the_outliers_by_cause_and_the_static_tracks_when_a_row_has_them():
@@ -101,7 +99,7 @@ def test_a_stopped_ablation_keeps_its_finished_rows_and_each_row_its_measured_re
 
     monkeypatch.setattr(ablation, "run", fake_run)
     with pytest.raises(RuntimeError, match="killed"):
-        ablation.ablate("ci-at", tmp_path, effects=["wind", "optics"])
+        ablation.ablate("ci-at-clean", tmp_path, effects=["wind", "optics"])
     md = (tmp_path / "ablation.md").read_text()
     assert "**2 of 4 rows** so far (still to run: optics, survey)" in md
     assert "| clean | 0.10% | 2.50 |" in md and "| wind |" in md
@@ -109,7 +107,7 @@ def test_a_stopped_ablation_keeps_its_finished_rows_and_each_row_its_measured_re
     assert [r["row"] for r in res["rows"]] == ["clean", "wind"]
     # run again: the kept rows report the render time measured when they were rendered
     with pytest.raises(RuntimeError, match="killed"):
-        ablation.ablate("ci-at", tmp_path, effects=["wind", "optics"])
+        ablation.ablate("ci-at-clean", tmp_path, effects=["wind", "optics"])
     res = json.loads((tmp_path / "ablation.json").read_text())
     assert [r["metrics"]["render.seconds_per_frame"] for r in res["rows"]] == [2.5, 2.5]
 
@@ -118,16 +116,16 @@ def test_every_ablation_row_is_its_look_whatever_the_scenarios_own_realism_table
     from benchmarks.ablation import rows_for
 
     rows = dict(rows_for("survey", ["jpeg"]))
-    looks = {k: scenario.with_overrides("ci-at", {"realism": {"preset": k}}) for k in ("clean", "survey")}
+    looks = {k: scenario.with_overrides("ci-at-clean", {"realism": {"preset": k}}) for k in ("clean", "survey")}
     for k, ref in looks.items():  # on a scenario of no look of its own: the same as naming the preset
-        assert scenario.with_overrides("ci-at", rows[k]) == ref
+        assert scenario.with_overrides("ci-at-clean", rows[k]) == ref
     # paper-b-figure8 stores JPEG on the clean look: its clean row must still be the clean look
     own = {"realism": {"image_format": "jpeg", "f_number": 8.0}, "wind": {"enabled": True, "speed_mps": 5.0}}
     for k, ref in looks.items():
-        s = scenario.with_overrides("ci-at", own, rows[k])
+        s = scenario.with_overrides("ci-at-clean", own, rows[k])
         assert s.realism == ref.realism and s.wind.enabled == ref.wind.enabled
-    assert scenario.with_overrides("ci-at", own, rows["survey"]).wind == looks["survey"].wind
-    assert scenario.with_overrides("ci-at", own, rows["jpeg"]).realism.f_number == looks["clean"].realism.f_number
+    assert scenario.with_overrides("ci-at-clean", own, rows["survey"]).wind == looks["survey"].wind
+    assert scenario.with_overrides("ci-at-clean", own, rows["jpeg"]).realism.f_number == looks["clean"].realism.f_number
 
 
 @pytest.mark.parametrize("effect", sorted(realism.EFFECTS))
@@ -138,7 +136,7 @@ def test_effect_removed_switches_off_only_that_effect_of_the_whole_look(effect):
 
     full, clean = realism.look_tables("survey"), realism.look_tables("clean")
     tables = realism.effect_removed("survey", effect)
-    s, sf = scenario.with_overrides("ci-at", tables), scenario.with_overrides("ci-at", full)
+    s, sf = scenario.with_overrides("ci-at-clean", tables), scenario.with_overrides("ci-at-clean", full)
     changed = set()
     for t in full:  # the fields that differ once resolved (a table's defaults included)
         a, b = dataclasses.asdict(getattr(s, t)), dataclasses.asdict(getattr(sf, t))
@@ -160,8 +158,8 @@ def test_a_part_removed_switches_off_its_one_field():
     from benchmarks.ablation import rows_for
 
     tables = realism.effect_removed("survey", "noise")
-    s = scenario.with_overrides("ci-at", tables)
-    sf = scenario.with_overrides("ci-at", realism.look_tables("survey"))
+    s = scenario.with_overrides("ci-at-clean", tables)
+    sf = scenario.with_overrides("ci-at-clean", realism.look_tables("survey"))
     a, b = dataclasses.asdict(s), dataclasses.asdict(sf)
     assert a["realism"].pop("noise_terms") is False and b["realism"].pop("noise_terms") is True
     assert a == b and s.realism.sensor

@@ -15,7 +15,7 @@ from benchmarks.run import gate, run
 from scenegen.errors import ScenarioError, UavBenchError
 
 TINY_RUN = """
-extends = "ci-at"
+extends = "ci-at-clean"
 name = "tiny-run"
 description = "one short strip of ci-at, for the harness tests"
 
@@ -206,7 +206,14 @@ def test_a_block_over_the_covariance_limit_reports_its_ratios_as_not_computed():
             "posterior_not_computed": why,
             "sigma0": 1.0,
             "sigma_image_estimated_px": 0.05,
-            "counts": {"images": 1001, "ground_points": 5, "image_points": 9, "rejected": 0, "iterations": 3},
+            "counts": {
+                "images": 1001,
+                "ground_points": 5,
+                "ground_points_scored": 5,
+                "image_points": 9,
+                "rejected": 0,
+                "iterations": 3,
+            },  # fmt: skip
         }
         return {"modes": {"a": {"runs": [run], "monte_carlo": {"empirical_over_posterior_groups": {}}}}}
 

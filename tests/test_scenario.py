@@ -17,9 +17,27 @@ def test_every_named_scenario_loads():
         "paper-b-figure8",
         "ci-at",
         "ci-nav",
+        "ci-at-clean",
+        "ci-nav-clean",
     ):
         assert n in names
         assert scenario.load(n).name == n
+
+
+def test_each_survey_scenario_is_its_clean_twin_in_the_survey_look():
+    """NAME (the survey look, gated in it) and NAME-clean (the regression baseline) fly the same
+    flight over the same world with the same camera: only the look and the description differ."""
+    twins = [n[: -len("-clean")] for n in scenario.names() if n.endswith("-clean")]
+    assert {"ci-at", "ci-nav", "paper-a-200m-1x800", "paper-a-200m-2x500"} <= set(twins)
+    for n in twins:
+        s, c = scenario.to_dict(scenario.load(n)), scenario.to_dict(scenario.load(f"{n}-clean"))
+        assert s["realism"]["preset"] == "survey" and c["realism"]["preset"] == "clean", n
+        assert s["description"] != c["description"]
+        survey = scenario.to_dict(scenario.with_overrides(f"{n}-clean", {"realism": {"preset": "survey"}}))
+        for k in s:
+            if k not in ("name", "description"):
+                assert s[k] == survey[k], (n, k)
+        assert scenario.load(n).wind.enabled and not scenario.load(f"{n}-clean").wind.enabled
 
 
 def test_round_trip_through_dict():
@@ -44,7 +62,7 @@ def test_round_trip_through_dict():
 )
 def test_bad_scenario_files_name_the_field(tmp_path, text, match):
     p = tmp_path / "s.toml"
-    p.write_text('extends = "ci-at"\n' + text if not text.startswith("extends") else text)
+    p.write_text('extends = "ci-at-clean"\n' + text if not text.startswith("extends") else text)
     with pytest.raises(ScenarioError, match=match):
         scenario.load(str(p))
 
@@ -60,7 +78,7 @@ def test_extends_overrides_only_what_it_names(tmp_path):
 
 def test_cli_reports_one_line_and_exit_1(tmp_path):
     p = tmp_path / "bad.toml"
-    p.write_text('extends = "ci-at"\n[markers]\nplacement = "random"\n')
+    p.write_text('extends = "ci-at-clean"\n[markers]\nplacement = "random"\n')
     r = subprocess.run(
         [sys.executable, "-m", "benchmarks.cli", "render", str(p), "--out", str(tmp_path / "o")],
         capture_output=True,
@@ -70,7 +88,17 @@ def test_cli_reports_one_line_and_exit_1(tmp_path):
     assert r.stderr.strip().count("\n") == 0
     assert "markers.placement: expected one of grid, path, none, got 'random'" in r.stderr
     r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.cli", "render", "ci-at", "--out", str(tmp_path / "o"), "--frames", "9:3"],
+        [
+            sys.executable,
+            "-m",
+            "benchmarks.cli",
+            "render",
+            "ci-at-clean",
+            "--out",
+            str(tmp_path / "o"),
+            "--frames",
+            "9:3",
+        ],  # fmt: skip
         capture_output=True,
         text=True,
     )

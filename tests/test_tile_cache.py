@@ -82,7 +82,7 @@ def test_a_lock_held_by_a_killed_unreaped_worker_is_taken_over_at_once(tmp_path,
 @pytest.mark.parametrize("look", ["clean", "survey"])
 def test_frames_rendered_through_the_cache_are_the_pixels_made_without_it(tmp_path, look):
     s = scenario.with_overrides(
-        "ci-at", {"camera": {"downscale": 8.0}, "realism": {"preset": look, "motion_blur": False}}
+        "ci-at-clean", {"camera": {"downscale": 8.0}, "realism": {"preset": look, "motion_blur": False}}
     )
     plan = make_plan(s)
     direct = FrameRenderer(plan)
@@ -111,7 +111,7 @@ def test_the_crowns_shape_is_in_the_key_where_the_textures_bake_its_shadows():
     from scenegen.light import Sun
     from scenegen.scene import Lighting
 
-    spec = make_plan(scenario.load("ci-at")).terrain
+    spec = make_plan(scenario.load("ci-at-clean")).terrain
     lit, unshadowed = Lighting(Sun(2.0, 0.8)), Lighting(Sun(2.0, 0.8), shadows=False)
     dirs = lambda lighting, clumps: TileCache("/x", world_key(spec, lighting, [], clumps)).dir  # noqa: E731
     assert dirs(lit, True) != dirs(lit, False)  # the clumps' shadows are baked in

@@ -59,7 +59,7 @@ def test_a_rendered_car_is_where_and_when_the_model_puts_it():
     from scenegen.generate import make_plan
     from scenegen.imaging import FrameRenderer
 
-    s = scenario.with_overrides("ci-at", {"traffic": {"enabled": True}})
+    s = scenario.with_overrides("ci-at-clean", {"traffic": {"enabled": True}})
     plan = make_plan(s)
     fr = FrameRenderer(plan)
     cam, r = fr.pinhole, fr.renderer

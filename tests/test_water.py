@@ -142,8 +142,8 @@ def test_a_rendered_pond_glints_only_on_its_water_pixels_and_the_mask_says_water
     base = {"seed": 4, "terrain": {"class_weights": list(WET)}, "markers": {"placement": "none"},
             "light": {"enabled": True, "sun": "direct", "azimuth_deg": 135.0, "elevation_deg": 75.0},
             "flight": {"strip_count": 1, "strip_length_m": 40.0}}  # fmt: skip
-    wet = make_plan(scenario.with_overrides("ci-at", base, {"water": {"enabled": True}}))
-    dry = make_plan(scenario.with_overrides("ci-at", base))
+    wet = make_plan(scenario.with_overrides("ci-at-clean", base, {"water": {"enabled": True}}))
+    dry = make_plan(scenario.with_overrides("ci-at-clean", base))
     a = FrameRenderer(wet, tile_cache_dir=tmp_path / "tiles")
     b = FrameRenderer(dry, tile_cache_dir=tmp_path / "tiles")
     try:

@@ -85,9 +85,8 @@ def test_rendered_frames_move_the_crowns_only_and_repeat_exactly():
     from scenegen.generate import make_plan
     from scenegen.imaging import FrameRenderer
 
-    s = scenario.with_overrides(
-        "ci-at", {"flight": {"strip_count": 1, "strip_length_m": 40.0}, "wind": {"enabled": True, "speed_mps": 8.0}}
-    )
+    over = {"flight": {"strip_count": 1, "strip_length_m": 40.0}, "wind": {"enabled": True, "speed_mps": 8.0}}
+    s = scenario.with_overrides("ci-at-clean", over)
     plan = make_plan(s)
     a = FrameRenderer(plan)
     r = a.renderer

@@ -72,7 +72,7 @@ TIMING_KEYS = frozenset(
 SKIP_NAMES = frozenset({".verified.json", "report.md"})
 STAGES = ("render", "match", "at", "nav", "report")
 
-TINY_TOML = """extends = "ci-at"
+TINY_TOML = """extends = "ci-at-clean"
 name = "tiny"
 [flight]
 strip_count = 1
@@ -82,7 +82,7 @@ spacing_m = 12.0
 [run]
 seeds = 3
 """
-TINY_NAV_TOML = """extends = "ci-nav"
+TINY_NAV_TOML = """extends = "ci-nav-clean"
 name = "tiny-nav"
 [flight]
 frame_rate_hz = 1.0

@@ -45,7 +45,7 @@ from scenegen.errors import UavBenchError
 from scenegen.rotations import angle_between
 
 from .. import metrics
-from ..at import read_eo_adjusted
+from ..at import read_eo_adjusted, scored_track_truth
 from .colmap_model import read_model
 from .score import Similarity, poses_from_colmap, poses_from_opk, score_points, score_poses
 
@@ -329,8 +329,8 @@ def _ours(d: ds.Dataset) -> dict | None:
     except ValueError:  # one straight strip
         return out
     _, pid, p = ds.read_csv(d.root / "at" / "points.csv", finite=False)
-    _, tid, tt = ds.read_csv(d.root / "matching" / "tracks_truth.csv", finite=False)
-    truth = dict(zip(tid, tt[:, :3]))
+    tid, X_true, _ = scored_track_truth(d)  # the points our AT's score counts (docs/at.md)
+    truth = {str(t): x for t, x in zip(tid, X_true) if np.isfinite(x[0])}
     use = [i for i in range(len(pid)) if p[i, -1] > 0 and pid[i] in truth]
     e = sim.points(p[use, :3]) - np.array([truth[pid[i]] for i in use]).reshape(-1, 3)
     out["sim3"] = {"eo": sc["eo"], "gp": metrics.gp_table(e)}

@@ -29,6 +29,8 @@ from scenegen import dataset as ds
 def sample_at(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Bilinear samples of a grey image at points (cv2.remap takes maps below 32767 a side)."""
     n, cols = len(u), 1000
+    if n == 0:
+        return np.zeros(0, np.float32)
     pad = (-n) % cols
     mx = np.concatenate([u, np.zeros(pad)]).astype(np.float32).reshape(-1, cols)
     my = np.concatenate([v, np.zeros(pad)]).astype(np.float32).reshape(-1, cols)
@@ -36,7 +38,8 @@ def sample_at(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def consistency(root, a: int, b: int, depth_of=None, raised_over=None, n: int = 200_000, seed: int = 0):
-    """``(pixels compared, median, p90)`` of |grey(A) - grey(B at A's truth projected)| (DN)."""
+    """``(pixels compared, median, p90)`` of |grey(A) - grey(B at A's truth projected)| (DN); NaN
+    statistics when no pixel is left."""
     d = ds.Dataset(root)
     blk = load_block(d)
     grey = [cv2.cvtColor(d.image(k).astype(np.float32), cv2.COLOR_RGB2GRAY) for k in (a, b)]
@@ -53,6 +56,8 @@ def consistency(root, a: int, b: int, depth_of=None, raised_over=None, n: int = 
     q = project_w(blk.camera, blk.C_wc_true[b], blk.pos_true[b], X)
     ok = (q[:, 0] > 1) & (q[:, 0] < w - 2) & (q[:, 1] > 1) & (q[:, 1] < h - 2)
     diff = np.abs(grey[0][vi[ok], ui[ok]] - sample_at(grey[1], q[ok, 0], q[ok, 1]))
+    if not len(diff):
+        return 0, float("nan"), float("nan")
     return int(ok.sum()), float(np.median(diff)), float(np.percentile(diff, 90))
 
 
