@@ -1,5 +1,6 @@
 """Shared fixtures: one small rendered dataset per test session."""
 
+import json
 import os
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from scenegen import dataset as ds
 from scenegen import scenario
 from scenegen.generate import render_dataset
 
@@ -116,3 +118,12 @@ def matched_tiny(tiny_dataset, tmp_path_factory):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def remanifest(root, *rels: str) -> None:
+    """Record the current content of ``rels`` in the manifest (an edit made "properly")."""
+    m = json.loads((root / ds.MANIFEST).read_text())
+    for rel in rels:
+        p = root / rel
+        m["files"][rel] = {"sha256": ds.sha256_file(p), "bytes": p.stat().st_size}
+    (root / ds.MANIFEST).write_text(ds.json_text(m))

@@ -19,20 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import remanifest
 
 from benchmarks.cli import main
 from scenegen import dataset as ds
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def remanifest(root: Path, *rels: str) -> None:
-    """Record the current content of ``rels`` in the manifest (an edit made "properly")."""
-    m = json.loads((root / ds.MANIFEST).read_text())
-    for rel in rels:
-        p = root / rel
-        m["files"][rel] = {"sha256": ds.sha256_file(p), "bytes": p.stat().st_size}
-    (root / ds.MANIFEST).write_text(ds.json_text(m))
 
 
 def cli(capsys, *argv) -> tuple[int, list[str], str]:

@@ -690,3 +690,23 @@ def test_a_missing_peer_package_is_one_line_naming_its_extra(monkeypatch, module
         getattr(importlib.import_module(module), loader)()
     msg = str(e.value)
     assert "\n" not in msg and f"uavbench[{extra}]" in msg, msg
+
+
+def test_a_colmap_point_whose_truth_most_of_its_observations_miss_is_not_scored(matched_tiny, tmp_path):
+    """The AT's scoring rule on a peer's own points: move every observation of one point but its
+    first by 10 px and the point has no true position any more; the others keep theirs."""
+    from benchmarks.peers.score import true_points
+
+    d = ds.Dataset(matched_tiny[0], verify=False)
+    _model_with_points(d, tmp_path / "txt")
+    m = read_model(tmp_path / "txt")
+    before = true_points(d, m)
+    assert np.isfinite(before[:, 0]).all()
+    p = next(i for i, t in enumerate(m.tracks) if len(t) >= 3)
+    row = {int(i): k for k, i in enumerate(m.image_ids)}
+    for img_id, k2 in m.tracks[p][1:]:
+        m.xy_px[row[int(img_id)]][k2] += 10.0
+    after = true_points(d, m)
+    assert np.isnan(after[p]).all()
+    keep = np.arange(len(after)) != p
+    np.testing.assert_array_equal(after[keep], before[keep])

@@ -1,10 +1,11 @@
 """benchmarks.studies.truth_consistency: a frame's depth truth seen from another frame."""
 
-import json
 import shutil
 
+from conftest import remanifest
+
 from benchmarks.studies import truth_consistency as tc
-from scenegen.dataset import MANIFEST, read_depth_exr, sha256_file, write_depth_exr
+from scenegen.dataset import read_depth_exr, write_depth_exr
 
 
 def test_true_depth_agrees_between_frames_and_a_wrong_depth_does_not(tiny_dataset, tmp_path):
@@ -18,11 +19,7 @@ def test_true_depth_agrees_between_frames_and_a_wrong_depth_does_not(tiny_datase
     shutil.copytree(root, far)
     p = far / "depth" / "000000.exr"
     write_depth_exr(p, read_depth_exr(p) * 1.03)
-    mpath = far / MANIFEST  # the copy's manifest records the changed file: a dataset of its own
-    m = json.loads(mpath.read_text())
-    m["files"]["depth/000000.exr"] = {"sha256": sha256_file(p), "bytes": p.stat().st_size}
-    mpath.write_text(json.dumps(m))
-    (far / ".verified.json").unlink(missing_ok=True)
+    remanifest(far, "depth/000000.exr")  # the copy records the changed file: a dataset of its own
     n_far, med_far, _ = tc.consistency(root, 0, 2, depth_of=far, n=50_000)
     assert n_far > 0.9 * n and med_far > 2.0 * med
     # the raised-pixel filter keeps only the pixels nearer than in the other dataset: none here

@@ -143,6 +143,7 @@ def true_points(d: ds.Dataset, m: ColmapModel, outlier_px: float = 3.0) -> np.nd
     that point reprojects within ``outlier_px`` into fewer than two or fewer than half of the
     point's observations: a feature of no 3D point, not scored (the rule of our AT's score,
     :func:`benchmarks.at.true_point_seen`)."""
+    from benchmarks.at import true_point_seen
     from matching.truth import backproject, depth_at, project_w
 
     cam = camera_from_dict(d.json("camera.json")["model"])
@@ -170,20 +171,19 @@ def true_points(d: ds.Dataset, m: ColmapModel, outlier_px: float = 3.0) -> np.nd
             continue
         z = depth_at(d.depth(k), best_uv[sel])
         X[sel] = backproject(cam, C_true[k], eo_true[k, :3], best_uv[sel], z)
-    seen = np.zeros(len(m.point_ids), dtype=int)
     obs = [(p, row[int(i)], k2) for p, tr in enumerate(m.tracks) for i, k2 in tr if int(i) in row]
-    if obs:
-        pt, r_of, k2_of = (np.array(c) for c in zip(*obs))
-        for r in np.unique(r_of):
-            k = at.get(m.names[r])
-            sel = np.nonzero((r_of == r) & np.isfinite(X[pt, 0]))[0]
-            if k is None or not len(sel):
-                continue
-            uv = np.array([m.xy_px[r][j] for j in k2_of[sel]]) - 0.5
-            e = np.linalg.norm(project_w(cam, C_true[k], eo_true[k, :3], X[pt[sel]]) - uv, axis=1)
-            np.add.at(seen, pt[sel], e <= outlier_px)
-    n_obs = np.array([len(t) for t in m.tracks])
-    X[(seen < 2) | (2 * seen < n_obs)] = np.nan
+    if not obs:
+        return X
+    pt, r_of, k2_of = (np.array(c) for c in zip(*obs))
+    outlier = np.ones(len(pt), dtype=bool)  # an observation the truth does not reach misses it
+    for r in np.unique(r_of):
+        k = at.get(m.names[r])
+        sel = np.nonzero((r_of == r) & np.isfinite(X[pt, 0]))[0]
+        if k is None or not len(sel):
+            continue
+        uv = np.array([m.xy_px[r][j] for j in k2_of[sel]]) - 0.5
+        outlier[sel] = np.linalg.norm(project_w(cam, C_true[k], eo_true[k, :3], X[pt[sel]]) - uv, axis=1) > outlier_px
+    X[~true_point_seen(pt, outlier, np.arange(len(X)))] = np.nan
     return X
 
 
