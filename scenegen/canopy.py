@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 
 from . import terrain
@@ -100,15 +101,15 @@ class CanopyField:
         i0, i1 = int(np.floor(x.min() / S)), int(np.floor(x.max() / S))
         j0, j1 = int(np.floor(y.min() / S)), int(np.floor(y.max() / S))
         if (i1 - i0 + 1) * (j1 - j0 + 1) > _MOSAIC_TILES:  # a far-reaching view: tile by tile
-            i, j = np.floor(x / S).astype(np.int64), np.floor(y / S).astype(np.int64)
-            col = np.clip(((x - i * S) / t).astype(np.int64), 0, N - 1)
-            row = np.clip(((j * S + S - y) / t).astype(np.int64), 0, N - 1)
+            nj = j1 - j0 + 1
+            xs, ys = x.ravel(), y.ravel()
+            row, col, order, starts = _by_tile(xs, ys, x.dtype.type(S), y.dtype.type(S), S, t, N, i0, j0, nj,
+                                               (i1 - i0 + 1) * nj)  # fmt: skip
             out = np.zeros(x.shape, dtype=np.float32)
-            keys = (i - i0) * (j1 - j0 + 1) + (j - j0)
-            order = np.argsort(keys, kind="stable")
-            cuts = np.flatnonzero(np.diff(keys[order])) + 1
-            for sel in np.split(order, cuts):
-                out[sel] = self.tile(int(i[sel[0]]), int(j[sel[0]]))[row[sel], col[sel]]
+            flat_out = out.reshape(-1)
+            for cell in np.flatnonzero(np.diff(starts)):
+                sel = order[starts[cell] : starts[cell + 1]]
+                _gather_rc(self.tile(i0 + int(cell) // nj, j0 + int(cell) % nj), row, col, sel, flat_out)
             return out
         # the tiles the points fall in, side by side in one array (row 0 at the north edge)
         mosaic = np.zeros(((j1 - j0 + 1) * N, (i1 - i0 + 1) * N), dtype=np.float32)
@@ -116,22 +117,133 @@ class CanopyField:
             for i in range(i0, i1 + 1):
                 r, c = (j1 - j) * N, (i - i0) * N
                 mosaic[r : r + N, c : c + N] = self.tile(i, j)
-        col = np.clip(((x - i0 * S) / t).astype(np.int64), 0, mosaic.shape[1] - 1)
-        row = np.clip((((j1 + 1) * S - y) / t).astype(np.int64), 0, mosaic.shape[0] - 1)
-        return mosaic[row, col]
+        out = np.empty(x.shape, dtype=np.float32)
+        kind = np.result_type(x.dtype, y.dtype).type  # the dtype the arithmetic keeps (python floats are weak)
+        _gather(x.ravel(), y.ravel(), kind(i0 * S), kind((j1 + 1) * S), kind(t), mosaic, out.reshape(-1))
+        return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _by_tile(x, y, Sx, Sy, S, t, N, i0, j0, nj, ncell):
+    """The texel (row, col) of each point in its own tile, and the points grouped by tile: ``order``
+    lists them tile by tile (cell ``(i - i0) nj + (j - j0)``, in their own order within a tile),
+    cell c's from ``starts[c]`` to ``starts[c + 1]``. The arithmetic of the vectorised
+    ``i = floor(x / S)``, ``col = int((x - i S) / t)``, ``row = int((j S + S - y) / t)`` (clipped
+    to the tile) in that order: the tile in the points' precision, the texel in float64."""
+    n = len(x)
+    row = np.empty(n, dtype=np.int64)
+    col = np.empty(n, dtype=np.int64)
+    cell = np.empty(n, dtype=np.int64)
+    starts = np.zeros(ncell + 1, dtype=np.int64)
+    for p in range(n):
+        i = np.int64(np.floor(x[p] / Sx))
+        j = np.int64(np.floor(y[p] / Sy))
+        col[p] = min(max(np.int64((x[p] - i * S) / t), 0), N - 1)
+        row[p] = min(max(np.int64((j * S + S - y[p]) / t), 0), N - 1)
+        cell[p] = (i - i0) * nj + (j - j0)
+        starts[cell[p] + 1] += 1
+    for c in range(ncell):
+        starts[c + 1] += starts[c]
+    fill = starts[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        order[fill[cell[p]]] = p
+        fill[cell[p]] += 1
+    return row, col, order, starts
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather_rc(tile, row, col, sel, out):
+    """``out[sel] = tile[row[sel], col[sel]]`` (compiled: without the temporaries)."""
+    for p in sel:
+        out[p] = tile[row[p], col[p]]
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather(x, y, x0, y1, t, mosaic, out):
+    """``out[p] = mosaic[row, col]`` with ``col = clip(int((x - x0) / t))`` and ``row = clip(int((y1 -
+    y) / t))`` in the points' own precision: :meth:`CanopyField.heights`' lookup without its
+    temporaries (compiled: the same bits)."""
+    nr, nc = mosaic.shape
+    for p in range(len(x)):
+        col = min(max(np.int64((x[p] - x0) / t), 0), nc - 1)
+        row = min(max(np.int64((y1 - y[p]) / t), 0), nr - 1)
+        out[p] = mosaic[row, col]
+
+
+@numba.njit(cache=True, nogil=True)
+def _back_project_xy(depth, f, cx, cy, Rf, c0, c1):
+    """The pixels of finite ``depth`` (h, w) as flat indices, their normalised rays ``rx``, ``ry``
+    and their ground points' x and y (m), in float32 with the operations of
+    ``c + d (R[:, 0] rx + R[:, 1] ry + R[:, 2])`` in that order, x and y in the depth's precision
+    (compiled: the same bits)."""
+    h, w = depth.shape
+    n = 0
+    for v in range(h):
+        for u in range(w):
+            if np.isfinite(depth[v, u]):
+                n += 1
+    flat = np.empty(n, dtype=np.int64)
+    rx = np.empty(n, dtype=np.float32)
+    ry = np.empty(n, dtype=np.float32)
+    x = np.empty(n, dtype=depth.dtype)
+    y = np.empty(n, dtype=depth.dtype)
+    k = 0
+    for v in range(h):
+        for u in range(w):
+            d = depth[v, u]
+            if np.isfinite(d):
+                a = (np.float32(u) - cx) / f
+                b = (np.float32(v) - cy) / f
+                flat[k], rx[k], ry[k] = v * w + u, a, b
+                x[k] = c0 + d * (Rf[0, 0] * a + Rf[0, 1] * b + Rf[0, 2])
+                y[k] = c1 + d * (Rf[1, 0] * a + Rf[1, 1] * b + Rf[1, 2])
+                k += 1
+    return flat, rx, ry, x, y
+
+
+@numba.njit(cache=True, nogil=True)
+def _march(xc, above, up, ground_z, hc, H, G, f, cx, cy, w, h, step, steps, a_hit):
+    """The relief march of :func:`relief` for every ray (``a_hit``: the height above its ground
+    point where each ray meets the canopy), ray by ray in float32 with the operations of its
+    vectorised form in the same order (compiled: the same bits)."""
+    one, zero = np.float32(1.0), np.float32(0.0)
+    for p in range(len(above)):
+        f_prev = np.float32(-np.inf)
+        found = False
+        for k in range(steps, 0, -1):
+            a = step * np.float32(k)
+            s = one - a / above[p]
+            q0 = s * xc[0, p] - up[0] * a
+            q1 = s * xc[1, p] - up[1] * a
+            q2 = s * xc[2, p] - up[2] * a
+            ui = np.int64(np.rint(f * q0 / q2 + cx))
+            vi = np.int64(np.rint(f * q1 / q2 + cy))
+            if 0 <= ui < w and 0 <= vi < h:
+                i = vi * w + ui
+                fval = H[i] - a + (G[i] - ground_z[p])
+            else:
+                fval = np.float32(-np.inf)
+            if fval >= zero:
+                a_hit[p] = a + step * min(max(fval / (fval - f_prev), zero), one)
+                found = True
+                break
+            f_prev = fval
+        if not found:  # its own ground point's canopy (a = 0, where it stands hc above the ray)
+            fh = hc[p]
+            a_hit[p] = step * min(max(fh / (fh - f_prev), zero), one)
 
 
 def _crop_ground(cam, R, c, depth, field):
     """The pixels of a view whose ground point is a crop texel with a canopy: flat indices,
     the points in w (n, 3), their canopy heights (n,) and the points in the camera frame (3, n)."""
-    h, w = depth.shape
-    flat = np.flatnonzero(np.isfinite(depth))
-    vv, uu = np.divmod(flat, w)
-    d = depth.ravel()[flat]
-    rx = (uu.astype(np.float32) - np.float32(cam.cx_px)) / np.float32(cam.f_px)
-    ry = (vv.astype(np.float32) - np.float32(cam.cy_px)) / np.float32(cam.f_px)
     Rf = R.astype(np.float32)
-    x, y = (np.float32(c[q]) + d * (Rf[q, 0] * rx + Rf[q, 1] * ry + Rf[q, 2]) for q in (0, 1))
+    f32 = np.float32
+    flat, rx, ry, x, y = _back_project_xy(
+        np.ascontiguousarray(depth), f32(cam.f_px), f32(cam.cx_px), f32(cam.cy_px), Rf,
+        f32(c[0]), f32(c[1]),
+    )  # fmt: skip
+    d = depth.ravel()[flat]
     hc = field.heights(x, y)
     keep = np.flatnonzero(hc > 0)
     p = np.column_stack(
@@ -172,23 +284,8 @@ def relief(cam, C_wc, pos_w, rgb: np.ndarray, depth: np.ndarray, field):
     # march each ray down from the tallest canopy in view; a ray that stops stops being followed
     step = np.float32(float(hc.max()) / STEPS)
     a_hit = np.zeros(len(flat), dtype=np.float32)
-    act = np.arange(len(flat))
-    f_prev = np.full(len(flat), -np.inf, dtype=np.float32)
-    for k in range(STEPS, 0, -1):
-        a = step * k
-        u, v = at_height(a, act)
-        ui, vi = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
-        inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-        idx = np.where(inside, vi * w + ui, 0)
-        # how far the canopy there stands above the ray (>= 0: the ray is in it)
-        fval = np.where(inside, H[idx] - a + (G[idx] - ground_z[act]), -np.inf).astype(np.float32)
-        hit = fval >= 0
-        fh, fp = fval[hit], f_prev[hit]
-        a_hit[act[hit]] = a + step * np.clip(fh / (fh - fp), 0.0, 1.0)  # the secant step (0 after -inf)
-        act, f_prev = act[~hit], fval[~hit]
-    # the rest reach their own ground point's canopy (a = 0, where it stands hc above the ray)
-    fh = hc[act]
-    a_hit[act] = step * np.clip(fh / (fh - f_prev), 0.0, 1.0)
+    _march(np.ascontiguousarray(xc, dtype=np.float32), above.astype(np.float32), up, ground_z, hc.astype(np.float32),
+           H, G, f, cx, cy, w, h, step, STEPS, a_hit)  # fmt: skip
     raised = np.flatnonzero(a_hit > 0)
     if not len(raised):
         return rgb, depth, 0

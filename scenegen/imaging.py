@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from . import camera as camera_mod
-from . import canopy, colour, exposure, image_sensor, motion_blur, moving_shadows, optics, water
+from . import canopy, colour, exposure, heap, image_sensor, motion_blur, moving_shadows, optics, water
 from . import masks as masks_mod
 from .camera import Camera
 from .sensors import sensor_rng
@@ -59,11 +59,13 @@ class FrameRenderer:
     """Renders the plan's frames through the camera's signal chain (module docstring).
 
     Built once per worker process: the scene model, the renderer, the remap tables, the
-    PSF kernels, the vignetting map and the sensor's fixed patterns."""
+    PSF kernels, the vignetting map and the sensor's fixed patterns; the process's freed
+    arrays are kept for the next frame (:mod:`scenegen.heap`)."""
 
     def __init__(self, plan, tile_cache_dir=None):
         from .render import Renderer
 
+        heap.keep_freed_memory()  # a frame's arrays reuse the last frame's memory (scenegen.heap)
         self.plan = plan
         self.real = plan.scenario.realism
         cam = plan.camera

@@ -272,6 +272,65 @@ def _lookup_blocks(x, y, qt, nb, i0, j0, nj, which, tabs, out):
             out[p] = tabs[w, by - 1 - tj * nb, bx - ti * nb]
 
 
+@numba.njit(cache=True, nogil=True)
+def _ground_xy(depth, f, cx, cy, R, c):
+    """``(x_min, x_max, y_min, y_max)`` (m) of the ground points of a view's finite depths (NaN
+    without any), each point as :func:`_water_pixels` computes it."""
+    h, w = depth.shape
+    x0 = y0 = np.inf
+    x1 = y1 = -np.inf
+    for v in range(h):
+        ry = (v - cy) / f
+        for u in range(w):
+            d = np.float64(depth[v, u])
+            if np.isfinite(d):
+                rx = (u - cx) / f
+                x = c[0] + d * (R[0, 0] * rx + R[0, 1] * ry + R[0, 2])
+                y = c[1] + d * (R[1, 0] * rx + R[1, 1] * ry + R[1, 2])
+                x0, x1, y0, y1 = min(x0, x), max(x1, x), min(y0, y), max(y1, y)
+    if x0 > x1:
+        return np.full(4, np.nan)
+    return np.array([x0, x1, y0, y1])
+
+
+@numba.njit(cache=True, nogil=True)
+def _water_pixels(depth, f, cx, cy, R, c, qt, nb, i0, j0, nj, which, tabs):
+    """The pixels of finite ``depth`` (h, w) whose ground point's parcel block is water, as flat
+    indices, and those points' x and y (m): ``c + d (R[:, 0] rx + R[:, 1] ry + R[:, 2])`` in
+    float64 with ``rx = (u - cx) / f``, looked up as :func:`_lookup_blocks` (compiled: the bits
+    of the vectorised form, without its temporaries)."""
+    h, w = depth.shape
+    cap = 1024
+    flat = np.empty(cap, dtype=np.int64)
+    xs = np.empty(cap)
+    ys = np.empty(cap)
+    n = 0
+    for v in range(h):
+        ry = (v - cy) / f
+        for u in range(w):
+            d = np.float64(depth[v, u])
+            if not np.isfinite(d):
+                continue
+            rx = (u - cx) / f
+            x = c[0] + d * (R[0, 0] * rx + R[0, 1] * ry + R[0, 2])
+            y = c[1] + d * (R[1, 0] * rx + R[1, 1] * ry + R[1, 2])
+            bx = np.int64(np.floor(x / qt))
+            by = np.int64(np.ceil(y / qt))
+            ti = bx // nb
+            tj = (by - 1) // nb
+            k = which[(ti - i0) * nj + (tj - j0)]
+            if k < 0 or not tabs[k, by - 1 - tj * nb, bx - ti * nb] > 0:
+                continue
+            if n == cap:
+                cap *= 2
+                flat2, xs2, ys2 = np.empty(cap, dtype=np.int64), np.empty(cap), np.empty(cap)
+                flat2[:n], xs2[:n], ys2[:n] = flat[:n], xs[:n], ys[:n]
+                flat, xs, ys = flat2, xs2, ys2
+            flat[n], xs[n], ys[n] = v * w + u, x, y
+            n += 1
+    return flat[:n].copy(), xs[:n].copy(), ys[:n].copy()
+
+
 class PondMap:
     """Which blocks of the texture's parcel grid are water, per tile (the land cover as
     :func:`scenegen.terrain.water_parcel_points` evaluates it at the blocks' centres, so exactly
@@ -320,11 +379,21 @@ class PondMap:
         y = np.ascontiguousarray(y, dtype=np.float64).reshape(-1)
         if not x.size:
             return None
-        qt = self.q * self.spec.texel_m
+        win = self.window(x.min(), x.max(), y.min(), y.max(), table)
+        if win is None:
+            return None
+        out = np.zeros(len(x), dtype=np.float32)
+        _lookup_blocks(x, y, self.q * self.spec.texel_m, self.nb, *win, out)
+        return out
+
+    def window(self, x_min, x_max, y_min, y_max, table):
+        """The tiles points within these bounds (m) fall in, with a margin of one for the blocks
+        on their edges, as :func:`_lookup_blocks` takes them: ``(i0, j0, nj, which, tabs)``, the
+        tables of ``table(i, j)`` stacked (float32) and ``which`` each tile's (-1: None); None
+        when every table is None."""
         S = self.spec.tile_m
-        # the tiles the points fall in (a margin of one for the blocks on their edges)
-        i0, i1 = int(np.floor(x.min() / S)) - 1, int(np.floor(x.max() / S)) + 1
-        j0, j1 = int(np.floor(y.min() / S)) - 1, int(np.floor(y.max() / S)) + 1
+        i0, i1 = int(np.floor(x_min / S)) - 1, int(np.floor(x_max / S)) + 1
+        j0, j1 = int(np.floor(y_min / S)) - 1, int(np.floor(y_max / S)) + 1
         nj = j1 - j0 + 1
         tabs, which = [], np.full((i1 - i0 + 1) * nj, -1, dtype=np.int64)
         for c in range(len(which)):
@@ -334,9 +403,7 @@ class PondMap:
                 tabs.append(np.asarray(t, dtype=np.float32))
         if not tabs:
             return None
-        out = np.zeros(len(x), dtype=np.float32)
-        _lookup_blocks(x, y, qt, self.nb, i0, j0, nj, which, np.stack(tabs), out)
-        return out
+        return i0, j0, nj, which, np.stack(tabs)
 
     def water_parcel(self, x, y) -> np.ndarray:
         """True where the land cover at points (m) is water (roads not considered)."""
@@ -395,17 +462,20 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
     gx, gy = np.meshgrid(np.arange(x0, x1 + S, S), np.arange(y0, y1 + S, S))
     if not ponds.wet_tiles(gx.ravel(), gy.ravel()):
         return None
-    flat = np.flatnonzero(np.isfinite(depth))
-    vv, uu = np.divmod(flat, w)
-    d = depth.ravel()[flat].astype(np.float64)
-    rx, ry = (uu - cx) / f, (vv - cy) / f
-    x = c[0] + d * (R[0, 0] * rx + R[0, 1] * ry + R[0, 2])
-    y = c[1] + d * (R[1, 0] * rx + R[1, 1] * ry + R[1, 2])
-    idx = np.flatnonzero(ponds.water_parcel(x, y))
-    idx = idx[~terrain.on_road(spec, x[idx], y[idx])]
-    if not len(idx):
+    dep = np.ascontiguousarray(depth)
+    bounds = _ground_xy(dep, float(f), float(cx), float(cy), R, c)
+    if not np.isfinite(bounds).all():
+        return None  # no finite depth
+    win = ponds.window(*bounds, ponds.tile)
+    if win is None:
         return None
-    p = camera.points_w(cam, R, c, np.column_stack([uu[idx], vv[idx]]), d[idx])
+    flat, x, y = _water_pixels(dep, float(f), float(cx), float(cy), R, c, ponds.q * spec.texel_m, ponds.nb, *win)
+    dry = terrain.on_road(spec, x, y)
+    flat = flat[~dry]
+    if not len(flat):
+        return None
+    vv, uu = np.divmod(flat, w)
+    p = camera.points_w(cam, R, c, np.column_stack([uu, vv]), depth.ravel()[flat].astype(np.float64))
     keep = np.abs(p[:, 2] - terrain.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
     x0, x1, y0, y1 = p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()
     for mx, my, r in exclusions:
@@ -413,4 +483,4 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
             keep &= (p[:, 0] - mx) ** 2 + (p[:, 1] - my) ** 2 > r * r
     if not keep.any():
         return None
-    return flat[idx[keep]], p[keep]
+    return flat[keep], p[keep]

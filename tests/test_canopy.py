@@ -179,3 +179,115 @@ def test_a_far_reaching_view_looks_its_heights_up_tile_by_tile(spec, monkeypatch
     mosaic = field.heights(x, y)
     monkeypatch.setattr(canopy, "_MOSAIC_TILES", 4)
     assert (field.heights(x, y) == mosaic).all() and (mosaic > 0).mean() > 0.1
+
+
+def march_vectorised(xc, above, up, ground_z, hc, H, G, f, cx, cy, w, h, step, steps):
+    """The relief march written for all rays at once (numpy), as it was before it was compiled:
+    the reference :func:`scenegen.canopy._march` must match bit for bit."""
+    a_hit = np.zeros(len(above), dtype=np.float32)
+    act = np.arange(len(above))
+    f_prev = np.full(len(above), -np.inf, dtype=np.float32)
+    for k in range(steps, 0, -1):
+        a = step * k
+        q = (1.0 - a / above[act]) * xc[:, act] - up[:, None] * a
+        u, v = f * q[0] / q[2] + cx, f * q[1] / q[2] + cy
+        ui, vi = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
+        inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        idx = np.where(inside, vi * w + ui, 0)
+        fval = np.where(inside, H[idx] - a + (G[idx] - ground_z[act]), -np.inf).astype(np.float32)
+        hit = fval >= 0
+        fh, fp = fval[hit], f_prev[hit]
+        a_hit[act[hit]] = a + step * np.clip(fh / (fh - fp), 0.0, 1.0)
+        act, f_prev = act[~hit], fval[~hit]
+    fh = hc[act]
+    a_hit[act] = step * np.clip(fh / (fh - f_prev), 0.0, 1.0)
+    return a_hit
+
+
+class Patches(Rows):
+    """Rows over part of the ground, bare soil (no canopy) over the rest, on ground at ``Z0``: rays
+    that meet plants, rays that reach their own ground point's canopy, rays that leave the view,
+    and elevations whose rounding the order of the operations shows."""
+
+    Z0 = 101.7
+
+    def heights(self, x, y):
+        h = super().heights(x, y)
+        return np.where(np.sin(np.asarray(x) / 1.7) * np.cos(np.asarray(y) / 2.3) > -0.2, h, 0).astype(np.float32)
+
+    def surface(self, x, y):
+        return np.full(np.shape(x), self.Z0)
+
+
+def test_the_compiled_relief_gives_the_bits_of_its_vectorised_form():
+    """Back-projection, the march and the texel lookups, compiled, against the numpy expressions
+    they replace, on an oblique view whose rays take every branch."""
+    field = Patches()
+    C = nadir(0.3) @ np.array([[1, 0, 0], [0, np.cos(0.35), -np.sin(0.35)], [0, np.sin(0.35), np.cos(0.35)]])
+    pos = np.array([1.3, -0.4, 16.0])
+    rgb, depth, _ = view(CAM, C, pos)
+    depth[::7, ::5] = np.nan  # pixels that see nothing
+    R, c = np.asarray(C, dtype=np.float64), pos + [0.0, 0.0, Patches.Z0]  # the same view over ground at Z0
+    for dep in (depth, depth.astype(np.float64)):
+        flat = np.flatnonzero(np.isfinite(dep))
+        vv, uu = np.divmod(flat, CAM.width_px)
+        d = dep.ravel()[flat]
+        rx = (uu.astype(np.float32) - np.float32(CAM.cx_px)) / np.float32(CAM.f_px)
+        ry = (vv.astype(np.float32) - np.float32(CAM.cy_px)) / np.float32(CAM.f_px)
+        Rf = R.astype(np.float32)
+        want = [np.float32(c[q]) + d * (Rf[q, 0] * rx + Rf[q, 1] * ry + Rf[q, 2]) for q in (0, 1)]
+        got = canopy._back_project_xy(dep, np.float32(CAM.f_px), np.float32(CAM.cx_px), np.float32(CAM.cy_px),
+                                      Rf, np.float32(c[0]), np.float32(c[1]))  # fmt: skip
+        assert np.array_equal(got[0], flat) and np.array_equal(got[1], rx) and np.array_equal(got[2], ry)
+        assert got[3].dtype == dep.dtype and np.array_equal(got[3], want[0]) and np.array_equal(got[4], want[1])
+    flat, X, hc, xc = canopy._crop_ground(CAM, R, c, depth, field)
+    h, w = depth.shape
+    H = np.zeros(h * w, dtype=np.float32)
+    G = np.full(h * w, canopy._NOT_CROP, dtype=np.float32)
+    H[flat], G[flat] = hc, X[:, 2]
+    f, cx, cy = np.float32(CAM.f_px), np.float32(CAM.cx_px), np.float32(CAM.cy_px)
+    up = (R.T @ np.array([0.0, 0.0, 1.0])).astype(np.float32)
+    ground_z = X[:, 2].astype(np.float32)
+    above = np.float32(c[2]) - ground_z
+    step = np.float32(float(hc.max()) / canopy.STEPS)
+    args = (xc, above, up, ground_z, hc, H, G, f, cx, cy, w, h, step, canopy.STEPS)
+    want = march_vectorised(*args)
+    got = np.zeros(len(flat), dtype=np.float32)
+    canopy._march(*args, got)
+    assert np.array_equal(got, want)
+    # rays stopped by a plant on the way down and rays that reach their own point's canopy
+    assert 0.2 < (want >= step).mean() < 0.95 and (want > 0).all()
+
+
+def test_the_compiled_texel_lookups_give_the_bits_of_the_numpy_indexing(spec):
+    """The mosaic and tile-by-tile lookups of CanopyField.heights against the indexing they replace,
+    for float32 and float64 points."""
+    rng = np.random.default_rng(11)
+    S, t, N = spec.tile_m, spec.texel_m, spec.tile_texels
+    field = canopy.CanopyField(spec)
+    for dtype in (np.float32, np.float64):
+        x = rng.uniform(-1.5 * S, 1.5 * S, 4000).astype(dtype)
+        y = rng.uniform(-0.5 * S, 1.5 * S, 4000).astype(dtype)
+        i0, i1 = int(np.floor(x.min() / S)), int(np.floor(x.max() / S))
+        j0, j1 = int(np.floor(y.min() / S)), int(np.floor(y.max() / S))
+        mosaic = np.zeros(((j1 - j0 + 1) * N, (i1 - i0 + 1) * N), dtype=np.float32)
+        for j in range(j0, j1 + 1):
+            for i in range(i0, i1 + 1):
+                mosaic[(j1 - j) * N : (j1 - j + 1) * N, (i - i0) * N : (i - i0 + 1) * N] = field.tile(i, j)
+        col = np.clip(((x - i0 * S) / t).astype(np.int64), 0, mosaic.shape[1] - 1)
+        row = np.clip((((j1 + 1) * S - y) / t).astype(np.int64), 0, mosaic.shape[0] - 1)
+        assert np.array_equal(field.heights(x, y), mosaic[row, col])
+        i, j = np.floor(x / S).astype(np.int64), np.floor(y / S).astype(np.int64)
+        col = np.clip(((x - i * S) / t).astype(np.int64), 0, N - 1)
+        row = np.clip(((j * S + S - y) / t).astype(np.int64), 0, N - 1)
+        want = np.array([field.tile(int(a), int(b))[r, q] for a, b, r, q in zip(i, j, row, col, strict=True)])
+        rs, cs, order, starts = canopy._by_tile(x, y, dtype(S), dtype(S), S, t, N, i0, j0, j1 - j0 + 1,
+                                                (i1 - i0 + 1) * (j1 - j0 + 1))  # fmt: skip
+        assert np.array_equal(rs, row) and np.array_equal(cs, col)
+        keys = (i - i0) * (j1 - j0 + 1) + (j - j0)
+        assert np.array_equal(order, np.argsort(keys, kind="stable")) and starts[-1] == len(x)
+        out, nj = np.zeros(len(x), dtype=np.float32), j1 - j0 + 1
+        for cell in np.flatnonzero(np.diff(starts)):
+            sel = order[starts[cell] : starts[cell + 1]]
+            canopy._gather_rc(field.tile(i0 + int(cell) // nj, j0 + int(cell) % nj), rs, cs, sel, out)
+        assert np.array_equal(out, want) and (want > 0).mean() > 0.05

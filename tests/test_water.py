@@ -196,3 +196,59 @@ def test_the_glint_is_shaded_where_the_scene_casts_shadows_on_the_water():
     assert np.allclose(got, want, atol=1e-6)
     none = water.PondMap(spec)  # no scene: the glint is never shaded
     assert np.all(none.sunlit(x[wet], y[wet]) == 1.0)
+
+
+def in_view_vectorised(ponds, cam, C_wc, pos_w, depth, exclusions=()):
+    """:func:`scenegen.water.in_view` written with numpy over every pixel, as it was before its
+    per-pixel part was compiled: the reference it must match bit for bit."""
+    from scenegen import camera
+
+    spec = ponds.spec
+    w = depth.shape[1]
+    R, c = np.asarray(C_wc, dtype=np.float64), np.asarray(pos_w, dtype=np.float64)
+    flat = np.flatnonzero(np.isfinite(depth))
+    vv, uu = np.divmod(flat, w)
+    d = depth.ravel()[flat].astype(np.float64)
+    rx, ry = (uu - cam.cx_px) / cam.f_px, (vv - cam.cy_px) / cam.f_px
+    x = c[0] + d * (R[0, 0] * rx + R[0, 1] * ry + R[0, 2])
+    y = c[1] + d * (R[1, 0] * rx + R[1, 1] * ry + R[1, 2])
+    idx = np.flatnonzero(ponds.water_parcel(x, y))
+    road = terrain.on_road(spec, x[idx], y[idx])
+    in_view_vectorised.roads = int(road.sum())  # water parcels' pixels on a road's asphalt
+    idx = idx[~road]
+    p = camera.points_w(cam, R, c, np.column_stack([uu[idx], vv[idx]]), d[idx])
+    keep = np.abs(p[:, 2] - terrain.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
+    for mx, my, r in exclusions:
+        keep &= (p[:, 0] - mx) ** 2 + (p[:, 1] - my) ** 2 > r * r
+    return flat[idx[keep]], p[keep]
+
+
+def test_the_compiled_water_pixels_are_the_vectorised_ones(tmp_path):
+    """The water pixels of rendered views (a wet world, markers on it, some pixels seeing nothing)
+    and their points, bit for bit those of the numpy form."""
+    from scenegen.generate import make_plan
+    from scenegen.imaging import FrameRenderer
+
+    tables = {"seed": 4, "terrain": {"class_weights": list(WET)}, "water": {"enabled": True},
+              "light": {"enabled": True, "sun": "direct", "azimuth_deg": 135.0, "elevation_deg": 75.0},
+              "flight": {"strip_count": 1, "strip_length_m": 60.0}}  # fmt: skip
+    plan = make_plan(scenario.with_overrides("ci-at-clean", tables))
+    fr = FrameRenderer(plan, tile_cache_dir=tmp_path / "tiles")
+    try:
+        roads = 0
+        # nadir; tilted 3 degrees (every rotation term non-zero); over a road beside a pond (132, 216)
+        for k, tilt, xy in ((0, 0.0, None), (3, 0.05, None), (0, 0.05, (132.0, 216.0))):
+            C = plan.C_wc[k] @ cv2.Rodrigues(np.array([tilt, 0.6 * tilt, 0.0]))[0]
+            pos = plan.pos_w[k] if xy is None else np.array([*xy, plan.pos_w[k][2]])
+            _, depth = fr.renderer.render(C, pos, float(plan.flight.exposure_t[k]))
+            depth = depth.copy()
+            depth[:40, :60] = np.nan
+            args = (fr.ponds, fr.pinhole, C, pos, depth, fr.scene.exclusions)
+            got, want = water.in_view(*args), in_view_vectorised(*args)
+            roads += in_view_vectorised.roads
+            assert 0.02 < len(want[0]) / depth.size < 0.95
+            assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        assert roads > 100 and len(fr.scene.exclusions) > 0
+        assert water.in_view(fr.ponds, fr.pinhole, plan.C_wc[0], plan.pos_w[0], np.full((8, 8), np.nan)) is None
+    finally:
+        fr.close()
