@@ -257,7 +257,7 @@ EFFECT_PARAMS: dict[str, tuple[str, ...]] = {
 def look_tables(preset: str) -> dict:
     """The scenario tables ``{"realism": ..., "light": ..., ...}`` of the whole look ``preset``:
     every ``[realism]`` field given and each world effect switched on or off as the look has
-    it, so that a scenario with its own ``[realism]`` table (paper-b-figure8's JPEG storage)
+    it, so that a scenario with its own ``[realism]`` table (paper-b-figure8-clean's JPEG storage)
     extended by them gets the look itself, as :func:`effect_alone`'s tables do."""
     tables = {"realism": {**asdict(RealismConfig()), **resolve({"preset": preset})}}
     for k, presets in WORLD_PRESETS.items():

@@ -448,7 +448,7 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
     there is water (:func:`scenegen.terrain.water_points`, through ``ponds``) and no marker lies
     on it."""
     spec = ponds.spec
-    h, w = depth.shape
+    w = depth.shape[1]
     f, cx, cy = cam.f_px, cam.cx_px, cam.cy_px
     R = np.asarray(C_wc, dtype=np.float64)
     c = np.asarray(pos_w, dtype=np.float64)

@@ -29,7 +29,7 @@ from scenegen.rotations import C_nb_from_rpy, rot_x, rot_z, rpy_from_C_nb
 @pytest.fixture(scope="module")
 def flight():
     """Truth and error-free IMU of the paper-B figure-eight (no rendering needed)."""
-    files = metadata_files(make_plan(scenario.load("paper-b-figure8")))
+    files = metadata_files(make_plan(scenario.load("paper-b-figure8-clean")))
     imu = np.loadtxt(io.BytesIO(files["imu/truth.csv"]), delimiter=",", comments="#")
     lines = files["truth/trajectory.csv"].decode().splitlines()
     col = {h: i for i, h in enumerate(lines[0].split(","))}

@@ -119,7 +119,7 @@ def test_every_ablation_row_is_its_look_whatever_the_scenarios_own_realism_table
     looks = {k: scenario.with_overrides("ci-at-clean", {"realism": {"preset": k}}) for k in ("clean", "survey")}
     for k, ref in looks.items():  # on a scenario of no look of its own: the same as naming the preset
         assert scenario.with_overrides("ci-at-clean", rows[k]) == ref
-    # paper-b-figure8 stores JPEG on the clean look: its clean row must still be the clean look
+    # paper-b-figure8-clean stores JPEG on the clean look: its clean row must still be the clean look
     own = {"realism": {"image_format": "jpeg", "f_number": 8.0}, "wind": {"enabled": True, "speed_mps": 5.0}}
     for k, ref in looks.items():
         s = scenario.with_overrides("ci-at-clean", own, rows[k])

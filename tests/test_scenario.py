@@ -15,6 +15,7 @@ def test_every_named_scenario_loads():
         "paper-a-400m-1x800",
         "paper-a-400m-2x500",
         "paper-b-figure8",
+        "paper-b-figure8-clean",
         "ci-at",
         "ci-nav",
         "ci-at-clean",
@@ -29,7 +30,8 @@ def test_each_survey_scenario_is_its_clean_twin_in_the_survey_look():
     """NAME (the survey look, gated in it) and NAME-clean (the regression baseline) fly the same
     flight over the same world with the same camera: only the look and the description differ."""
     twins = [n[: -len("-clean")] for n in scenario.names() if n.endswith("-clean")]
-    assert {"ci-at", "ci-nav", "paper-a-200m-1x800", "paper-a-200m-2x500", "paper-b-figure8-2hz"} <= set(twins)
+    want = {"ci-at", "ci-nav", "paper-a-200m-1x800", "paper-a-200m-2x500", "paper-b-figure8-2hz", "paper-b-figure8"}
+    assert want <= set(twins)
     for n in twins:
         s, c = scenario.to_dict(scenario.load(n)), scenario.to_dict(scenario.load(f"{n}-clean"))
         assert s["realism"]["preset"] == "survey" and c["realism"]["preset"] == "clean", n
@@ -109,12 +111,13 @@ def test_cli_reports_one_line_and_exit_1(tmp_path):
 
 
 def test_paper_b_at_10_hz_stores_jpeg_and_the_flights_extending_it_keep_png():
-    # paper-b-figure8 takes JPEG 95 to fit a laptop's disk (docs/throughput.md); the 2 Hz and
-    # short flights extend it and keep the lossless clean look their figures were measured on;
-    # the 2 Hz flight's survey twin keeps PNG too
-    clean = (("paper-b-figure8", "jpeg"), ("paper-b-figure8-2hz-clean", "png"), ("paper-b-figure8-short", "png"))
+    # paper-b-figure8-clean takes JPEG 95 to fit a laptop's disk (docs/throughput.md), as its
+    # survey twin does by its look; the 2 Hz and short flights extend it and keep the lossless
+    # clean look their figures were measured on; the 2 Hz flight's survey twin keeps PNG too
+    clean = (("paper-b-figure8-clean", "jpeg"), ("paper-b-figure8-2hz-clean", "png"), ("paper-b-figure8-short", "png"))
     for name, fmt in clean:
         r = scenario.load(name).realism
         assert (r.preset, r.image_format, r.physical) == ("clean", fmt, False)
-    r = scenario.load("paper-b-figure8-2hz").realism
-    assert (r.preset, r.image_format, r.physical) == ("survey", "png", True)
+    for name, fmt in (("paper-b-figure8", "jpeg"), ("paper-b-figure8-2hz", "png")):
+        r = scenario.load(name).realism
+        assert (r.preset, r.image_format, r.physical) == ("survey", fmt, True)

@@ -1,0 +1,185 @@
+"""How the ArUco corners of a finished run err: a marker's shift, scale and turn, what of it
+stays with the corner from frame to frame, and what the image's tone curve has to do with it.
+
+    python -m benchmarks.studies.marker_corners RUN_DIR [RUN_DIR ...] [--redetect N]
+
+Reads ``matching/landmarks.csv`` (the detected corners) and ``matching/landmarks_truth.csv``
+(each corner's true error, detected minus true, px) and prints for each run:
+
+- the detections and the median corner error;
+- every detected marker's error split into its four corners' mean (a **shift**), the mean of
+  their components along the true centre-to-corner directions (**radial**: negative is a
+  marker detected smaller than it is) and across them (**turn**);
+- the share that is a **fixed bias** of the corner: the RMS over corners of their mean error
+  (corners seen at least 3 times) beside the RMS of every error;
+- the correlation of one corner's error with its own ``lag`` frames later (1 and 5): 0 when
+  each frame's error is new, near 1 when it is the corner's own.
+
+``--redetect N`` detects the markers again on every N-th image of the first run, with the
+pipeline's detector (:func:`matching.landmarks.detect_markers`) on the image as stored and on
+it decoded to linear light by the sRGB curve (:func:`scenegen.colour.linear_from_srgb`, back
+to 8 bits), and prints the radial mean and median error of both: a threshold or gradient on
+an encoded edge that the optics blurred in linear light lies off the edge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+MIN_SEEN = 3  # a corner's mean error is a bias estimate from this many detections on
+
+
+def read_corners(run: Path) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]:
+    """``{(frame, marker): (true corners (4, 2), errors (4, 2))}`` px of one run's detections
+    that have all four corners."""
+    m = Path(run) / "matching"
+    out: dict[tuple[int, int], list] = defaultdict(lambda: [np.full((4, 2), np.nan), np.full((4, 2), np.nan)])
+    with open(m / "landmarks.csv", newline="") as fd, open(m / "landmarks_truth.csv", newline="") as ft:
+        for n, (d, t) in enumerate(zip(csv.DictReader(fd), csv.DictReader(ft), strict=True), start=2):
+            if (d["image"], d["marker"], d["corner"]) != (t["image"], t["marker"], t["corner"]):
+                raise ValueError(f"{m / 'landmarks_truth.csv'}:{n}: not the detection of landmarks.csv's line {n}")
+            det, tru = m / "landmarks.csv", m / "landmarks_truth.csv"
+            key = (_number(det, n, d, "image", int, Path(d["image"]).stem), _number(det, n, d, "marker", int))
+            c = _number(det, n, d, "corner", int)
+            e = np.array([_number(tru, n, t, k, float) for k in ("err_u_px", "err_v_px")])
+            out[key][0][c] = np.array([_number(det, n, d, k, float) for k in ("u_px", "v_px")]) - e
+            out[key][1][c] = e
+    return {k: (v[0], v[1]) for k, v in out.items() if np.isfinite(v[1]).all()}
+
+
+def _number(path, line, row, field, kind, text=None):
+    """``kind(text or row[field])``, or a ValueError naming the file, line and field."""
+    text = row[field] if text is None else text
+    try:
+        return kind(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}:{line}: {field}: expected a number, got {text!r}") from None
+
+
+def shift_radial_turn(true: np.ndarray, err: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """A marker's error ``err`` (4, 2) at its ``true`` corners (4, 2): the mean of the four
+    (px, (2,)), and the mean of what is left along (radial) and across (turn) the directions
+    from the true centre to each corner."""
+    shift = err.mean(axis=0)
+    r = true - true.mean(axis=0)
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    left = err - shift
+    radial = float(np.mean(np.sum(left * r, axis=1)))
+    turn = float(np.mean(left[:, 1] * r[:, 0] - left[:, 0] * r[:, 1]))
+    return shift, radial, turn
+
+
+def lag_correlation(corners: dict, lag: int) -> tuple[int, float, float]:
+    """``(pairs, r_u, r_v)``: the correlation of a corner's error in frame k with its own in
+    frame k + lag, over every corner detected in both."""
+    a, b = [], []
+    for (k, marker), (_, e) in corners.items():
+        later = corners.get((k + lag, marker))
+        if later is not None:
+            a.append(e)
+            b.append(later[1])
+    if len(a) < 3:
+        return len(a), float("nan"), float("nan")
+    a, b = np.concatenate(a), np.concatenate(b)
+    return len(a), float(np.corrcoef(a[:, 0], b[:, 0])[0, 1]), float(np.corrcoef(a[:, 1], b[:, 1])[0, 1])
+
+
+def summary(run: Path) -> dict:
+    corners = read_corners(run)
+    if not corners:
+        raise ValueError(f"{Path(run) / 'matching' / 'landmarks.csv'}: no marker with four corners")
+    parts = [shift_radial_turn(t, e) for t, e in corners.values()]
+    shift = np.array([p[0] for p in parts])
+    radial = np.array([p[1] for p in parts])
+    turn = np.array([p[2] for p in parts])
+    err = np.concatenate([e for _, e in corners.values()])
+    seen: dict[tuple[int, int], list] = defaultdict(list)
+    for (_, marker), (_, e) in corners.items():
+        for c in range(4):
+            seen[(marker, c)].append(e[c])
+    bias = np.array([np.mean(v, axis=0) for v in seen.values() if len(v) >= MIN_SEEN]).reshape(-1, 2)
+    return {
+        "markers": len(corners),
+        "corner_error_median_px": float(np.median(np.hypot(err[:, 0], err[:, 1]))),
+        "error_rms_px": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
+        "shift_rms_px": float(np.sqrt(np.mean(np.sum(shift**2, axis=1)))),
+        "radial_mean_px": float(radial.mean()),
+        "radial_rms_px": float(np.sqrt(np.mean(radial**2))),
+        "turn_rms_px": float(np.sqrt(np.mean(turn**2))),
+        "corner_bias_rms_px": float(np.sqrt(np.mean(np.sum(bias**2, axis=1)))) if len(bias) else float("nan"),
+        "lag": {lag: lag_correlation(corners, lag) for lag in (1, 5)},
+    }
+
+
+def redetect(run: Path, every: int) -> dict[str, tuple[int, float, float]]:
+    """``{"as stored" | "linearised": (markers, radial mean px, median corner error px)}`` of
+    the markers detected again on every ``every``-th image with a detection."""
+    import cv2
+
+    from matching.landmarks import detect_markers
+    from scenegen.colour import linear_from_srgb
+
+    run = Path(run)
+    corners = read_corners(run)
+    dictionary = json.loads((run / "markers" / "survey.json").read_text())["dictionary"]
+    frames = sorted({k for k, _ in corners})[::every]
+    names = {int(p.stem): p for p in (run / "images").iterdir()}
+    found: dict[str, list] = {"as stored": [], "linearised": []}
+    for k in frames:
+        gray = cv2.imread(str(names[k]), cv2.IMREAD_GRAYSCALE)
+        if gray is None:
+            raise ValueError(f"{names[k]}: not an image OpenCV reads")
+        lin = np.rint(255.0 * linear_from_srgb(gray)).astype(np.uint8)
+        for look, img in (("as stored", gray), ("linearised", lin)):
+            for marker, c in detect_markers(img, dictionary).items():
+                if (k, marker) in corners:
+                    true = corners[(k, marker)][0]
+                    e = c - true
+                    found[look].append((shift_radial_turn(true, e)[1], np.hypot(e[:, 0], e[:, 1])))
+    return {
+        look: (len(v), float(np.mean([r for r, _ in v])), float(np.median(np.concatenate([d for _, d in v]))))
+        if v
+        else (0, float("nan"), float("nan"))
+        for look, v in found.items()
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.studies.marker_corners", description=__doc__.split("\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--redetect", type=int, metavar="N", help="detect again on every N-th image of the first run")
+    a = ap.parse_args(argv)
+    try:
+        for run in a.runs:
+            s = summary(run)
+            print(f"{run}: {s['markers']} marker detections, corner error median {s['corner_error_median_px']:.3f} px")
+            print(
+                f"  shift rms {s['shift_rms_px']:.3f} px, radial mean {s['radial_mean_px']:+.3f} px "
+                f"(rms {s['radial_rms_px']:.3f}), turn rms {s['turn_rms_px']:.3f} px"
+            )
+            print(
+                f"  corners' fixed bias rms {s['corner_bias_rms_px']:.3f} px of an error rms {s['error_rms_px']:.3f} px"
+            )
+            for lag, (n, ru, rv) in s["lag"].items():
+                print(f"  the same corner {lag} frame(s) later: r {ru:.2f} (u), {rv:.2f} (v) over {n} pairs")
+        if a.redetect:
+            for look, (n, radial, med) in redetect(a.runs[0], a.redetect).items():
+                print(
+                    f"  detected again, {look}: {n} markers, radial mean {radial:+.3f} px, "
+                    f"corner error median {med:.3f} px"
+                )
+    except (OSError, ValueError, KeyError) as e:
+        print(f"marker_corners: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
