@@ -42,18 +42,24 @@ SHIFT = np.array([0.3, -0.1])
 
 
 def _fixed(k, true):
-    """Every frame the same error: a shift, a marker 0.5 px too small at each corner, a turn of
-    0.2 px at each corner."""
+    """Every frame the same error: a shift (one per marker: SHIFT times 1, 2, 3), a marker
+    0.5 px too small at each corner, a turn of 0.2 px at each corner."""
     r = true - true.mean(axis=0)
     r /= np.linalg.norm(r, axis=1, keepdims=True)
     t = np.column_stack([-r[:, 1], r[:, 0]])
-    return SHIFT - 0.5 * r + 0.2 * t
+    m = [tuple(c) for c in CENTRES].index(tuple(true.mean(axis=0)))
+    return (m + 1) * SHIFT - 0.5 * r + 0.2 * t
 
 
 def test_a_fixed_error_is_split_into_its_shift_scale_and_turn_and_stays_with_the_corner(tmp_path):
     s = mc.summary(_write_run(tmp_path / "fixed", _fixed))
     assert s["markers"] == 30
-    assert s["shift_rms_px"] == pytest.approx(np.hypot(*SHIFT), abs=1e-9)
+    shift_rms = np.hypot(*SHIFT) * np.sqrt(np.mean(np.square([1, 2, 3])))
+    assert s["shift_rms_px"] == pytest.approx(shift_rms, abs=1e-9)
+    # the diagonals of a square scaled and turned about its centre meet there: the centre errs by the shift
+    assert s["centre_error_rms_px"] == pytest.approx(shift_rms, abs=1e-9)
+    for lag, (n, ru, rv) in s["centre_lag"].items():
+        assert n == 3 * (10 - lag) and ru == pytest.approx(1.0) and rv == pytest.approx(1.0)
     assert s["radial_mean_px"] == pytest.approx(-0.5, abs=1e-9)
     assert s["turn_rms_px"] == pytest.approx(0.2, abs=1e-9)
     assert s["corner_bias_rms_px"] == pytest.approx(s["error_rms_px"], abs=1e-9)
@@ -84,6 +90,53 @@ def test_a_truth_file_out_of_step_is_named_with_its_line(tmp_path):
     with pytest.raises(ValueError, match=r"landmarks_truth.csv:7: err_v_px: expected a number, got 'x'"):
         mc.read_corners(root)
     assert mc.main([str(tmp_path / "missing")]) == 1
+
+
+def test_the_stretches_without_a_fix_and_the_error_inside_and_outside(tmp_path):
+    t = np.round(np.arange(0, 10.0, 0.1), 1)
+    gap = (t >= 3.0) & (t <= 5.5)  # 2.5 s: listed
+    short = (t >= 7.0) & (t <= 7.5)  # 0.5 s: not
+    err = np.where(gap, 1.0, 0.1)
+    err[(t >= 4.0) & (t < 4.1)] = 2.0  # the largest, inside
+    (tmp_path / "nav").mkdir()
+    rows = ["t_s,updated,err_N_m,err_E_m,err_D_m"]
+    rows += [f"{a},{int(not (g or s))},0,{e},0" for a, g, s, e in zip(t, gap, short, err)]
+    (tmp_path / "nav" / "with_dop_epochs.csv").write_text("\n".join(rows) + "\n")
+    stretches, rms_in, rms_out = mc.no_fix_stretches(tmp_path)
+    assert stretches == [(3.0, 5.5, 2.0)]
+    assert rms_in == pytest.approx(np.sqrt((25 * 1.0 + 4.0) / 26))
+    assert rms_out == pytest.approx(0.1)
+
+
+def test_a_far_point_the_lens_model_folds_into_the_image_is_out_of_view():
+    from scenegen.camera import camera_from_dict, project_c
+
+    model = {"name": "paper-b-vision", "width_px": 4000, "height_px": 3000, "cx_px": 1999.5, "cy_px": 1499.5}
+    lens = {"focal_m": 0.025, "pixel_pitch_m": 8e-6, "k1": -0.0156, "k2": 0.0, "p1": 0.0, "p2": 0.0}
+    cam = camera_from_dict({**model, **lens})
+    X = np.array([[-84.4, -873.0, 110.3], [0.0, 0.0, 300.0], [150.0, 110.0, 300.0], [-1.0, 0.0, -300.0]])
+    uv = project_c(cam, X)
+    assert 0 < uv[0, 0] < 4000 and 0 < uv[0, 1] < 3000  # 7.9 times the height off axis, drawn inside
+    assert mc.in_field_of_view(cam, X).tolist() == [False, True, True, False]
+
+
+def test_coverage_counts_every_view_of_a_marker_and_names_one_never_found(tiny_nav_dataset, tmp_path):
+    import shutil
+
+    d, _ = tiny_nav_dataset
+    views, found = mc.coverage(d.root)
+    assert sum(views.values()) > 20
+    assert all(found[m] == v for m, v in views.items())  # the clean look finds every marker wholly in view
+    # the same dataset with one marker's detections taken out of landmarks.csv
+    root = tmp_path / "ds"
+    shutil.copytree(d.root, root)
+    gone = max(views, key=views.get)
+    p = root / "matching" / "landmarks.csv"
+    lines = p.read_text().splitlines()
+    p.write_text("\n".join([lines[0]] + [x for x in lines[1:] if x.split(",")[1] != str(gone)]) + "\n")
+    views2, found2 = mc.coverage(root)
+    assert views2 == views and found2[gone] == 0
+    assert all(found2[m] == found[m] for m in views if m != gone)
 
 
 def test_aruco_corners_of_an_edge_blurred_in_linear_light_shrink_less_once_decoded(tmp_path):

@@ -1,7 +1,7 @@
 """How the ArUco corners of a finished run err: a marker's shift, scale and turn, what of it
 stays with the corner from frame to frame, and what the image's tone curve has to do with it.
 
-    python -m benchmarks.studies.marker_corners RUN_DIR [RUN_DIR ...] [--redetect N]
+    python -m benchmarks.studies.marker_corners RUN_DIR [RUN_DIR ...] [--coverage] [--redetect N]
 
 Reads ``matching/landmarks.csv`` (the detected corners) and ``matching/landmarks_truth.csv``
 (each corner's true error, detected minus true, px) and prints for each run:
@@ -14,6 +14,17 @@ Reads ``matching/landmarks.csv`` (the detected corners) and ``matching/landmarks
   (corners seen at least 3 times) beside the RMS of every error;
 - the correlation of one corner's error with its own ``lag`` frames later (1 and 5): 0 when
   each frame's error is new, near 1 when it is the corner's own.
+
+It also gives the error of each marker's **centre** (where the detected corners' diagonals meet,
+:func:`estimators.nav.vision.diagonal_intersection`, against where the true ones' meet), which
+is what the navigation's fixes use, with its own frame-to-frame correlation.
+
+``--coverage`` counts the views of each surveyed marker wholly inside an image (its four
+corners in front of the true camera, within its field of view and 40 px inside the border)
+and how many of them found it, and names the markers found in under half their views.
+When the run has ``nav/with_dop_epochs.csv``, the stretches of 2 s or more without a vision
+update are listed with the largest position error in them, and the position RMSE over the
+epochs inside and outside them.
 
 ``--redetect N`` detects the markers again on every N-th image of the first run, with the
 pipeline's detector (:func:`matching.landmarks.detect_markers`) on the image as stored and on
@@ -76,19 +87,32 @@ def shift_radial_turn(true: np.ndarray, err: np.ndarray) -> tuple[np.ndarray, fl
     return shift, radial, turn
 
 
-def lag_correlation(corners: dict, lag: int) -> tuple[int, float, float]:
-    """``(pairs, r_u, r_v)``: the correlation of a corner's error in frame k with its own in
-    frame k + lag, over every corner detected in both."""
+def lag_correlation(errors: dict, lag: int) -> tuple[int, float, float]:
+    """``(pairs, r_u, r_v)``: the correlation of an error ``errors[(frame, marker)]`` ((n, 2):
+    the corners', or (1, 2) the centre's) in frame k with its own in frame k + lag, over every
+    one found in both."""
     a, b = [], []
-    for (k, marker), (_, e) in corners.items():
-        later = corners.get((k + lag, marker))
+    for (k, marker), e in errors.items():
+        later = errors.get((k + lag, marker))
         if later is not None:
             a.append(e)
-            b.append(later[1])
+            b.append(later)
     if len(a) < 3:
         return len(a), float("nan"), float("nan")
     a, b = np.concatenate(a), np.concatenate(b)
     return len(a), float(np.corrcoef(a[:, 0], b[:, 0])[0, 1]), float(np.corrcoef(a[:, 1], b[:, 1])[0, 1])
+
+
+def centre_errors(corners: dict) -> dict[tuple[int, int], np.ndarray]:
+    """``{(frame, marker): (1, 2)}``: where the detected corners' diagonals meet minus where
+    the true corners' do (px)."""
+    from estimators.nav.vision import diagonal_intersection
+
+    keys = list(corners)
+    true = np.stack([corners[k][0] for k in keys])
+    found = true + np.stack([corners[k][1] for k in keys])
+    e = diagonal_intersection(found) - diagonal_intersection(true)
+    return {k: e[i : i + 1] for i, k in enumerate(keys)}
 
 
 def summary(run: Path) -> dict:
@@ -105,6 +129,8 @@ def summary(run: Path) -> dict:
         for c in range(4):
             seen[(marker, c)].append(e[c])
     bias = np.array([np.mean(v, axis=0) for v in seen.values() if len(v) >= MIN_SEEN]).reshape(-1, 2)
+    centres = centre_errors(corners)
+    centre = np.concatenate(list(centres.values()))
     return {
         "markers": len(corners),
         "corner_error_median_px": float(np.median(np.hypot(err[:, 0], err[:, 1]))),
@@ -114,8 +140,81 @@ def summary(run: Path) -> dict:
         "radial_rms_px": float(np.sqrt(np.mean(radial**2))),
         "turn_rms_px": float(np.sqrt(np.mean(turn**2))),
         "corner_bias_rms_px": float(np.sqrt(np.mean(np.sum(bias**2, axis=1)))) if len(bias) else float("nan"),
-        "lag": {lag: lag_correlation(corners, lag) for lag in (1, 5)},
+        "lag": {lag: lag_correlation({k: e for k, (_, e) in corners.items()}, lag) for lag in (1, 5)},
+        "centre_error_rms_px": float(np.sqrt(np.mean(np.sum(centre**2, axis=1)))),
+        "centre_lag": {lag: lag_correlation(centres, lag) for lag in (1, 5)},
     }
+
+
+def in_field_of_view(cam, X_c) -> np.ndarray:
+    """Whether points ``X_c (n, 3)`` in the camera frame lie in front of it and within the
+    field of view its image's border spans (n,): a far point that the lens model's polynomial
+    folds back into the image (a barrel ``k1`` turns over beyond ``r^2 = -1 / k1``) stays out."""
+    from scenegen.camera import rays_c
+
+    w, h = cam.width_px, cam.height_px
+    edge = rays_c(cam, np.array([[0, 0], [w / 2, 0], [w, 0], [w, h / 2], [w, h], [w / 2, h], [0, h], [0, h / 2]]))
+    X = np.asarray(X_c, dtype=float)
+    tan_x, tan_y = np.abs(edge[:, 0]).max(), np.abs(edge[:, 1]).max()
+    return (X[:, 2] > 0) & (np.abs(X[:, 0]) <= tan_x * X[:, 2]) & (np.abs(X[:, 1]) <= tan_y * X[:, 2])
+
+
+def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[int, int]]:
+    """``(views, found)``: per surveyed marker, the images that hold it wholly (its four
+    corners in front of the true camera, inside the field of view the image's border spans and
+    ``margin_px`` inside the border) and how many of those detected it."""
+    from matching.truth import project_w
+    from scenegen import dataset as ds
+    from scenegen.axes import C_wc_from_opk
+    from scenegen.camera import camera_from_dict
+
+    d = ds.Dataset(run)
+    cam = camera_from_dict(d.json("camera.json")["model"])
+    names, _, true, _ = d.eo("eo/true.csv")
+    survey = ds.read_survey(d)
+    w, h = cam.width_px, cam.height_px
+    seen: dict[str, set] = defaultdict(set)
+    with open(Path(run) / "matching" / "landmarks.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            seen[row["image"]].add(int(row["marker"]))
+    C = C_wc_from_opk(true[:, 3:])
+    views, found = defaultdict(int), defaultdict(int)
+    for k, name in enumerate(names):
+        for m, sq in survey.items():
+            if not in_field_of_view(cam, (np.asarray(sq) - true[k, :3]) @ C[k]).all():
+                continue
+            uv = project_w(cam, C[k], true[k, :3], sq)
+            if np.all((uv >= margin_px) & (uv <= np.array([w, h]) - margin_px)):
+                views[m] += 1
+                found[m] += m in seen[name]
+    return dict(views), dict(found)
+
+
+def no_fix_stretches(run: Path, min_s: float = 2.0) -> tuple[list[tuple[float, float, float]], float, float]:
+    """From ``nav/with_dop_epochs.csv``: the stretches of at least ``min_s`` without a vision
+    update ``[(t_start, t_end, largest position error m)]``, and the position RMSE (m) over the
+    epochs inside them and outside."""
+    path = Path(run) / "nav" / "with_dop_epochs.csv"
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t_s"]) for r in rows])
+    up = np.array([int(r["updated"]) for r in rows], dtype=bool)
+    e = np.sqrt(sum(np.array([float(r[f"err_{a}_m"]) for r in rows]) ** 2 for a in "NED"))
+    out, inside = [], np.zeros(len(t), dtype=bool)
+    k = 0
+    while k < len(t):
+        if up[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(t) and not up[j + 1]:
+            j += 1
+        if t[j] - t[k] >= min_s:
+            out.append((float(t[k]), float(t[j]), float(e[k : j + 1].max())))
+            inside[k : j + 1] = True
+        k = j + 1
+    rms = lambda x: float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")  # noqa: E731
+    return out, rms(e[inside]), rms(e[~inside])
 
 
 def redetect(run: Path, every: int) -> dict[str, tuple[int, float, float]]:
@@ -154,6 +253,7 @@ def redetect(run: Path, every: int) -> dict[str, tuple[int, float, float]]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.studies.marker_corners", description=__doc__.split("\n")[0])
     ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--coverage", action="store_true", help="the surveyed markers' views and detections")
     ap.add_argument("--redetect", type=int, metavar="N", help="detect again on every N-th image of the first run")
     a = ap.parse_args(argv)
     try:
@@ -169,6 +269,23 @@ def main(argv=None) -> int:
             )
             for lag, (n, ru, rv) in s["lag"].items():
                 print(f"  the same corner {lag} frame(s) later: r {ru:.2f} (u), {rv:.2f} (v) over {n} pairs")
+            print(f"  centres (where the diagonals meet): error rms {s['centre_error_rms_px']:.3f} px")
+            for lag, (n, ru, rv) in s["centre_lag"].items():
+                print(f"  the same centre {lag} frame(s) later: r {ru:.2f} (u), {rv:.2f} (v) over {n} pairs")
+            if a.coverage:
+                views, found = coverage(run)
+                nv, nf = sum(views.values()), sum(found.values())
+                share = 100 * nf / max(nv, 1)
+                print(f"  views of surveyed markers wholly inside an image: {nv}, detected {nf} ({share:.1f} %)")
+                few = {m: f"{found.get(m, 0)} of {v}" for m, v in sorted(views.items()) if found.get(m, 0) < 0.5 * v}
+                print(f"  markers found in under half their views: {few or 'none'}")
+            if (run / "nav" / "with_dop_epochs.csv").is_file():
+                gaps, rms_in, rms_out = no_fix_stretches(run)
+                for t0, t1, emax in gaps:
+                    print(f"  no vision update {t0:.1f}-{t1:.1f} s: position error up to {emax:.3f} m")
+                print(
+                    f"  with-DOP position RMSE, draw 0: {rms_in:.3f} m inside those stretches, {rms_out:.3f} m outside"
+                )
         if a.redetect:
             for look, (n, radial, med) in redetect(a.runs[0], a.redetect).items():
                 print(
