@@ -99,13 +99,17 @@ def test_the_stretches_without_a_fix_and_the_error_inside_and_outside(tmp_path):
     err = np.where(gap, 1.0, 0.1)
     err[(t >= 4.0) & (t < 4.1)] = 2.0  # the largest, inside
     (tmp_path / "nav").mkdir()
-    rows = ["t_s,updated,err_N_m,err_E_m,err_D_m"]
-    rows += [f"{a},{int(not (g or s))},0,{e},0" for a, g, s, e in zip(t, gap, short, err)]
+    sig = "sigma_N_m,sigma_E_m,sigma_D_m,sigma_psiN_deg,sigma_psiE_deg,sigma_psiD_deg"
+    rows = [f"t_s,updated,err_N_m,err_E_m,err_D_m,err_roll_deg,err_pitch_deg,err_yaw_deg,{sig}"]
+    rows += [f"{a},{int(not (g or s))},0,{e},0,0.2,0,0,1,0.5,1,0.1,1,1" for a, g, s, e in zip(t, gap, short, err)]
     (tmp_path / "nav" / "with_dop_epochs.csv").write_text("\n".join(rows) + "\n")
     stretches, rms_in, rms_out = mc.no_fix_stretches(tmp_path)
     assert stretches == [(3.0, 5.5, 2.0)]
     assert rms_in == pytest.approx(np.sqrt((25 * 1.0 + 4.0) / 26))
     assert rms_out == pytest.approx(0.1)
+    z = mc.normalised_errors(tmp_path)
+    assert z["E"] == pytest.approx(np.mean((err / 0.5) ** 2)) and z["roll"] == pytest.approx(4.0)
+    assert z["N"] == z["D"] == z["pitch"] == z["yaw"] == 0.0
 
 
 def test_a_far_point_the_lens_model_folds_into_the_image_is_out_of_view():

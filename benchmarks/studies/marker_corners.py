@@ -217,6 +217,21 @@ def no_fix_stretches(run: Path, min_s: float = 2.0) -> tuple[list[tuple[float, f
     return out, rms(e[inside]), rms(e[~inside])
 
 
+STATES = (("N", "err_N_m", "sigma_N_m"), ("E", "err_E_m", "sigma_E_m"), ("D", "err_D_m", "sigma_D_m"),
+          ("roll", "err_roll_deg", "sigma_psiN_deg"), ("pitch", "err_pitch_deg", "sigma_psiE_deg"),
+          ("yaw", "err_yaw_deg", "sigma_psiD_deg"))  # fmt: skip
+
+
+def normalised_errors(run: Path) -> dict[str, float]:
+    """From ``nav/with_dop_epochs.csv``: per position and attitude state, the mean over the
+    epochs of (error / the filter's sigma)^2; 1 for a consistent filter, more where it is
+    over-confident. (Roll, pitch and yaw are set against the sigmas of the tilt errors about
+    N, E and D, which they equal for a level vehicle.)"""
+    with open(Path(run) / "nav" / "with_dop_epochs.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {name: float(np.mean([(float(r[e]) / float(r[sd])) ** 2 for r in rows])) for name, e, sd in STATES}
+
+
 def redetect(run: Path, every: int) -> dict[str, tuple[int, float, float]]:
     """``{"as stored" | "linearised": (markers, radial mean px, median corner error px)}`` of
     the markers detected again on every ``every``-th image with a detection."""
@@ -286,6 +301,8 @@ def main(argv=None) -> int:
                 print(
                     f"  with-DOP position RMSE, draw 0: {rms_in:.3f} m inside those stretches, {rms_out:.3f} m outside"
                 )
+                z = normalised_errors(run)
+                print("  mean (error / sigma)^2, draw 0: " + ", ".join(f"{k} {v:.2f}" for k, v in z.items()))
         if a.redetect:
             for look, (n, radial, med) in redetect(a.runs[0], a.redetect).items():
                 print(
