@@ -534,6 +534,26 @@ def _same_scenario(path: Path, s: Scenario) -> bool:
         return False
 
 
+def _how_it_differs(path: Path, s: Scenario) -> str:
+    """`` (...)``: the folder's scenario and seed beside the run's, and the tables whose settings
+    differ; empty when ``path`` cannot be read as a scenario."""
+    try:
+        old = json.loads(path.read_text())
+        name, seed = old["name"], old["seed"]
+    except (OSError, ValueError, TypeError, KeyError):
+        return ""
+    new = to_dict(s)
+    tables = sorted(
+        k for k in set(old) | set(new) if k not in ("name", "description", "seed") and old.get(k) != new.get(k)
+    )
+    shown = ", ".join(tables[:6]) + (", ..." if len(tables) > 6 else "")
+    return (
+        f" ('{name}' seed {seed}; this run: '{s.name}' seed {s.seed}"
+        + (f"; other settings in: {shown}" if tables else "")
+        + ")"
+    )
+
+
 def claim_folder(root: Path, s: Scenario, scenario_json: bytes | None = None) -> None:
     """Refuse to write the dataset of ``s`` into ``root`` unless the folder is new, empty, or
     already holds this scenario's dataset (resume): never into a file, another scenario's
@@ -547,7 +567,8 @@ def claim_folder(root: Path, s: Scenario, scenario_json: bytes | None = None) ->
             scenario_json = ds.json_text(to_dict(s)).encode()
         if existing.read_bytes() != scenario_json and not _same_scenario(existing, s):
             raise DatasetError(
-                f"{root}: holds a dataset of another scenario or seed; choose another --out or delete the folder"
+                f"{root}: holds a dataset of another scenario or seed{_how_it_differs(existing, s)}; "
+                "choose another --out or delete the folder"
             )
     elif root.is_dir() and any(not p.name.startswith(".") for p in root.iterdir()):
         raise DatasetError(f"--out: {root} is not empty and holds no dataset; choose a new or empty folder")

@@ -190,7 +190,13 @@ def test_other_scenario_in_folder_is_refused(tiny_dataset, tmp_path):
     out = tmp_path / "x"
     shutil.copytree(tiny_dataset.root, out)
     s = scenario.from_dict({**tiny_dataset.manifest["scenario"], "seed": 2})
-    with pytest.raises(DatasetError, match="another scenario or seed"):
+    name = tiny_dataset.manifest["scenario"]["name"]
+    with pytest.raises(DatasetError, match=rf"another scenario or seed \('{name}' seed 1; this run: '{name}' seed 2\)"):
+        render_dataset(s, out)
+    # the same name over other settings (a scenario file changed since): the tables that differ are named
+    d = tiny_dataset.manifest["scenario"]
+    s = scenario.from_dict({**d, "render": {**d["render"], "noise_sigma_dn": 2.0}})
+    with pytest.raises(DatasetError, match=r"seed 1; other settings in: render\); choose another --out"):
         render_dataset(s, out)
 
 
