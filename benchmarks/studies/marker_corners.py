@@ -52,11 +52,11 @@ def read_corners(run: Path) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarra
     that have all four corners."""
     m = Path(run) / "matching"
     out: dict[tuple[int, int], list] = defaultdict(lambda: [np.full((4, 2), np.nan), np.full((4, 2), np.nan)])
-    with open(m / "landmarks.csv", newline="") as fd, open(m / "landmarks_truth.csv", newline="") as ft:
+    det, tru = m / "landmarks.csv", m / "landmarks_truth.csv"
+    with open(det, newline="") as fd, open(tru, newline="") as ft:
         for n, (d, t) in enumerate(zip(csv.DictReader(fd), csv.DictReader(ft), strict=True), start=2):
             if (d["image"], d["marker"], d["corner"]) != (t["image"], t["marker"], t["corner"]):
-                raise ValueError(f"{m / 'landmarks_truth.csv'}:{n}: not the detection of landmarks.csv's line {n}")
-            det, tru = m / "landmarks.csv", m / "landmarks_truth.csv"
+                raise ValueError(f"{tru}:{n}: not the detection of landmarks.csv's line {n}")
             key = (_number(det, n, d, "image", int, Path(d["image"]).stem), _number(det, n, d, "marker", int))
             c = _number(det, n, d, "corner", int)
             e = np.array([_number(tru, n, t, k, float) for k in ("err_u_px", "err_v_px")])
@@ -146,17 +146,23 @@ def summary(run: Path) -> dict:
     }
 
 
-def in_field_of_view(cam, X_c) -> np.ndarray:
+def in_field_of_view(cam, X_c, tangents: tuple[float, float] | None = None) -> np.ndarray:
     """Whether points ``X_c (n, 3)`` in the camera frame lie in front of it and within the
     field of view its image's border spans (n,): a far point that the lens model's polynomial
-    folds back into the image (a barrel ``k1`` turns over beyond ``r^2 = -1 / k1``) stays out."""
+    folds back into the image (a barrel ``k1`` turns over beyond ``r^2 = -1 / k1``) stays out.
+    ``tangents``: :func:`field_tangents` of ``cam``, when called for many points."""
+    tan_x, tan_y = field_tangents(cam) if tangents is None else tangents
+    X = np.asarray(X_c, dtype=float)
+    return (X[:, 2] > 0) & (np.abs(X[:, 0]) <= tan_x * X[:, 2]) & (np.abs(X[:, 1]) <= tan_y * X[:, 2])
+
+
+def field_tangents(cam) -> tuple[float, float]:
+    """The largest ``|x/z|`` and ``|y/z|`` of the rays through the image's border."""
     from scenegen.camera import rays_c
 
     w, h = cam.width_px, cam.height_px
     edge = rays_c(cam, np.array([[0, 0], [w / 2, 0], [w, 0], [w, h / 2], [w, h], [w / 2, h], [0, h], [0, h / 2]]))
-    X = np.asarray(X_c, dtype=float)
-    tan_x, tan_y = np.abs(edge[:, 0]).max(), np.abs(edge[:, 1]).max()
-    return (X[:, 2] > 0) & (np.abs(X[:, 0]) <= tan_x * X[:, 2]) & (np.abs(X[:, 1]) <= tan_y * X[:, 2])
+    return float(np.abs(edge[:, 0]).max()), float(np.abs(edge[:, 1]).max())
 
 
 def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[int, int]]:
@@ -172,7 +178,10 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     cam = camera_from_dict(d.json("camera.json")["model"])
     names, _, true, _ = d.eo("eo/true.csv")
     survey = ds.read_survey(d)
-    w, h = cam.width_px, cam.height_px
+    ids = list(survey)
+    corners = np.concatenate([np.asarray(survey[m], dtype=float) for m in ids])  # (4 m, 3), marker by marker
+    tangents = field_tangents(cam)
+    lo, hi = margin_px, np.array([cam.width_px, cam.height_px]) - margin_px
     seen: dict[str, set] = defaultdict(set)
     with open(Path(run) / "matching" / "landmarks.csv", newline="") as f:
         for row in csv.DictReader(f):
@@ -180,13 +189,14 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     C = C_wc_from_opk(true[:, 3:])
     views, found = defaultdict(int), defaultdict(int)
     for k, name in enumerate(names):
-        for m, sq in survey.items():
-            if not in_field_of_view(cam, (np.asarray(sq) - true[k, :3]) @ C[k]).all():
-                continue
-            uv = project_w(cam, C[k], true[k, :3], sq)
-            if np.all((uv >= margin_px) & (uv <= np.array([w, h]) - margin_px)):
-                views[m] += 1
-                found[m] += m in seen[name]
+        ok = in_field_of_view(cam, (corners - true[k, :3]) @ C[k], tangents).reshape(-1, 4).all(axis=1)
+        if not ok.any():
+            continue
+        idx = np.flatnonzero(ok)
+        uv = project_w(cam, C[k], true[k, :3], corners.reshape(-1, 4, 3)[idx].reshape(-1, 3)).reshape(-1, 4, 2)
+        for i in idx[np.all((uv >= lo) & (uv <= hi), axis=(1, 2))]:
+            views[ids[i]] += 1
+            found[ids[i]] += ids[i] in seen[name]
     return dict(views), dict(found)
 
 
