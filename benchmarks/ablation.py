@@ -22,8 +22,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from scenegen import dataset as ds
 from scenegen import realism, scenario
+from scenegen.io import dataset as ds
 
 from .run import run
 

@@ -26,12 +26,12 @@ from estimators.at.inputs import eo_prior, read_table, tiepoint_block
 from estimators.at.problem import ATConfig, Block, thin
 from estimators.at.synthetic import injected_block
 from matching.pipeline import checked_outputs
-from scenegen import dataset as ds
-from scenegen import parallel
-from scenegen.camera import camera_from_dict
 from scenegen.errors import DatasetError
-from scenegen.sensors import eo_errors as draw_eo_errors
-from scenegen.sensors import sensor_rng
+from scenegen.flight.gps_imu import eo_errors as draw_eo_errors
+from scenegen.flight.gps_imu import sensor_rng
+from scenegen.geometry.camera import camera_from_dict
+from scenegen.io import dataset as ds
+from scenegen.run import parallel
 
 from . import metrics
 from .cache import cached_draw
@@ -159,7 +159,7 @@ def true_point_seen(obs_track, obs_outlier, track_ids) -> np.ndarray:
 def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg: ATConfig):
     from scenegen.generate import make_plan
     from scenegen.scenario import from_dict
-    from scenegen.terrain import height_points
+    from scenegen.world.terrain import height_points
 
     plan = make_plan(from_dict(d.json("scenario.json")))
     cam = camera_from_dict(d.json("camera.json")["model"])
@@ -364,7 +364,7 @@ def run_at(
     """Adjust and score; returns the summary written to ``DIR/at/summary.json``.
 
     Every (mode, draw) is an independent task run on ``executor`` (default: in this process
-    for one draw, a local process pool for more; :mod:`scenegen.parallel`). Each finished
+    for one draw, a local process pool for more; :mod:`scenegen.run.parallel`). Each finished
     draw is kept in ``DIR/at/seeds/`` with the inputs it depends on, so a killed run resumes
     with the draws it had not finished, and a repeated run only re-scores."""
     t_start = time.perf_counter()

@@ -44,7 +44,7 @@ def _cmd_render(args) -> int:
     s = scenario.load(args.scenario, seed=args.seed)
     res = render_dataset(s, args.out, frames=args.frames, workers=args.workers, tile_cache=args.tile_cache)
     if res.complete:
-        from scenegen.dataset import Dataset
+        from scenegen.io.dataset import Dataset
 
         d = Dataset(res.root, verify=False)
         print(f"dataset: {res.root}  ({s.name}, seed {s.seed})")
@@ -373,7 +373,7 @@ def _cmd_score(args) -> int:
     if args.json:
         from pathlib import Path
 
-        from scenegen import dataset as ds
+        from scenegen.io import dataset as ds
 
         ds.atomic_write_text(Path(args.json), ds.json_text(s))
     return 0
@@ -397,7 +397,7 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from scenegen.dataset import Dataset
+    from scenegen.io.dataset import Dataset
 
     d = Dataset(args.dir, verify=not args.quick)
     m = d.manifest

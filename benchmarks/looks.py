@@ -22,9 +22,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen import scenario, storage
+from scenegen import scenario
 from scenegen.errors import UavBenchError
+from scenegen.io import dataset as ds
+from scenegen.io import storage
 
 GAP_PX = 8
 LABEL_PX = 40
@@ -43,8 +44,8 @@ def crop_box(text: str) -> tuple[int, int, int, int]:
 
 def render_looks(name_or_path: str, frame: int, presets, tile_cache=None, progress=None) -> list[np.ndarray]:
     """Frame ``frame`` of the scenario in each preset, as stored (RGB uint8, full sensor size)."""
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     out = []
     for p in presets:

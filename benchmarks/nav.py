@@ -25,12 +25,12 @@ from estimators.nav.filter import NavConfig, run
 from estimators.nav.strapdown import NavState
 from estimators.nav.vision import sigma_from_resections
 from matching.pipeline import checked_outputs
-from scenegen import dataset as ds
-from scenegen import parallel
-from scenegen.earth import C_en, ecef_from_lla
-from scenegen.interchange import tum_text
-from scenegen.rotations import C_nb_from_rpy
-from scenegen.sensors import draw_imu_errors, imu_measurements, sensor_rng
+from scenegen.flight.gps_imu import draw_imu_errors, imu_measurements, sensor_rng
+from scenegen.geometry.earth import C_en, ecef_from_lla
+from scenegen.geometry.rotations import C_nb_from_rpy
+from scenegen.io import dataset as ds
+from scenegen.io.interchange import tum_text
+from scenegen.run import parallel
 
 from .cache import cached_draw
 from .papers import PAPER_B
@@ -173,7 +173,7 @@ def _seed_task(root: str, k: int, cfg_over: dict | None, imgs: inputs.Images) ->
 
 
 def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
-    from scenegen.earth import ecef_from_lla
+    from scenegen.geometry.earth import ecef_from_lla
 
     anchor = inputs.anchor_of(d)
     lla = np.column_stack([log.lat, log.lon, log.h])

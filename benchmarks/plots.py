@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 ORTHO_MAX_PX = 2400  # the orthophoto's longer side (px)
 

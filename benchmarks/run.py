@@ -11,7 +11,7 @@ Stages, each resumable and each skipped when its output is complete for the same
 4. ``report`` — ``report.json`` (written last), ``report.md`` and ``plots/*.png``.
 
 Frames, image pairs and draws run on a local process pool, or with ``scheduler`` on a Dask
-cluster (:mod:`scenegen.parallel`); the results are the same.
+cluster (:mod:`scenegen.run.parallel`); the results are the same.
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ import time
 from pathlib import Path
 
 from matching.config import MatchConfig
-from scenegen import dataset as ds
-from scenegen import parallel, scenario
+from scenegen import scenario
 from scenegen.errors import UavBenchError
+from scenegen.io import dataset as ds
+from scenegen.run import parallel
 
 from . import gates as gates_mod
 from . import plots, report, spec

@@ -8,7 +8,7 @@ code  name         the observation ...
 ====  ===========  ==========================================================================
 0     (inlier)     is not an outlier
 1     moving       lies on something that moved between exposures (the mask: a car, a
-                   car's shadow, a crown swaying in the wind; ``scenegen.masks``)
+                   car's shadow, a crown swaying in the wind; ``scenegen.world.masks``)
 2     water        lies on water with waves and sun glint (the mask's water)
 3     repetitive   lies where the image looks like the place it should be, elsewhere: the
                    25 x 25 px grey patches around the observed and the true position do not

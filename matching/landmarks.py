@@ -8,7 +8,7 @@ import zipfile
 import cv2
 import numpy as np
 
-from scenegen.markers import aruco_dictionary
+from scenegen.world.markers import aruco_dictionary
 
 PAD_PX = 16  # OpenCV misses markers within a few tens of pixels of the border: detect on a padded copy
 

@@ -7,7 +7,7 @@ import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from scenegen.camera import Camera
+from scenegen.geometry.camera import Camera
 
 from .config import MatchConfig
 from .features import Features

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenegen.camera import Camera, rays_c
+from scenegen.geometry.camera import Camera, rays_c
 
 
 def footprint(cam: Camera, C_wc, pos_w, ground_m: float, samples: int = 4) -> np.ndarray:

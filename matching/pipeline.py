@@ -20,13 +20,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen import masks, parallel, storage
-from scenegen.axes import C_wc_from_opk
-from scenegen.camera import camera_from_dict, photo_mm_from_px
 from scenegen.errors import UavBenchError
-from scenegen.progress import Progress
+from scenegen.geometry.axes import C_wc_from_opk
+from scenegen.geometry.camera import camera_from_dict, photo_mm_from_px
+from scenegen.io import dataset as ds
+from scenegen.io import storage
+from scenegen.run import parallel
+from scenegen.run.progress import Progress
 from scenegen.scenario import from_dict as scenario_from_dict
+from scenegen.world import masks
 
 from . import causes
 from . import features as feat
@@ -65,7 +67,7 @@ class Block:
     pos_true: np.ndarray
     dictionary: str | None
     survey: dict[int, np.ndarray]
-    # the cause masks (scenegen.masks): mask file per image (None: the dataset has none) and the codes that move
+    # the cause masks (scenegen.world.masks): mask file per image (None: the dataset has none) and the codes that move
     masks: list[str] | None = None
     moving: tuple[int, ...] = ()
 
@@ -102,7 +104,7 @@ def _masks_of(d: ds.Dataset, n: int) -> tuple[list[str] | None, tuple[int, ...]]
 
 
 def observation_causes(b: Block, img_idx: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """The cause code (:mod:`scenegen.masks`) under every observation's pixel (nearest), or
+    """The cause code (:mod:`scenegen.world.masks`) under every observation's pixel (nearest), or
     -1 for all when the dataset has no masks."""
     cause = np.full(len(img_idx), -1, dtype=int)
     if b.masks is None:
@@ -246,7 +248,7 @@ def match_dataset(
     verify: bool = True,
 ) -> dict:
     """Run the matching stage on a rendered dataset; returns the summary (also written). Images
-    and pairs run as tasks on ``executor`` (default: a local pool, see :mod:`scenegen.parallel`)."""
+    and pairs run as tasks on ``executor`` (default: a local pool, see :mod:`scenegen.run.parallel`)."""
     from .pairs import select_pairs
 
     d = ds.Dataset(root, verify=verify)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenegen.camera import Camera, project_c, rays_c
+from scenegen.geometry.camera import Camera, project_c, rays_c
 
 
 def depth_at(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:

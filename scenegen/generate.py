@@ -21,23 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, flights, interchange, markers, parallel, storage, water
-from . import camera as camera_mod
-from . import dataset as ds
-from . import masks as masks_mod
-from .axes import MOUNTS, opk_from_C_wc
-from .camera import Camera
-from .earth import Anchor
+from . import __version__
+from .camera.optics import LENS_DISTORTION
 from .errors import DatasetError, ScenarioError
-from .imaging import FrameRenderer
-from .light import Sun, solar_position
-from .optics import LENS_DISTORTION
-from .progress import Progress
-from .realism import WORLD_PRESETS
-from .rotations import q_wxyz_from_matrix, rpy_from_C_nb
-from .scenario import Scenario, from_dict, local_datetime, to_dict
-from .scene import Lighting, SceneModel
-from .sensors import (
+from .flight import flights
+from .flight.gps_imu import (
     DEG,
     ImuErrors,
     draw_imu_errors,
@@ -47,11 +35,27 @@ from .sensors import (
     sensor_rng,
     true_imu,
 )
-from .terrain import TerrainSpec, _salt
-from .traffic import Traffic, traffic
-from .trajectory import Wobble
-from .water import Waves
-from .wind import Wind
+from .flight.trajectory import Wobble
+from .frame import FrameRenderer
+from .geometry import camera as camera_mod
+from .geometry.axes import MOUNTS, opk_from_C_wc
+from .geometry.camera import Camera
+from .geometry.earth import Anchor
+from .geometry.rotations import q_wxyz_from_matrix, rpy_from_C_nb
+from .io import dataset as ds
+from .io import interchange, storage
+from .realism import WORLD_PRESETS
+from .run import parallel
+from .run.progress import Progress
+from .scenario import Scenario, from_dict, local_datetime, to_dict
+from .scene import Lighting, SceneModel
+from .world import markers, water
+from .world import masks as masks_mod
+from .world.light import Sun, solar_position
+from .world.terrain import TerrainSpec, _salt
+from .world.traffic import Traffic, traffic
+from .world.water import Waves
+from .world.wind import Wind
 
 MARKER_PX = 45  # default marker side in pixels at the flight altitude
 POS_VEL_W = ["X_m", "Y_m", "Z_m", "vX_mps", "vY_mps", "vZ_mps"]  # CSV columns: position, velocity in w
@@ -134,7 +138,7 @@ def make_plan(s: Scenario) -> Plan:
     c = s.camera
     cam = camera_mod.preset(c.preset, c.downscale)
     k = (c.k1, c.k2, c.p1, c.p2)
-    if s.realism.distortion and not any(k):  # the lens class's distortion (scenegen.optics)
+    if s.realism.distortion and not any(k):  # the lens class's distortion (scenegen.camera.optics)
         k = LENS_DISTORTION[c.preset]
     cam = replace(cam, k1=k[0], k2=k[1], p1=k[2], p2=k[3])
     f = s.flight
@@ -481,7 +485,7 @@ def _render_task(
     scenario_dict: dict, root: str, frames: list[int], parent_pid: int | None, tile_cache: str | None = None
 ) -> list[dict]:
     """Render and write ``frames`` (one task); the scene is built once per worker process, its
-    tile textures shared by every worker through ``tile_cache`` (:mod:`scenegen.tile_cache`)."""
+    tile textures shared by every worker through ``tile_cache`` (:mod:`scenegen.run.tile_cache`)."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     key = ds.json_text({"scenario": scenario_dict, "tile_cache": tile_cache})
     if _WORKER.get("key") != key:
@@ -590,7 +594,7 @@ def render_dataset(
     tile_cache=None,
 ) -> RenderResult:  # fmt: skip
     """Render (or resume) the dataset of scenario ``s`` into ``out``; frames run as tasks on
-    ``executor`` (default: a local pool of ``workers`` processes, see :mod:`scenegen.parallel`).
+    ``executor`` (default: a local pool of ``workers`` processes, see :mod:`scenegen.run.parallel`).
     Tile textures are made once and shared by the workers in ``tile_cache`` (a folder, kept:
     datasets of the same world can share it), by default in ``out/cache/tiles`` (removed
     when the render completes)."""

@@ -11,7 +11,7 @@ image with the ``[render]`` table's Gaussian blur and noise, as before presets e
 ``survey`` is a sunny survey flight with a manual exposure chosen for the speed;
 ``hard`` is short of light: auto-exposure opens the exposure and raises the gain, so
 motion blur and noise grow, JPEG at 80 %, strong vignetting. The signal chain that reads
-these fields is :mod:`scenegen.imaging`; each effect has its own module (optics,
+these fields is :mod:`scenegen.frame`; each effect has its own module (optics,
 motion_blur, image_sensor, colour, storage) and can be switched alone (the ablation).
 
 Sources of the numbers (docs/realism.md has the table with the reasoning):
@@ -38,10 +38,10 @@ Sources of the numbers (docs/realism.md has the table with the reasoning):
   sunny mid-morning) the global irradiance is about 0.9 W/m^2/nm; an overcast or low-sun
   day about 0.15. Channel bandwidth 100 nm, lens transmission 0.9. At f/5.6 and 1 ms this
   puts an 18 % grey at 23 % of the IMX264's full well; the markers' matte white (0.80 in
-  the lit world, :data:`scenegen.markers.MARKER_ALBEDO`) reaches the full well in full sun
+  the lit world, :data:`scenegen.world.markers.MARKER_ALBEDO`) reaches the full well in full sun
   and clips a little, as it would on that camera; a perfect white (the clean markers' 255
   under the camera effects alone) clips more.
-- auto-exposure (:mod:`scenegen.exposure`): Basler's auto functions correct a fraction of
+- auto-exposure (:mod:`scenegen.camera.exposure`): Basler's auto functions correct a fraction of
   the brightness error per frame ("gray value adjustment damping", 0.6836 by default, range
   0-0.78; docs.baslerweb.com); a survey camera triggered at 2 Hz updates once per frame, so
   the time constant is 0.5 s / -ln(1 - 0.6836) = 0.43 s.
@@ -58,30 +58,30 @@ PRESET_NAMES = ("clean", "survey", "hard")
 @dataclass(frozen=True)
 class RealismConfig:
     preset: str = "clean"  # clean | survey | hard; the values below are the preset's unless overridden
-    # optics (scenegen.optics)
+    # optics (scenegen.camera.optics)
     optics: bool = False  # point spread function: diffraction, pixel aperture, lens MTF
     f_number: float = 5.6  # aperture (f/N)
     fill_factor: float = 1.0  # pixel aperture width as a fraction of the pitch
     lens_mtf50_lp_mm: float = 90.0  # MTF50 of the lens alone (line pairs per mm on the sensor), on the axis
-    lens_mtf50_corner_lp_mm: float = 0.0  # the same at the image corner (scenegen.optics; 0: the axis's everywhere)
+    lens_mtf50_corner_lp_mm: float = 0.0  # the same at the image corner (camera.optics; 0: the axis's everywhere)
     vignetting: bool = False  # cos^4 falloff and the lens term
     vignetting_lens_loss: float = 0.15  # fraction of light the lens loses at the image corner
-    distortion: bool = False  # Brown distortion of the lens class (scenegen.optics.LENS_DISTORTION)
-    # motion (scenegen.motion_blur)
+    distortion: bool = False  # Brown distortion of the lens class (scenegen.camera.optics.LENS_DISTORTION)
+    # motion (scenegen.camera.motion_blur)
     motion_blur: bool = False  # smear over the exposure from the true continuous motion
-    # exposure and light (scenegen.image_sensor)
+    # exposure and light (scenegen.camera.sensor)
     sensor: bool = False  # EMVA 1288 chain: photons, shot noise, dark current, read noise, FPN, ADC
     exposure: str = "manual"  # manual (exposure_s, gain_db) | auto (metered per frame)
     exposure_s: float = 0.001  # manual exposure time (s)
     gain_db: float = 0.0  # manual analogue gain above the base (dB)
     auto_target: float = 0.18  # auto: mean signal as a fraction of full scale
     auto_max_exposure_s: float = 0.004  # auto: longest exposure before the gain rises (s)
-    auto_time_constant_s: float = 0.43  # auto: the controller's lag (s; scenegen.exposure; 0: every frame at once)
+    auto_time_constant_s: float = 0.43  # auto: the controller's lag (s; camera.exposure; 0: every frame at once)
     irradiance_w_m2_nm: float = 0.9  # spectral irradiance on level ground, in band (W/m^2/nm)
     noise_terms: bool = True  # the sensor's noise (shot, dark current, read, DSNU, PRNU); false: its mean signal
     # colour (scenegen.colour)
     bayer: bool = False  # RGGB colour filter array and OpenCV demosaicing (else three full channels)
-    # storage (scenegen.storage)
+    # storage (scenegen.io.storage)
     image_format: str = "png"  # png (lossless) | jpeg
     jpeg_quality: int = 95  # JPEG quality (OpenCV's encoder, 0-100)
 
@@ -156,7 +156,7 @@ WIND_PRESETS: dict[str, dict] = {
 
 
 # The traffic of each preset (the scenario's [traffic] table; overrides win): survey, ordinary
-# daytime traffic, 400 vehicles per hour per lane at 50 km/h (scenegen.traffic); hard, a busy
+# daytime traffic, 400 vehicles per hour per lane at 50 km/h (scenegen.world.traffic); hard, a busy
 # road, 800 (still free-flowing, half a lane's capacity).
 TRAFFIC_PRESETS: dict[str, dict] = {
     "clean": {},
@@ -164,21 +164,21 @@ TRAFFIC_PRESETS: dict[str, dict] = {
     "hard": {"enabled": True, "flow_veh_h": 800.0, "speed_mps": 13.9},
 }
 # The water of each preset (the scenario's [water] table; overrides win): waves raised by the
-# preset's wind, glinting in its sun (scenegen.water), on the ponds of survey and hard alike.
+# preset's wind, glinting in its sun (scenegen.world.water), on the ponds of survey and hard alike.
 WATER_PRESETS = {
     "clean": {},
     "survey": {"enabled": True},
     "hard": {"enabled": True},
 }
 # The crowns of each preset (the scenario's [foliage] table): leaf clumps in survey and hard
-# (scenegen.foliage); clean keeps the smooth ellipsoids.
+# (scenegen.world.foliage); clean keeps the smooth ellipsoids.
 FOLIAGE_PRESETS = {
     "clean": {},
     "survey": {"enabled": True},
     "hard": {"enabled": True},
 }
 # The land cover of each preset (the scenario's [land_cover] table): meadow, soil and roads
-# painted to aerial photographs' statistics in survey and hard (scenegen.land_cover); clean keeps
+# painted to aerial photographs' statistics in survey and hard (scenegen.world.land_cover); clean keeps
 # the procedural patterns.
 LAND_COVER_PRESETS = {
     "clean": {},
@@ -186,7 +186,7 @@ LAND_COVER_PRESETS = {
     "hard": {"enabled": True},
 }
 # The crops' canopy of each preset (the scenario's [canopy] table): row crops standing 0.3-1 m
-# above the soil in survey and hard, mid-June (scenegen.canopy); clean paints them on the ground.
+# above the soil in survey and hard, mid-June (scenegen.world.canopy); clean paints them on the ground.
 CANOPY_PRESETS = {
     "clean": {},
     "survey": {"enabled": True},

@@ -15,12 +15,12 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .axes import gl_pose_from_cv
-from .camera import Camera
 from .errors import RenderError
-from .masks import code_of
-from .objects import MeshPart
+from .geometry.axes import gl_pose_from_cv
+from .geometry.camera import Camera
 from .scene import SceneModel
+from .world.masks import code_of
+from .world.objects import MeshPart
 
 _GL = None
 
@@ -179,7 +179,7 @@ class Renderer:
         return meshes
 
     def _move(self, ij, t_s: float | None) -> None:
-        """Put tile ij's moving parts (swaying crowns, :mod:`scenegen.wind`) where they are at
+        """Put tile ij's moving parts (swaying crowns, :mod:`scenegen.world.wind`) where they are at
         ``t_s`` (None: at rest): new vertex buffers, the same materials."""
         for k, part, image in self._moving.get(ij, ()):
             v = part.vertices if t_s is None else part.motion.vertices_at(part.vertices, t_s)
@@ -220,7 +220,7 @@ class Renderer:
         return np.ascontiguousarray(color[..., :3]), depth
 
     def labels(self) -> np.ndarray:
-        """The cause code (:mod:`scenegen.masks`) of every pixel of the view :meth:`render`
+        """The cause code (:mod:`scenegen.world.masks`) of every pixel of the view :meth:`render`
         drew last, uint8 (h, w): the same scene in flat colours, one per cause."""
         seg = {n: np.full(3, code_of(n.mesh.name or "")) for n in self._scene.mesh_nodes}
         color, _ = self._r.render(self._scene, flags=self._pr.RenderFlags.SEG, seg_node_map=seg)

@@ -32,7 +32,7 @@ class CameraConfig:
     k2: float = 0.0
     p1: float = 0.0
     p2: float = 0.0
-    mount: str = "nadir"  # nadir | forward (see scenegen.axes.MOUNTS)
+    mount: str = "nadir"  # nadir | forward (see scenegen.geometry.axes.MOUNTS)
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # camera centre in body FRD (m)
 
 
@@ -118,37 +118,37 @@ class LightConfig:
 
 @dataclass(frozen=True)
 class WindConfig:
-    enabled: bool = False  # the tree crowns sway between exposures (scenegen.wind)
+    enabled: bool = False  # the tree crowns sway between exposures (scenegen.world.wind)
     speed_mps: float = 3.0  # wind speed at the crowns (m/s)
     from_deg: float = 270.0  # the direction the wind comes from (deg clockwise from north, as weather reports give it)
 
 
 @dataclass(frozen=True)
 class TrafficConfig:
-    enabled: bool = False  # cars drive along the roads between exposures (scenegen.traffic)
+    enabled: bool = False  # cars drive along the roads between exposures (scenegen.world.traffic)
     flow_veh_h: float = 400.0  # vehicles per hour per lane (ordinary daytime traffic on a two-lane road)
     speed_mps: float = 13.9  # the lanes' mean speed (m/s; 50 km/h)
 
 
 @dataclass(frozen=True)
 class WaterConfig:
-    enabled: bool = False  # waves on the ponds and the sun's glint on them (scenegen.water)
+    enabled: bool = False  # waves on the ponds and the sun's glint on them (scenegen.world.water)
     fetch_m: float = 70.0  # the distance the wind blows over the water (m; the parcels' size)
 
 
 @dataclass(frozen=True)
 class FoliageConfig:
-    enabled: bool = False  # tree crowns as clusters of leaf clumps that shade one another (scenegen.foliage)
+    enabled: bool = False  # tree crowns as clusters of leaf clumps that shade one another (scenegen.world.foliage)
 
 
 @dataclass(frozen=True)
 class LandCoverConfig:
-    enabled: bool = False  # meadow, soil and roads painted to aerial photographs' statistics (scenegen.land_cover)
+    enabled: bool = False  # meadow, soil and roads painted to aerial photographs' statistics (world.land_cover)
 
 
 @dataclass(frozen=True)
 class CanopyConfig:
-    enabled: bool = False  # the row crops stand 0.3-1 m above the ground, seen with parallax (scenegen.canopy)
+    enabled: bool = False  # the row crops stand 0.3-1 m above the ground, seen with parallax (scenegen.world.canopy)
 
 
 @dataclass(frozen=True)
@@ -164,13 +164,13 @@ class Scenario:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
     realism: RealismConfig = field(default_factory=RealismConfig)  # the physical camera (scenegen.realism)
-    light: LightConfig = field(default_factory=LightConfig)  # sun, sky and shadows (scenegen.light)
-    wind: WindConfig = field(default_factory=WindConfig)  # crowns swaying (scenegen.wind)
-    traffic: TrafficConfig = field(default_factory=TrafficConfig)  # cars on the roads (scenegen.traffic)
-    water: WaterConfig = field(default_factory=WaterConfig)  # waves and sun glint (scenegen.water)
-    foliage: FoliageConfig = field(default_factory=FoliageConfig)  # crowns as leaf clumps (scenegen.foliage)
-    land_cover: LandCoverConfig = field(default_factory=LandCoverConfig)  # photographs' textures (scenegen.land_cover)
-    canopy: CanopyConfig = field(default_factory=CanopyConfig)  # the crops' canopy height (scenegen.canopy)
+    light: LightConfig = field(default_factory=LightConfig)  # sun, sky and shadows (scenegen.world.light)
+    wind: WindConfig = field(default_factory=WindConfig)  # crowns swaying (scenegen.world.wind)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)  # cars on the roads (scenegen.world.traffic)
+    water: WaterConfig = field(default_factory=WaterConfig)  # waves and sun glint (scenegen.world.water)
+    foliage: FoliageConfig = field(default_factory=FoliageConfig)  # crowns as leaf clumps (scenegen.world.foliage)
+    land_cover: LandCoverConfig = field(default_factory=LandCoverConfig)  # photographs' textures (world.land_cover)
+    canopy: CanopyConfig = field(default_factory=CanopyConfig)  # the crops' canopy height (scenegen.world.canopy)
 
 
 CHOICES = {

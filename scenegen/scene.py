@@ -1,7 +1,7 @@
 """The renderer-agnostic scene: terrain tiles, their objects, markers and textures.
 
 The renderer adapter (:mod:`scenegen.render`) asks for the tiles a view needs and
-turns :class:`~scenegen.objects.MeshPart` records into its own objects; nothing here
+turns :class:`~scenegen.world.objects.MeshPart` records into its own objects; nothing here
 knows about OpenGL.
 """
 
@@ -12,14 +12,14 @@ import math
 
 import numpy as np
 
-from . import objects, terrain
-from .camera import Camera, rays_c
-from .light import Sun, display_multiplier, irradiance_ratio
-from .markers import Survey, marker_parts
-from .noise import fbm_grid
-from .objects import MeshPart
-from .shadows import Bins, Horizon, buildings_block, crowns_block
-from .traffic import car_parts
+from .geometry.camera import Camera, rays_c
+from .world import objects, terrain
+from .world.fbm import fbm_grid
+from .world.light import Sun, display_multiplier, irradiance_ratio
+from .world.markers import Survey, marker_parts
+from .world.objects import MeshPart
+from .world.shadows import Bins, Horizon, buildings_block, crowns_block
+from .world.traffic import car_parts
 
 OBJECT_MARGIN_M = 12.0  # objects may overhang their tile by this much (m)
 MAX_OBJECT_HEIGHT_M = 30.0  # tallest object above the terrain (m)
@@ -63,8 +63,8 @@ def _material_texture(kind: str, seed: int, n: int = 256) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class Lighting:
-    """The sun and sky a scene is lit by (:mod:`scenegen.light`), and whether objects and
-    relief cast shadows (:mod:`scenegen.shadows`)."""
+    """The sun and sky a scene is lit by (:mod:`scenegen.world.light`), and whether objects and
+    relief cast shadows (:mod:`scenegen.world.shadows`)."""
 
     sun: Sun
     diffuse_fraction: float = 0.15  # sky's share of the irradiance on level ground
@@ -84,10 +84,10 @@ class SceneModel:
     ):  # fmt: skip
         self.spec = spec
         self.lighting = lighting
-        self.wind = wind  # a scenegen.wind.Wind: the crowns sway between exposures; None: still
-        self.traffic = traffic  # a scenegen.traffic.Traffic: cars drive along the roads; None: no cars
-        self.clumps = clumps  # crowns drawn and casting shadows as leaf clumps (scenegen.foliage), else ellipsoids
-        self.tile_cache = None  # a scenegen.tile_cache.TileCache shared by the render workers, or None
+        self.wind = wind  # a scenegen.world.wind.Wind: the crowns sway between exposures; None: still
+        self.traffic = traffic  # a scenegen.world.traffic.Traffic: cars drive along the roads; None: no cars
+        self.clumps = clumps  # crowns drawn and casting shadows as leaf clumps (world.foliage), else ellipsoids
+        self.tile_cache = None  # a scenegen.run.tile_cache.TileCache shared by the render workers, or None
         self._ready: dict = {}  # textures fetched ahead by prefetch_textures
         self._casters: dict = {}
         self.survey = markers
@@ -230,7 +230,7 @@ class SceneModel:
         return colors
 
     def moving_parts(self, t_s: float, tiles) -> list[MeshPart]:
-        """What is somewhere else at every exposure (the cars, :mod:`scenegen.traffic`) over
+        """What is somewhere else at every exposure (the cars, :mod:`scenegen.world.traffic`) over
         ``tiles`` at time ``t_s``: Lambert under the sun and sky when lit (no cast shadows on
         them: they move), else the clean look's fixed shading."""
         if self.traffic is None or not tiles:

@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from scenegen import dataset as ds
 from scenegen import scenario
 from scenegen.generate import render_dataset
+from scenegen.io import dataset as ds
 
 TINY = {
     "extends": "ci-at-clean",
@@ -80,7 +80,7 @@ def zombie():
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory):
-    from scenegen.dataset import Dataset
+    from scenegen.io.dataset import Dataset
 
     s = tiny_scenario()
     out = tmp_path_factory.mktemp("tiny") / "ds"
@@ -93,7 +93,7 @@ def tiny_dataset(tmp_path_factory):
 def tiny_nav_dataset(tmp_path_factory):
     """ci-nav (small figure-eight, scaled paper-B camera) with images at 1 Hz, landmarks detected."""
     from matching.pipeline import detect_landmarks
-    from scenegen.dataset import Dataset
+    from scenegen.io.dataset import Dataset
 
     s = scenario.with_overrides("ci-nav-clean", {"name": "tiny-nav", "flight": {"frame_rate_hz": 1.0}})
     out = tmp_path_factory.mktemp("nav") / "ds"

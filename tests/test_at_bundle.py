@@ -266,7 +266,7 @@ def test_a_track_whose_truth_only_its_best_observation_sees_is_not_scored(matche
     import shutil
 
     from benchmarks.at import mode_a_block, true_point_seen
-    from scenegen.dataset import Dataset
+    from scenegen.io.dataset import Dataset
 
     obs = [0, 0, 1, 1, 1, 2, 2, 3, 4, 4, 4, 4, 4, 5, 5, 5, 5]
     out = [0, 1, 0, 0, 1, 1, 1, 0, 0, 0, 1, 1, 1, 0, 0, 1, 1]

@@ -5,8 +5,8 @@ import pytest
 
 from estimators.at.collinearity import R_from_opk, depth, jacobians, project
 from estimators.at.intersection import direct_georeferencing, intersect, rays_w
-from scenegen.axes import C_wc_from_opk, opk_from_C_wc
-from scenegen.camera import preset, project_c
+from scenegen.geometry.axes import C_wc_from_opk, opk_from_C_wc
+from scenegen.geometry.camera import preset, project_c
 
 
 def _classical_M(o, p, k):

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from scenegen import axes
-from scenegen.rotations import C_nb_from_rpy, C_wp_from_opk
+from scenegen.geometry import axes
+from scenegen.geometry.rotations import C_nb_from_rpy, C_wp_from_opk
 
 
 def test_camera_frames():

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from scenegen import camera as cm
+from scenegen.geometry import camera as cm
 
 
 def test_presets_match_the_papers():

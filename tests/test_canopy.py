@@ -1,4 +1,4 @@
-"""The crops' canopy (scenegen.canopy): the image-space relief against a ray marched through the
+"""The crops' canopy (scenegen.world.canopy): the image-space relief against a ray marched through the
 height field in the world, the truth of two views against each other, and the heights against
 the texture they raise."""
 
@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenegen import canopy, generate, scenario, terrain
-from scenegen.camera import Camera
+from scenegen import generate, scenario
+from scenegen.geometry.camera import Camera
+from scenegen.world import canopy, terrain
 
 ROW_M, TALL_M = 0.7, 0.8  # rows 0.7 m apart, 0.8 m tall (the module's crops)
 
@@ -154,7 +155,7 @@ def test_the_canopy_stands_on_the_crop_texels_the_texture_paints_as_plants(spec)
 
 
 def test_the_heights_are_made_once_and_shared_through_the_tile_cache(spec, tmp_path):
-    from scenegen.tile_cache import TileCache
+    from scenegen.run.tile_cache import TileCache
 
     key = {"terrain": "test"}
     first = canopy.CanopyField(spec, (), TileCache(tmp_path, key))
@@ -183,7 +184,7 @@ def test_a_far_reaching_view_looks_its_heights_up_tile_by_tile(spec, monkeypatch
 
 def march_vectorised(xc, above, up, ground_z, hc, H, G, f, cx, cy, w, h, step, steps):
     """The relief march written for all rays at once (numpy), as it was before it was compiled:
-    the reference :func:`scenegen.canopy._march` must match bit for bit."""
+    the reference :func:`scenegen.world.canopy._march` must match bit for bit."""
     a_hit = np.zeros(len(above), dtype=np.float32)
     act = np.arange(len(above))
     f_prev = np.full(len(above), -np.inf, dtype=np.float32)

@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 
 from matching import causes
-from scenegen import masks, terrain
+from scenegen.world import masks, terrain
 
 
 def test_look_alike_places_are_repetitive_and_the_rest_other():

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from scenegen import colour
+from scenegen.camera import cfa
 
 
 def test_srgb_round_trip_is_exact_on_8_bits():
@@ -35,18 +36,18 @@ def test_srgb_curves_are_the_iec_formulas_and_the_8_bit_lookup_is_the_float_curv
 @pytest.mark.parametrize("rgb", [(1000, 0, 0), (0, 1000, 0), (0, 0, 1000), (900, 500, 200)])
 def test_mosaic_and_demosaic_recover_a_flat_colour(rgb):
     img = np.broadcast_to(np.array(rgb, np.uint16), (16, 20, 3)).copy()
-    raw = colour.mosaic_rggb(img)
+    raw = cfa.mosaic_rggb(img)
     assert raw[0, 0] == rgb[0] and raw[1, 1] == rgb[2] and raw[0, 1] == rgb[1] and raw[1, 0] == rgb[1]
-    out = colour.demosaic(raw)
+    out = cfa.demosaic(raw)
     assert np.array_equal(out[4:-4, 4:-4], img[4:-4, 4:-4])
 
 
 def test_channel_of_site_is_rggb():
-    ch = colour.channel_of_site(4, 4)
+    ch = cfa.channel_of_site(4, 4)
     assert ch[:2, :2].tolist() == [[0, 1], [1, 2]]
 
 
 def test_white_balance_makes_grey_neutral():
     qe = (0.52, 0.64, 0.50)
-    g = colour.white_balance_gains(qe)
+    g = cfa.white_balance_gains(qe)
     assert np.allclose(np.array(qe) * g, qe[1])

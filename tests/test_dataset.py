@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 from conftest import TINY, tiny_scenario
 
-from scenegen import dataset as ds
-from scenegen import interchange, scenario
-from scenegen.axes import C_wc_from_opk
+from scenegen import scenario
 from scenegen.errors import DatasetError
 from scenegen.generate import make_plan, render_dataset
+from scenegen.geometry.axes import C_wc_from_opk
+from scenegen.io import dataset as ds
+from scenegen.io import interchange
 
 
 def test_reader_validates_and_reads(tiny_dataset):
@@ -226,7 +227,7 @@ def test_dataset_of_an_older_version_without_a_defaulted_field_is_reused(tiny_da
 
 
 def test_a_zombie_writers_temporaries_are_removed(tmp_path, zombie):
-    from scenegen.dataset import process_alive, remove_stale_temporaries
+    from scenegen.io.dataset import process_alive, remove_stale_temporaries
 
     os.kill(zombie.pid, 0)  # the signal check alone sees it as alive
     stale = tmp_path / f".000003.png.{zombie.pid}.tmp"
@@ -238,7 +239,7 @@ def test_a_zombie_writers_temporaries_are_removed(tmp_path, zombie):
 def test_temporaries_of_killed_writers_are_removed_and_live_ones_kept(tmp_path):
     import subprocess
 
-    from scenegen.dataset import remove_stale_temporaries
+    from scenegen.io.dataset import remove_stale_temporaries
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()  # a PID that no longer runs

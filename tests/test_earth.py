@@ -1,6 +1,6 @@
 import numpy as np
 
-from scenegen import earth
+from scenegen.geometry import earth
 
 
 def test_normal_gravity_known_values():

@@ -7,7 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from scenegen import colour, exposure, image_sensor, scenario
+from scenegen import colour, scenario
+from scenegen.camera import exposure
+from scenegen.camera import sensor as image_sensor
 from scenegen.generate import make_plan
 
 SPEC = image_sensor.sensor_for("gd155000c-17mm", 3.45e-6)
@@ -72,6 +74,6 @@ def test_the_meter_ignores_rays_that_miss_the_ground():
     assert math.isnan(meter.reflectance(np.eye(3), p.pos_w[0]))
     # looking down, every ray meets the relief at its height
     P = exposure.ground_hits(p.terrain, p.C_wc[0], p.pos_w[0], meter.rays)
-    from scenegen.terrain import height_points
+    from scenegen.world.terrain import height_points
 
     np.testing.assert_allclose(P[:, 2], height_points(p.terrain, P[:, 0], P[:, 1]), atol=1e-3)

@@ -22,7 +22,7 @@ import pytest
 from conftest import remanifest
 
 from benchmarks.cli import main
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 # ----------------------------------------------------------------------------- helpers
 

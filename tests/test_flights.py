@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from scenegen import scenario
-from scenegen.camera import preset
 from scenegen.errors import ScenarioError
-from scenegen.flights import strip_geometry
+from scenegen.flight.flights import strip_geometry
 from scenegen.generate import make_plan
+from scenegen.geometry.camera import preset
 
 
 @pytest.mark.parametrize("alt,along,across,overlap", [(200, 99.7, 83.5, 0.9498), (400, 199.4, 167.1, 0.9749)])
@@ -46,7 +46,7 @@ def test_paper_configurations(name, images, strips):
         a, b = p.pos_w[p.flight.strip == 0], p.pos_w[p.flight.strip == 1]
         assert np.isclose(abs(a[0, 1] - b[0, 1]), g.spacing_m, atol=1e-6)
         # alternating direction: kappa differs by 180 deg
-        from scenegen.axes import opk_from_C_wc
+        from scenegen.geometry.axes import opk_from_C_wc
 
         k = np.degrees(opk_from_C_wc(p.C_wc)[:, 2])
         dk = (np.median(k[p.flight.strip == 0]) - np.median(k[p.flight.strip == 1])) % 360

@@ -6,12 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from scenegen import foliage, objects, scenario
+from scenegen import scenario
 from scenegen.generate import make_plan
-from scenegen.light import Sun
 from scenegen.scene import Lighting, SceneModel
-from scenegen.shadows import crowns_block
-from scenegen.wind import Wind
+from scenegen.world import foliage, objects
+from scenegen.world.light import Sun
+from scenegen.world.shadows import crowns_block
+from scenegen.world.wind import Wind
 
 SPEC = make_plan(scenario.load("ci-at-clean")).terrain
 

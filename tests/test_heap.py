@@ -1,4 +1,4 @@
-"""scenegen.heap: a freed large array's memory serves the next one without page faults."""
+"""scenegen.run.heap: a freed large array's memory serves the next one without page faults."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ PROBE = """
 import resource, sys
 import numpy as np
 if sys.argv[1] == "keep":
-    from scenegen import heap
+    from scenegen.run import heap
     assert heap.keep_freed_memory() and heap.keep_freed_memory()
 def touched(nbytes=256 * 2**20):
     f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt

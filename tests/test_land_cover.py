@@ -1,4 +1,4 @@
-"""The land cover painted to aerial photographs' statistics (scenegen.land_cover): the
+"""The land cover painted to aerial photographs' statistics (scenegen.world.land_cover): the
 scale-free field's spectrum and window contrast measured by an FFT (an independent
 construction), the repainted classes at their targets, every other texel untouched, and the
 looks and the tile cache's key."""
@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from benchmarks.studies.texture_stats import linear_luminance, radial_spectrum, slope
-from scenegen import land_cover, scenario, terrain
+from scenegen import scenario
 from scenegen.generate import make_plan
-from scenegen.tile_cache import TileCache, world_key
+from scenegen.run.tile_cache import TileCache, world_key
+from scenegen.world import land_cover, terrain
 
 T = 0.03  # the paper blocks' texel (m)
 N = 1024

@@ -6,8 +6,8 @@ from datetime import datetime, timedelta, timezone
 import numpy as np
 import pytest
 
-from scenegen import light, terrain
-from scenegen.light import Sun
+from scenegen.world import light, terrain
+from scenegen.world.light import Sun
 
 
 def test_sun_matches_nrel_spa_example():
@@ -77,8 +77,8 @@ def _ci_nav_scene(preset: str):
 def test_marker_texels_map_to_where_the_renderer_draws_them():
     """A marker shaded dark in its north-west quadrant only (a synthetic light) shows dark
     there in an orthophoto rendered by OpenGL: the texel-to-ground mapping is not flipped."""
-    from scenegen.markers import MARKER_ALBEDO, marker_parts
     from scenegen.render import render_orthophoto
+    from scenegen.world.markers import MARKER_ALBEDO, marker_parts
 
     sc = _ci_nav_scene("clean")
     cx, cy = sc.survey.centres_w[0, :2]
@@ -106,7 +106,7 @@ def test_marker_texels_map_to_where_the_renderer_draws_them():
 
 def test_lit_markers_are_their_albedo_under_the_sun_and_clean_ones_keep_0_and_255():
     from scenegen.colour import srgb_from_linear
-    from scenegen.markers import MARKER_ALBEDO, texel_points
+    from scenegen.world.markers import MARKER_ALBEDO, texel_points
 
     clean, lit = _ci_nav_scene("clean"), _ci_nav_scene("survey")
     s, sun, k = lit.survey, lit.lighting.sun, lit.lighting.diffuse_fraction

@@ -9,7 +9,7 @@ import pytest
 from conftest import TINY
 
 from benchmarks import looks
-from scenegen import storage
+from scenegen.io import storage
 
 
 def _tiny_file(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 
 from benchmarks.studies import marker_corners as mc
 from scenegen.colour import srgb_from_linear
-from scenegen.markers import aruco_dictionary
+from scenegen.world.markers import aruco_dictionary
 
 CENTRES = [(300.0, 200.0), (700.0, 450.0), (150.0, 600.0)]
 HALF = 20.0  # px
@@ -113,7 +113,7 @@ def test_the_stretches_without_a_fix_and_the_error_inside_and_outside(tmp_path):
 
 
 def test_a_far_point_the_lens_model_folds_into_the_image_is_out_of_view():
-    from scenegen.camera import camera_from_dict, project_c
+    from scenegen.geometry.camera import camera_from_dict, project_c
 
     model = {"name": "paper-b-vision", "width_px": 4000, "height_px": 3000, "cx_px": 1999.5, "cy_px": 1499.5}
     lens = {"focal_m": 0.025, "pixel_pitch_m": 8e-6, "k1": -0.0156, "k2": 0.0, "p1": 0.0, "p2": 0.0}

@@ -6,13 +6,14 @@ import json
 import numpy as np
 
 from matching.pipeline import Block, _by_cause, observation_causes
-from scenegen import masks, storage
 from scenegen.generate import render_dataset
+from scenegen.io import storage
+from scenegen.world import masks
 
 
 def test_a_moving_world_writes_a_mask_per_frame_that_matches_its_depth(tmp_path):
-    from scenegen import dataset as ds
     from scenegen import scenario
+    from scenegen.io import dataset as ds
 
     s = scenario.with_overrides(
         "ci-at-clean", {"flight": {"strip_count": 1, "strip_length_m": 40.0}, "wind": {"enabled": True}}

@@ -10,7 +10,7 @@ from matching.config import MatchConfig
 from matching.features import Features, extract
 from matching.match import _pose_model, _putative_bf, _refine, _two_nearest, putative, relative_pose, verify
 from matching.pipeline import load_block, match_dataset
-from scenegen.rotations import angle_between
+from scenegen.geometry.rotations import angle_between
 
 
 @pytest.fixture(scope="module")
@@ -247,7 +247,7 @@ def test_bad_config_is_refused():
 
 def test_depth_check_rejects_a_match_sliding_along_its_epipolar_line():
     from matching.match import depth_consistent
-    from scenegen.camera import preset, project_c
+    from scenegen.geometry.camera import preset, project_c
 
     cam = preset("gd155000c-17mm", 4)
     rng = np.random.default_rng(7)
@@ -287,7 +287,7 @@ def test_a_failing_five_point_solver_costs_the_pair_not_the_stage(monkeypatch):
     """OpenCV's findEssentialMat can assert in solvePoly on a degenerate minimal sample (seen on
     a 1,143-image block after an hour of matching): verify draws again, and gives the pair up
     only after every seeded attempt failed; relative_pose falls back to the RANSAC start."""
-    from scenegen.camera import preset, project_c
+    from scenegen.geometry.camera import preset, project_c
 
     cam = preset("gd155000c-17mm", 4)
     rng = np.random.default_rng(3)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from scenegen import motion_blur
-from scenegen.camera import centred
+from scenegen.camera import motion_blur
+from scenegen.geometry.camera import centred
 
 CAM = centred("t", 64, 48, 3.45e-6, 17e-3)
 C_down = np.diag([1.0, -1.0, -1.0])  # camera looking down: x east, y south, z down
@@ -69,8 +69,8 @@ def test_the_first_and_last_exposures_continue_past_the_ends_of_the_flight():
     from types import SimpleNamespace
 
     from scenegen import scenario
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     plan = make_plan(scenario.load("ci-nav-clean"))
     traj, t = plan.flight.trajectory, plan.flight.exposure_t

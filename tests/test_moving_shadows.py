@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from scenegen import colour, masks, shadows, terrain, traffic
-from scenegen.light import Sun
-from scenegen.objects import Building
+from scenegen import colour
+from scenegen.world import masks, shadows, terrain, traffic
+from scenegen.world.light import Sun
+from scenegen.world.objects import Building
 
 
 def test_an_oriented_box_blocks_the_sun_exactly_where_the_buildings_clipping_does():
@@ -76,8 +77,8 @@ def lit_street():
     """Frame 0 of ci-at with dense traffic, the sun in the east at 30 degrees, its pose moved to a
     nadir view from 60 m over the car nearest the block at that exposure."""
     from scenegen import scenario
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     s = scenario.with_overrides("ci-at-clean", {"traffic": {"enabled": True, "flow_veh_h": 1500.0},
                                           "light": {"enabled": True, "sun": "direct", "azimuth_deg": 90.0,
@@ -115,7 +116,7 @@ def test_rendered_shadows_lie_away_from_the_sun_on_the_ground_as_dark_as_the_sky
         rel = p[:, :2] - c
         near |= (np.abs(rel[:, 1]) < 2.5) & (rel[:, 0] < 2.5) & (rel[:, 0] > -2.5 - reach)
     assert near.all()
-    # on level, sunlit ground the sky alone is the diffuse fraction of the light (scenegen.light)
+    # on level, sunlit ground the sky alone is the diffuse fraction of the light (scenegen.world.light)
     assert len(idx) > 2000
     assert np.median(fac) == pytest.approx(0.15, abs=0.02)
     assert np.all((fac > 0) & (fac <= 1))

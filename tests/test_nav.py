@@ -21,9 +21,9 @@ from estimators.nav.vision import (
     sigma_from_resections,
 )
 from scenegen import scenario
-from scenegen.earth import RATE, normal_gravity, radii
 from scenegen.generate import make_plan, metadata_files
-from scenegen.rotations import C_nb_from_rpy, rot_x, rot_z, rpy_from_C_nb
+from scenegen.geometry.earth import RATE, normal_gravity, radii
+from scenegen.geometry.rotations import C_nb_from_rpy, rot_x, rot_z, rpy_from_C_nb
 
 
 @pytest.fixture(scope="module")
@@ -255,7 +255,7 @@ def test_the_filter_drops_a_misshapen_marker_and_counts_it():
     """One of four landmarks with a shape residual over ``marker_shape_px`` leaves three, and the
     record says why; with the check off all four enter."""
     from estimators.nav.filter import _camera_pose_w, _vision_update
-    from scenegen.earth import Anchor
+    from scenegen.geometry.earth import Anchor
 
     anchor = Anchor(math.radians(30.0), math.radians(114.0), 0.0)
     st = NavState(anchor.lat, anchor.lon, 200.0, np.zeros(3), np.eye(3))
@@ -281,7 +281,7 @@ def test_observation_matrix_matches_central_differences(rng):
     C_nb = C_nb_from_rpy(np.radians([3.0, -2.0, 40.0]))
     C_bc = np.eye(3)
     D = np.column_stack([rng.uniform(-150, 150, (5, 2)), rng.uniform(250, 320, 5)])  # landmarks below
-    from scenegen.axes import C_cv
+    from scenegen.geometry.axes import C_cv
 
     def uv(C_nb_, delta):
         d_v = delta @ ((C_bc @ C_cv).T @ C_nb_.T).T
@@ -444,7 +444,7 @@ def test_uavbench_nav_on_a_rendered_flight(tiny_nav_dataset):
     assert sig["source"] == "estimated" and sig["dof"] >= 20 and 0.02 < sig["sigma_px"] < 0.2
     for f in ("summary.json", "report.md", "with_dop_tum.txt", "ins_only_tum.txt", "with_dop_epochs.csv"):
         assert (d.root / "nav" / f).is_file()
-    from scenegen.interchange import read_tum
+    from scenegen.io.interchange import read_tum
 
     t, p, _ = read_tum(d.root / "nav" / "with_dop_tum.txt")
     assert len(t) == s["epochs"]["images"] and np.all(np.isfinite(p))

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from scenegen import optics
-from scenegen.camera import centred
+from scenegen.camera import optics
+from scenegen.geometry.camera import centred
 
 
 def kernel_mtf(k: np.ndarray, f_cy_px: float) -> float:

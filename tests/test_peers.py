@@ -18,11 +18,11 @@ from benchmarks.peers.score import (
     score_poses,
     similarity,
 )
-from scenegen import dataset as ds
-from scenegen.axes import C_wc_from_opk
 from scenegen.errors import DatasetError
-from scenegen.interchange import colmap_cameras_text, colmap_from_cv
-from scenegen.rotations import q_wxyz_from_matrix, rotvec_exp
+from scenegen.geometry.axes import C_wc_from_opk
+from scenegen.geometry.rotations import q_wxyz_from_matrix, rotvec_exp
+from scenegen.io import dataset as ds
+from scenegen.io.interchange import colmap_cameras_text, colmap_from_cv
 
 
 def _rot(rng):
@@ -128,7 +128,7 @@ def test_exports_import_back_to_the_same_poses(matched_tiny, tmp_path):
 
 def _model_with_points(d, folder, n_points=40):
     """A COLMAP text model of the true cameras with true tie points and their observations."""
-    from scenegen.camera import camera_from_dict
+    from scenegen.geometry.camera import camera_from_dict
 
     cam = camera_from_dict(d.json("camera.json")["model"])
     names, eo, _ = read_opk_of(d, "eo/true.csv")
@@ -293,11 +293,11 @@ def test_tum_body_trajectories_score_like_our_navigation(tiny_nav_dataset, tmp_p
 def test_gtsam_projects_our_eo_as_our_collinearity_does(rng):
     """GTSAM's pinhole camera at the pose we hand it (OPK -> C_wc, photo coordinates -> OpenCV
     pixels) projects ground points where our collinearity equation does: an independent
-    construction of the geometry the peer and our AT share only through scenegen.axes."""
+    construction of the geometry the peer and our AT share only through scenegen.geometry.axes."""
     import gtsam
 
     from estimators.at.collinearity import project
-    from scenegen.axes import C_wc_from_opk
+    from scenegen.geometry.axes import C_wc_from_opk
 
     c, pix = 0.017, 3.45e-6
     eo = np.array([[10.0, -20.0, 210.0, 0.03, -0.02, 1.2], [60.0, 5.0, 190.0, -0.04, 0.05, -2.9]])
@@ -403,7 +403,7 @@ def _peer_at_our_cost(solve, block, cfg):
 def test_colmap_projects_our_eo_as_our_collinearity_does(rng):
     """pycolmap's camera at the pose the peer hands it (OPK -> cam_from_world, photo
     coordinates -> pixels about the principal point, y down) projects ground points where our
-    collinearity equation does: the geometry both share only through scenegen.axes."""
+    collinearity equation does: the geometry both share only through scenegen.geometry.axes."""
     import pycolmap
 
     from estimators.at.collinearity import project
@@ -504,8 +504,8 @@ def test_theia_orientation_prior_is_our_attitude_prior_to_first_order(rng):
     whitened omega-phi-kappa residual (checked against the exact OPK difference)."""
     from benchmarks.peers.at_peers import wrap
     from benchmarks.peers.theia_at import opk_by_rotation_vector
-    from scenegen.axes import opk_from_C_wc
-    from scenegen.rotations import rotvec_exp
+    from scenegen.geometry.axes import opk_from_C_wc
+    from scenegen.geometry.rotations import rotvec_exp
 
     opk0 = np.array([0.02, -0.03, 2.5])
     R0 = C_wc_from_opk(opk0[None])[0].T
@@ -583,7 +583,7 @@ def test_pyins_conventions_are_ours(rng):
     import pandas as pd
     from pyins import error_model, transform, util
 
-    from scenegen.rotations import C_nb_from_rpy
+    from scenegen.geometry.rotations import C_nb_from_rpy
 
     em = error_model.InsErrorModel()
     for _ in range(4):
@@ -632,7 +632,7 @@ def test_gtsam_nav_carries_the_fix_covariance_into_gtsams_tangent_space(rng):
     import gtsam
 
     from benchmarks.peers.gtsam_nav import body_rotation_by_rpy
-    from scenegen.rotations import C_nb_from_rpy
+    from scenegen.geometry.rotations import C_nb_from_rpy
 
     for _ in range(4):
         rpy = np.radians([rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-180, 180)])

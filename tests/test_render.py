@@ -6,8 +6,8 @@ from conftest import tiny_scenario
 
 from matching.landmarks import detect_markers
 from scenegen import scenario
+from scenegen.frame import FrameRenderer
 from scenegen.generate import make_plan
-from scenegen.imaging import FrameRenderer
 
 
 def scene_triangles(plan, C_wc, pos_w):
@@ -146,7 +146,7 @@ def test_lens_distortion_render(rng):
     fr = FrameRenderer(plan)
     rgb, depth = fr.render(1)
     assert rgb.shape == (cam.height_px, cam.width_px, 3)
-    from scenegen.camera import project_c, rays_c
+    from scenegen.geometry.camera import project_c, rays_c
 
     found = detect_markers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), s.markers.dictionary)
     assert len(found) >= 2

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from scenegen import rotations as R
+from scenegen.geometry import rotations as R
 
 
 def classical_M(omega, phi, kappa):

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from scenegen.light import Sun
-from scenegen.objects import Building
-from scenegen.shadows import Horizon, buildings_block, crowns_block
+from scenegen.world.light import Sun
+from scenegen.world.objects import Building
+from scenegen.world.shadows import Horizon, buildings_block, crowns_block
 
 TEXEL = 0.05
 

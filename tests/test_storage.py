@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scenegen import storage
+from scenegen.io import storage
 
 
 @pytest.fixture

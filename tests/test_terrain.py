@@ -3,8 +3,8 @@
 import cv2
 import numpy as np
 
-from scenegen import terrain
-from scenegen.noise import fbm_grid, fbm_points, hash_unit
+from scenegen.world import terrain
+from scenegen.world.fbm import fbm_grid, fbm_points, hash_unit
 
 SPEC = terrain.TerrainSpec(seed=5, texel_m=0.04, tile_texels=256, dem_cells=16)
 

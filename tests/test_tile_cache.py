@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from scenegen import scenario
+from scenegen.frame import FrameRenderer
 from scenegen.generate import make_plan
-from scenegen.imaging import FrameRenderer
-from scenegen.tile_cache import TileCache, world_key
+from scenegen.run.tile_cache import TileCache, world_key
 
 
 def _make_slowly(root, key, out):
@@ -108,8 +108,8 @@ def test_frames_rendered_through_the_cache_are_the_pixels_made_without_it(tmp_pa
 
 
 def test_the_crowns_shape_is_in_the_key_where_the_textures_bake_its_shadows():
-    from scenegen.light import Sun
     from scenegen.scene import Lighting
+    from scenegen.world.light import Sun
 
     spec = make_plan(scenario.load("ci-at-clean")).terrain
     lit, unshadowed = Lighting(Sun(2.0, 0.8)), Lighting(Sun(2.0, 0.8), shadows=False)

@@ -4,8 +4,8 @@ rendered car where and when the model puts it."""
 import numpy as np
 import pytest
 
-from scenegen import masks, terrain, traffic
-from scenegen.traffic import LANE_M
+from scenegen.world import masks, terrain, traffic
+from scenegen.world.traffic import LANE_M
 
 SPEC = terrain.TerrainSpec(3, 0.05)
 
@@ -56,8 +56,8 @@ def test_cars_keep_right_in_their_lane_and_drive_at_their_speed():
 
 def test_a_rendered_car_is_where_and_when_the_model_puts_it():
     from scenegen import scenario
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     s = scenario.with_overrides("ci-at-clean", {"traffic": {"enabled": True}})
     plan = make_plan(s)

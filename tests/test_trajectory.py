@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from scenegen.errors import ScenarioError
-from scenegen.flights import figure_eight
-from scenegen.rotations import rotvec_log
-from scenegen.trajectory import Path2D, Trajectory, Wobble, straight, turn
+from scenegen.flight.flights import figure_eight
+from scenegen.flight.trajectory import Path2D, Trajectory, Wobble, straight, turn
+from scenegen.geometry.rotations import rotvec_log
 
 WOB = Wobble((0.01, 0.012, 0.008), (0.13, 0.11, 0.07), (0.0, 1.0, 2.0))
 

@@ -5,7 +5,7 @@ import shutil
 from conftest import remanifest
 
 from benchmarks.studies import truth_consistency as tc
-from scenegen.dataset import read_depth_exr, write_depth_exr
+from scenegen.io.dataset import read_depth_exr, write_depth_exr
 
 
 def test_true_depth_agrees_between_frames_and_a_wrong_depth_does_not(tiny_dataset, tmp_path):

@@ -7,7 +7,8 @@ import math
 import cv2
 import numpy as np
 
-from scenegen import masks, scenario, terrain, water
+from scenegen import scenario
+from scenegen.world import masks, terrain, water
 
 WET = (0.5, 0.1, 0.1, 0.1, 0.1, 0.1)
 
@@ -136,8 +137,8 @@ def test_resolved_waves_average_to_cox_and_munks_glitter():
 
 
 def test_a_rendered_pond_glints_only_on_its_water_pixels_and_the_mask_says_water(tmp_path):
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     base = {"seed": 4, "terrain": {"class_weights": list(WET)}, "markers": {"placement": "none"},
             "light": {"enabled": True, "sun": "direct", "azimuth_deg": 135.0, "elevation_deg": 75.0},
@@ -167,8 +168,8 @@ def test_a_rendered_pond_glints_only_on_its_water_pixels_and_the_mask_says_water
 
 
 def test_the_glint_is_shaded_where_the_scene_casts_shadows_on_the_water():
-    from scenegen.light import Sun
     from scenegen.scene import Lighting, SceneModel
+    from scenegen.world.light import Sun
 
     spec = terrain.TerrainSpec(seed=3, texel_m=0.05, tile_texels=256, class_weights=(0.5, 0.0, 0.0, 0.0, 0.5, 0.0),
                                road_count=0)  # fmt: skip
@@ -199,9 +200,9 @@ def test_the_glint_is_shaded_where_the_scene_casts_shadows_on_the_water():
 
 
 def in_view_vectorised(ponds, cam, C_wc, pos_w, depth, exclusions=()):
-    """:func:`scenegen.water.in_view` written with numpy over every pixel, as it was before its
+    """:func:`scenegen.world.water.in_view` written with numpy over every pixel, as it was before its
     per-pixel part was compiled: the reference it must match bit for bit."""
-    from scenegen import camera
+    from scenegen.geometry import camera
 
     spec = ponds.spec
     w = depth.shape[1]
@@ -226,8 +227,8 @@ def in_view_vectorised(ponds, cam, C_wc, pos_w, depth, exclusions=()):
 def test_the_compiled_water_pixels_are_the_vectorised_ones(tmp_path):
     """The water pixels of rendered views (a wet world, markers on it, some pixels seeing nothing)
     and their points, bit for bit those of the numpy form."""
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     tables = {"seed": 4, "terrain": {"class_weights": list(WET)}, "water": {"enabled": True},
               "light": {"enabled": True, "sun": "direct", "azimuth_deg": 135.0, "elevation_deg": 75.0},

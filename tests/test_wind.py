@@ -9,8 +9,8 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 from scipy.linalg import eigh
 
-from scenegen import wind
-from scenegen.wind import Wind, crown_sway, deflection_shape
+from scenegen.world import wind
+from scenegen.world.wind import Wind, crown_sway, deflection_shape
 
 
 def _one(speed=5.0, L=10.0, top=13.0, r=2.5, rz=3.0):
@@ -82,15 +82,15 @@ def test_the_sway_has_its_rms_along_and_across_the_wind_and_its_power_at_f0():
 
 def test_rendered_frames_move_the_crowns_only_and_repeat_exactly():
     from scenegen import scenario
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     over = {"flight": {"strip_count": 1, "strip_length_m": 40.0}, "wind": {"enabled": True, "speed_mps": 8.0}}
     s = scenario.with_overrides("ci-at-clean", over)
     plan = make_plan(s)
     a = FrameRenderer(plan)
     r = a.renderer
-    from scenegen.objects import tree_crowns
+    from scenegen.world.objects import tree_crowns
 
     crowns = next(c for c in (tree_crowns(plan.terrain, i, 0) for i in range(-5, 6)) if len(c) > 3)
     C = plan.C_wc[0]  # looking down, from 120 m above a tile with trees

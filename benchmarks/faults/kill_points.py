@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 REPO = Path(__file__).resolve().parents[2]
 # what depends on how long and where a run took, and how much of it this invocation computed

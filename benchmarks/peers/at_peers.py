@@ -13,8 +13,8 @@ import numpy as np
 from estimators.at.bundle import adjust, initial_points
 from estimators.at.collinearity import project
 from estimators.at.problem import ATConfig, Block
-from scenegen import dataset as ds
 from scenegen.errors import UavBenchError
+from scenegen.io import dataset as ds
 
 from .. import metrics
 

@@ -42,8 +42,8 @@ import numpy as np
 
 from estimators.at.bundle import adjust
 from estimators.at.problem import ATConfig, ATError, Block
-from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
+from scenegen.geometry.axes import C_wc_from_opk, opk_from_C_wc
 
 from .at_peers import (
     at_case,

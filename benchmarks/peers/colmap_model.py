@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen.axes import cv_from_colmap
 from scenegen.errors import DatasetError
-from scenegen.rotations import matrix_from_q_wxyz
+from scenegen.geometry.axes import cv_from_colmap
+from scenegen.geometry.rotations import matrix_from_q_wxyz
 
 #: COLMAP camera models: id -> (name, number of parameters)
 CAMERA_MODELS = {

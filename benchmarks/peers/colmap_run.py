@@ -37,12 +37,12 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen import parallel
-from scenegen.axes import C_wc_from_opk
-from scenegen.camera import camera_from_dict
 from scenegen.errors import UavBenchError
-from scenegen.rotations import angle_between
+from scenegen.geometry.axes import C_wc_from_opk
+from scenegen.geometry.camera import camera_from_dict
+from scenegen.geometry.rotations import angle_between
+from scenegen.io import dataset as ds
+from scenegen.run import parallel
 
 from .. import metrics
 from ..at import read_eo_adjusted, scored_track_truth

@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from estimators.at.inputs import read_table
-from scenegen import dataset as ds
-from scenegen.axes import C_wc_from_opk
 from scenegen.errors import DatasetError
-from scenegen.interchange import tum_text
+from scenegen.geometry.axes import C_wc_from_opk
+from scenegen.io import dataset as ds
+from scenegen.io.interchange import tum_text
 
 OUT = "peers/evo"
 MAX_DIFF_S = 1e-4  # association tolerance: our estimates are stamped at the truth's exposure times

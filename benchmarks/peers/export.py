@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen.axes import C_wc_from_opk
-from scenegen.camera import camera_from_dict
 from scenegen.errors import DatasetError
-from scenegen.interchange import colmap_cameras_text, colmap_images_text, colmap_points_text, tum_text
+from scenegen.geometry.axes import C_wc_from_opk
+from scenegen.geometry.camera import camera_from_dict
+from scenegen.io import dataset as ds
+from scenegen.io.interchange import colmap_cameras_text, colmap_images_text, colmap_points_text, tum_text
 
 from .opk import write_opk
 

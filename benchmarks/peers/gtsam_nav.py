@@ -33,10 +33,10 @@ import time
 
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen.earth import RATE, ecef_from_lla, normal_gravity
 from scenegen.errors import UavBenchError
-from scenegen.rotations import C_nb_from_rpy, rotvec_log, rpy_from_C_nb
+from scenegen.geometry.earth import RATE, ecef_from_lla, normal_gravity
+from scenegen.geometry.rotations import C_nb_from_rpy, rotvec_log, rpy_from_C_nb
+from scenegen.io import dataset as ds
 
 from .at_peers import dist_version
 from .nav_peers import (

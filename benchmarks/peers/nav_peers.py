@@ -11,7 +11,7 @@ import numpy as np
 
 from estimators.nav import inputs
 from estimators.nav.filter import Images, NavConfig, NavLog, Setup, run
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 
 @dataclass

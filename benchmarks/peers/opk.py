@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import dataset as ds
 from scenegen.errors import DatasetError
+from scenegen.io import dataset as ds
 
 HEADER = (
     "# image X_m Y_m Z_m omega_deg phi_deg kappa_deg "

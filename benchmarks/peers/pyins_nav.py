@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from scenegen.errors import UavBenchError
-from scenegen.rotations import rpy_from_C_nb
+from scenegen.geometry.rotations import rpy_from_C_nb
 
 from .at_peers import dist_version
 from .nav_peers import (

@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen.axes import C_wc_from_opk, opk_from_C_wc
-from scenegen.camera import camera_from_dict
 from scenegen.errors import DatasetError
-from scenegen.interchange import read_tum
-from scenegen.rotations import angle_between
+from scenegen.geometry.axes import C_wc_from_opk, opk_from_C_wc
+from scenegen.geometry.camera import camera_from_dict
+from scenegen.geometry.rotations import angle_between
+from scenegen.io import dataset as ds
+from scenegen.io.interchange import read_tum
 
 from .. import metrics
 from .colmap_model import ColmapModel
@@ -215,7 +215,7 @@ def score_tum_body(d: ds.Dataset, path, tol_s: float = 1e-3) -> dict:
     or VIO, scored like our navigation: N E D and roll pitch yaw errors at its timestamps
     (each matched to the truth sample within ``tol_s``), mean, variance and RMSE per axis."""
     from estimators.nav.inputs import anchor_of
-    from scenegen.rotations import rpy_from_C_nb
+    from scenegen.geometry.rotations import rpy_from_C_nb
 
     from ..nav import nav_errors, stats, truth_of
 

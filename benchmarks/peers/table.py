@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 OUT = "peers"
 EO = ("X", "Y", "Z", "omega", "phi", "kappa")

@@ -43,9 +43,9 @@ import numpy as np
 
 from estimators.at.bundle import adjust
 from estimators.at.problem import ATConfig, Block
-from scenegen.axes import C_wc_from_opk, opk_from_C_wc
 from scenegen.errors import UavBenchError
-from scenegen.rotations import rotvec_exp, rotvec_log
+from scenegen.geometry.axes import C_wc_from_opk, opk_from_C_wc
+from scenegen.geometry.rotations import rotvec_exp, rotvec_log
 
 from .at_peers import (
     at_case,

@@ -26,7 +26,7 @@ def main(argv=None) -> int:
     from benchmarks.at import mode_a_block
     from estimators.at import bundle, cofactor, normal
     from estimators.at.problem import ATConfig
-    from scenegen.dataset import Dataset
+    from scenegen.io.dataset import Dataset
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dir")

@@ -36,12 +36,12 @@ def main(argv=None) -> int:
     from estimators.at.bundle import adjust
     from estimators.at.problem import ATConfig
     from estimators.at.synthetic import injected_block
-    from scenegen.axes import opk_from_C_wc
-    from scenegen.dataset import Dataset
+    from scenegen.flight.gps_imu import eo_errors
     from scenegen.generate import make_plan
+    from scenegen.geometry.axes import opk_from_C_wc
+    from scenegen.io.dataset import Dataset
     from scenegen.scenario import with_overrides
-    from scenegen.sensors import eo_errors
-    from scenegen.terrain import height_points
+    from scenegen.world.terrain import height_points
 
     out = {}
     d = Dataset(args.dir, verify=False)

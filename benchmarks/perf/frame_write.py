@@ -5,9 +5,9 @@
 Renders frame ``--frame`` of SCENARIO (its look; the tiles it sees made first) in this
 process, then times, one thread, median of ``--repeat`` (the three in turn, so that the
 machine's load falls on all alike): the image as the dataset stores it
-(PNG through :func:`scenegen.storage.encode_png`, or the scenario's JPEG), the same image
+(PNG through :func:`scenegen.io.storage.encode_png`, or the scenario's JPEG), the same image
 through OpenCV's PNG encoder at its default level (the encoder used before, for comparison),
-and the depth EXR (:func:`scenegen.dataset.write_depth_exr`, to a temporary folder). Prints
+and the depth EXR (:func:`scenegen.io.dataset.write_depth_exr`, to a temporary folder). Prints
 each time with the file's size, and the load average before and after.
 """
 
@@ -32,9 +32,10 @@ def main(argv=None) -> int:
     import cv2
     import numpy as np
 
-    from scenegen import dataset, scenario, storage
+    from scenegen import scenario
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
+    from scenegen.io import dataset, storage
 
     cv2.setNumThreads(1)
     s = scenario.load(a.scenario)

@@ -20,8 +20,8 @@ import numpy as np
 
 from estimators.at.inputs import read_table
 from estimators.nav.vision import diagonal_intersection, marker_shape_residual
-from scenegen import dataset as ds
-from scenegen.camera import camera_from_dict, rays_c
+from scenegen.geometry.camera import camera_from_dict, rays_c
+from scenegen.io import dataset as ds
 
 THRESHOLDS_PX = (np.inf, 2.0, 1.0, 0.5)
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.nav import run_nav
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 
 def corrupt(root: Path, fraction: float, rng: np.random.Generator) -> dict:

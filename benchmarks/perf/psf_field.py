@@ -2,8 +2,8 @@
 
     python -m benchmarks.perf.psf_field [--camera gd155000c-17mm] [--corner 55] [--repeat 3]
 
-Times :func:`scenegen.optics.apply_psf` (one kernel per channel) and
-:func:`scenegen.optics.apply_psf_field` (a kernel per field ring and channel, blended per pixel)
+Times :func:`scenegen.camera.optics.apply_psf` (one kernel per channel) and
+:func:`scenegen.camera.optics.apply_psf_field` (a kernel per field ring and channel, blended per pixel)
 on a float32 RGB frame of the camera's full size with the survey preset's lens (f/5.6, MTF50 90
 lp/mm on the axis, ``--corner`` lp/mm at the corner); prints the medians, their ratio and the load.
 """
@@ -19,8 +19,8 @@ import numpy as np
 
 
 def main(argv=None) -> int:
-    from scenegen import optics
-    from scenegen.camera import PRESETS
+    from scenegen.camera import optics
+    from scenegen.geometry.camera import PRESETS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--camera", default="gd155000c-17mm", choices=sorted(PRESETS))

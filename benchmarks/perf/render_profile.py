@@ -25,8 +25,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     from scenegen import scenario
+    from scenegen.frame import FrameRenderer
     from scenegen.generate import make_plan
-    from scenegen.imaging import FrameRenderer
 
     plan = make_plan(scenario.load(a.scenario))
     t0 = time.perf_counter()

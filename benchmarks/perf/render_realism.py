@@ -18,8 +18,8 @@ import statistics
 import time
 
 from scenegen import realism, scenario
+from scenegen.frame import FrameRenderer
 from scenegen.generate import make_plan
-from scenegen.imaging import FrameRenderer
 
 
 def main(argv=None) -> int:

@@ -44,8 +44,8 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", action="store_true", help="reuse an existing dataset (timing then covers the rest only)")
     a = ap.parse_args(argv)
     from scenegen import scenario
-    from scenegen.dataset import Dataset
     from scenegen.generate import make_plan, render_dataset
+    from scenegen.io.dataset import Dataset
 
     s = scenario.load(a.scenario)
     out = Path(a.out or f"/tmp/uavbench-bench/{s.name}")
@@ -101,7 +101,7 @@ def _attribute_sparse_cells(s, d, counts, sparse: int = 20):
     (back-projected through the rendered depth and the true pose) that is water; returns
     ((sparse cells mostly water, sparse cells), min keypoints over cells under half water)."""
     from scenegen.generate import make_plan
-    from scenegen.terrain import WATER, landcover_points
+    from scenegen.world.terrain import WATER, landcover_points
 
     plan = make_plan(s)
     cam = plan.camera

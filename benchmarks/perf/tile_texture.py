@@ -24,8 +24,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lit", action="store_true")
     ap.add_argument("--look", default=None, help="a realism preset: time texture and objects in it")
     a = ap.parse_args(argv)
-    from scenegen import scenario, terrain
+    from scenegen import scenario
     from scenegen.generate import make_plan
+    from scenegen.world import terrain
 
     tables = {"light": {"enabled": True}} if a.lit else {}
     if a.look:

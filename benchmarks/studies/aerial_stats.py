@@ -1,5 +1,5 @@
 """Texture statistics of real UAV photographs, per land cover: the targets of
-:mod:`scenegen.land_cover`.
+:mod:`scenegen.world.land_cover`.
 
     git clone https://github.com/OpenDroneMap-ja/odm_data_snowpeak PHOTOS
     python -m benchmarks.studies.aerial_stats PHOTOS/img [--regions FILE] [--patch 64]

@@ -58,10 +58,10 @@ def draws(name: str, n: int, progress=None) -> dict:
     from estimators.at.problem import ATConfig
     from estimators.at.synthetic import injected_block
     from scenegen import scenario
-    from scenegen.axes import opk_from_C_wc
+    from scenegen.flight.gps_imu import eo_errors, sensor_rng
     from scenegen.generate import make_plan
-    from scenegen.sensors import eo_errors, sensor_rng
-    from scenegen.terrain import height_points
+    from scenegen.geometry.axes import opk_from_C_wc
+    from scenegen.world.terrain import height_points
 
     s = scenario.load(name)
     plan = make_plan(s)
@@ -92,7 +92,7 @@ def draws_rendered(root, n: int, progress=None) -> dict:
 
     from benchmarks.at import mode_a_block, prior_draw, true_eo
     from estimators.at.problem import ATConfig
-    from scenegen import dataset as ds
+    from scenegen.io import dataset as ds
 
     d = ds.Dataset(root)
     cfg = ATConfig()

@@ -158,7 +158,7 @@ def in_field_of_view(cam, X_c, tangents: tuple[float, float] | None = None) -> n
 
 def field_tangents(cam) -> tuple[float, float]:
     """The largest ``|x/z|`` and ``|y/z|`` of the rays through the image's border."""
-    from scenegen.camera import rays_c
+    from scenegen.geometry.camera import rays_c
 
     w, h = cam.width_px, cam.height_px
     edge = rays_c(cam, np.array([[0, 0], [w / 2, 0], [w, 0], [w, h / 2], [w, h], [w / 2, h], [0, h], [0, h / 2]]))
@@ -170,9 +170,9 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     corners in front of the true camera, inside the field of view the image's border spans and
     ``margin_px`` inside the border) and how many of those detected it."""
     from matching.truth import project_w
-    from scenegen import dataset as ds
-    from scenegen.axes import C_wc_from_opk
-    from scenegen.camera import camera_from_dict
+    from scenegen.geometry.axes import C_wc_from_opk
+    from scenegen.geometry.camera import camera_from_dict
+    from scenegen.io import dataset as ds
 
     d = ds.Dataset(run)
     cam = camera_from_dict(d.json("camera.json")["model"])

@@ -3,9 +3,9 @@ renderer paints, to set against those of photographs.
 
     python -m benchmarks.studies.texture_stats [SCENARIO] [--tiles 6] [--patch 64] [--land-cover]
 
-Reads the clean look's tile textures (``scenegen.terrain.tile_texture``, no shading: the
+Reads the clean look's tile textures (``scenegen.world.terrain.tile_texture``, no shading: the
 albedo pattern alone; ``--land-cover``: the meadow, soil and roads painted to the
-photographs' statistics, :mod:`scenegen.land_cover`, as survey and hard have them) of a
+photographs' statistics, :mod:`scenegen.world.land_cover`, as survey and hard have them) of a
 ``tiles x tiles`` block of the scenario's world, cuts ``patch x patch`` texel windows that
 lie wholly in one land-cover class and off the roads, and prints per class: the number of
 windows, the mean linear luminance (0-1), the RMS contrast (standard deviation over mean of
@@ -31,7 +31,7 @@ import numpy as np
 from scenegen import scenario
 from scenegen.colour import linear_from_srgb
 from scenegen.generate import make_plan
-from scenegen.terrain import CLASS_NAMES, landcover_points, on_road, texel_centres, tile_texture
+from scenegen.world.terrain import CLASS_NAMES, landcover_points, on_road, texel_centres, tile_texture
 
 
 def linear_luminance(srgb_u8: np.ndarray) -> np.ndarray:
@@ -90,7 +90,9 @@ def main(argv=None) -> int:
     ap.add_argument("scenario", nargs="?", default="paper-a-200m-1x800")
     ap.add_argument("--tiles", type=int, default=6, help="tiles along each side of the block read (default 6)")
     ap.add_argument("--patch", type=int, default=64, help="window side in texels (default 64)")
-    ap.add_argument("--land-cover", action="store_true", help="the survey look's land cover (scenegen.land_cover)")
+    ap.add_argument(
+        "--land-cover", action="store_true", help="the survey look's land cover (scenegen.world.land_cover)"
+    )
     a = ap.parse_args(argv)
     plan = make_plan(scenario.load(a.scenario))
     spec = dataclasses.replace(plan.terrain, land_cover=a.land_cover)

@@ -5,7 +5,7 @@ true error, in finished runs.
 
 Reads a run's ``scenario.json``, ``matching/tracks_truth.csv`` (the tracks' true points) and
 ``matching/tiepoints_truth.csv`` (every observation's true error and cause), puts each
-track's true point in its land-cover class (``scenegen.terrain.landcover_points``; a point on
+track's true point in its land-cover class (``scenegen.world.terrain.landcover_points``; a point on
 a road's asphalt is ``road``) and prints per class the observations on the ground (cause
 "ground", or every observation in a run without cause masks) and the median and 95th
 percentile of their true error (px). Classes with fewer than 50 observations are left out.
@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import scenario, terrain
+from scenegen import scenario
 from scenegen.generate import make_plan
+from scenegen.world import terrain
 
 GROUND = 1  # matching.causes' code of the static ground
 

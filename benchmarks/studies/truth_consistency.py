@@ -23,7 +23,7 @@ import numpy as np
 
 from matching.pipeline import load_block
 from matching.truth import backproject, project_w
-from scenegen import dataset as ds
+from scenegen.io import dataset as ds
 
 
 def sample_at(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

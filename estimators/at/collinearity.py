@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenegen.rotations import rot_x, rot_y, rot_z
+from scenegen.geometry.rotations import rot_x, rot_y, rot_z
 
 _E = np.eye(3)
 

@@ -10,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen.camera import Camera, camera_from_dict, rays_c
 from scenegen.errors import DatasetError
+from scenegen.geometry.camera import Camera, camera_from_dict, rays_c
+from scenegen.io import dataset as ds
 
 from .problem import Block
 
 
 def read_table(path: Path, finite: bool = True) -> ds.Table:
-    """One of the stage files (``matching/*.csv``): :func:`scenegen.dataset.read_csv`, by header."""
+    """One of the stage files (``matching/*.csv``): :func:`scenegen.io.dataset.read_csv`, by header."""
     if not Path(path).is_file():
         raise DatasetError(f"{path}: missing")
     return ds.read_csv(path, finite=finite)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from scenegen.rotations import rot_x, rot_y, rot_z
+from scenegen.geometry.rotations import rot_x, rot_y, rot_z
 
 from .collinearity import R_from_opk
 

@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from scenegen.earth import RATE
-from scenegen.rotations import rotvec_log
+from scenegen.geometry.earth import RATE
+from scenegen.geometry.rotations import rotvec_log
 
 from .strapdown import NavState, _gravity, _radii, _skew, earth_rates, exp_so3
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from scenegen.earth import ecef_from_lla
-from scenegen.rotations import rpy_from_C_nb
+from scenegen.geometry.earth import ecef_from_lla
+from scenegen.geometry.rotations import rpy_from_C_nb
 
 from . import errormodel as em
 from . import kalman
@@ -124,7 +124,7 @@ class Images:
 class Setup:
     """What the filter knows about the vehicle and the site."""
 
-    anchor: object  # scenegen.earth.Anchor
+    anchor: object  # scenegen.geometry.earth.Anchor
     C_bc: np.ndarray  # (3, 3) OpenCV camera in body
     lever_b_m: np.ndarray  # (3,) camera position in body (m)
     init: NavState  # initial INS state (aligned)

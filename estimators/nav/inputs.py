@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 
-from scenegen import dataset as ds
-from scenegen.camera import camera_from_dict, rays_c
-from scenegen.earth import Anchor
 from scenegen.errors import DatasetError
-from scenegen.interchange import read_euroc_imu
-from scenegen.rotations import C_nb_from_rpy
+from scenegen.geometry.camera import camera_from_dict, rays_c
+from scenegen.geometry.earth import Anchor
+from scenegen.geometry.rotations import C_nb_from_rpy
+from scenegen.io import dataset as ds
+from scenegen.io.interchange import read_euroc_imu
 
 from ..at.inputs import read_table
 from .filter import Images, NavConfig, Setup

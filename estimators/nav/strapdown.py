@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenegen.earth import E2, GAMMA_E, K_SOMIGLIANA, M_RATIO, RATE, A, F
+from scenegen.geometry.earth import E2, GAMMA_E, K_SOMIGLIANA, M_RATIO, RATE, A, F
 
 
 def _skew(v):
@@ -43,14 +43,14 @@ def exp_so3(phi) -> np.ndarray:
 
 
 def _radii(lat: float) -> tuple[float, float]:
-    """Scalar :func:`scenegen.earth.radii` (meridian, transverse), for the per-sample loop."""
+    """Scalar :func:`scenegen.geometry.earth.radii` (meridian, transverse), for the per-sample loop."""
     s2 = math.sin(lat) ** 2
     d = 1.0 - E2 * s2
     return A * (1.0 - E2) / d**1.5, A / math.sqrt(d)
 
 
 def _gravity(lat: float, h: float) -> float:
-    """Scalar :func:`scenegen.earth.normal_gravity` (m/s^2)."""
+    """Scalar :func:`scenegen.geometry.earth.normal_gravity` (m/s^2)."""
     s2 = math.sin(lat) ** 2
     g0 = GAMMA_E * (1 + K_SOMIGLIANA * s2) / math.sqrt(1 - E2 * s2)
     return g0 * (1 - 2 / A * (1 + F + M_RATIO - 2 * F * s2) * h + 3 / A**2 * h**2)

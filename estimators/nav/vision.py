@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from scenegen.axes import C_cv
 from scenegen.errors import UavBenchError
+from scenegen.geometry.axes import C_cv
 
 from .strapdown import _skew, exp_so3
 
