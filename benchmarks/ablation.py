@@ -24,6 +24,7 @@ from pathlib import Path
 
 from scenegen import realism, scenario
 from scenegen.io import dataset as ds
+from scenegen.io import ownership
 
 from .run import run
 
@@ -97,6 +98,8 @@ def ablate(name_or_path: str, out, preset: str = "survey", effects=None, seeds: 
     table = []
     res = {"format": "uavbench-ablation", "scenario": name_or_path, "preset": preset, "seeds": seeds,
            "rows_planned": [n for n, _ in rows], "rows": table}  # fmt: skip
+    if not ownership.claim(root, "ablation"):  # new or empty (an ablation's folder resumes): never someone's
+        _write(root, res)  # the record first: the folder is ours from now on (a killed first row resumes)
     for name, real in rows:
         f = root / "rows" / f"{name}.toml"
         ds.atomic_write_text(f, row_file(name_or_path, real, seeds))

@@ -378,7 +378,7 @@ def run_at(
     key = paper_a_key(sc.get("name", ""))
     paper = PAPER_A.get(key) if key else None
     out = d.root / OUT
-    ds.remove_stale_temporaries(out)  # left by a killed run
+    ds.remove_stale_temporaries(out, out / "seeds")  # left by a killed run
     (out / "seeds").mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)  # written last: marks a complete stage
     runs: dict[tuple[str, int], dict] = {}

@@ -361,6 +361,10 @@ def _cmd_score(args) -> int:
     if len(kinds) != 1:
         raise ValueError("score: give exactly one of --colmap MODEL, --opk FILE, --tum FILE")
     kind = "tum-body" if kinds[0][0] == "tum" and args.tum_kind == "body" else kinds[0][0]
+    if args.json:  # refused before any work: never a file in a dataset, a run or an export
+        from scenegen.io.ownership import check_output_file
+
+        check_output_file(args.json, "--json")
     s = score_file(args.dir, kind, kinds[0][1], args.align)
     if kind == "tum-body":
         print(f"{s['input']}: {s['epochs']} of {s['epochs_total']} poses matched to the truth, absolute")

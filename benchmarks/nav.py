@@ -242,7 +242,7 @@ def run_nav(
     if cfg_over:
         replace(NavConfig(), **cfg_over)  # unknown fields fail here, not in a worker
     out = d.root / OUT
-    ds.remove_stale_temporaries(out)  # left by a killed run
+    ds.remove_stale_temporaries(out, out / "seeds")  # left by a killed run
     (out / "seeds").mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
     inputs.imu(d), inputs.setup(d), ds.read_survey(d)  # damaged inputs are refused here, not in a worker

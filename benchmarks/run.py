@@ -185,6 +185,7 @@ def run(
         "timing": timing,
     }
     stage_md = [(root / est / "report.md").read_text()]
+    ds.remove_stale_temporaries(root, root / "plots")  # left by a killed report
     ds.atomic_write_text(root / "report.md", report.markdown(rep, stage_md))
     ds.atomic_write_text(root / "report.json", ds.json_text(rep))
     return rep

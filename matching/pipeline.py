@@ -128,6 +128,11 @@ def _gray(root: Path, name: str) -> np.ndarray:
     return img
 
 
+# every folder the stage writes files into (its caches and the COLMAP import): where a killed
+# writer's temporaries can be
+STAGE_FOLDERS = (".", "features", "markers", "pairs", "colmap", "colmap/features")
+
+
 def _gray_of_index(root: Path, names: tuple[str, ...], k: int) -> np.ndarray:
     return _gray(root, names[k])
 
@@ -260,7 +265,7 @@ def match_dataset(
     b = load_block(d)
     root = d.root
     out = root / OUT
-    ds.remove_stale_temporaries(out)  # left by a killed run
+    ds.remove_stale_temporaries(*(out / f for f in STAGE_FOLDERS))  # left by a killed run
     (out / "summary.json").unlink(missing_ok=True)  # written last: its presence marks a complete stage
     n = len(b.names)
     workers = workers or parallel.cores()
@@ -590,7 +595,7 @@ def detect_landmarks(
         raise MatchingError(f"{d.root}: the dataset has no markers (markers/survey.json)")
     out = d.root / OUT
     out.mkdir(exist_ok=True)
-    ds.remove_stale_temporaries(out)  # left by a killed run
+    ds.remove_stale_temporaries(*(out / f for f in STAGE_FOLDERS))  # left by a killed run
     (out / "landmarks_summary.json").unlink(missing_ok=True)
     t0 = time.perf_counter()
     n = len(b.names)

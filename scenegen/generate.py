@@ -43,7 +43,7 @@ from .geometry.camera import Camera
 from .geometry.earth import Anchor
 from .geometry.rotations import q_wxyz_from_matrix, rpy_from_C_nb
 from .io import dataset as ds
-from .io import interchange, storage
+from .io import interchange, ownership, storage
 from .realism import WORLD_PRESETS
 from .run import parallel
 from .run.progress import Progress
@@ -432,6 +432,15 @@ def _imu_errors_json(err: ImuErrors, se, dt, align, rpy0, lla0, vel0) -> dict:
 # ----------------------------------------------------------------------------- frames
 
 
+FRAME_FOLDERS = ("images", "depth", "masks", "frames")  # where write_frame writes
+
+
+def dataset_folders(root: Path, meta) -> list[Path]:
+    """Every folder a render writes files into (the root, the metadata files' folders and
+    :data:`FRAME_FOLDERS`): where its killed writers' temporaries can be."""
+    return [root, *(root / Path(rel).parent for rel in meta), *(root / f for f in FRAME_FOLDERS)]
+
+
 def frame_record_path(root: Path, k: int) -> Path:
     return root / "frames" / f"{frame_name(k)}.json"
 
@@ -563,9 +572,9 @@ def claim_folder(root: Path, s: Scenario, scenario_json: bytes | None = None) ->
     already holds this scenario's dataset (resume): never into a file, another scenario's
     dataset, or a folder of someone else's files."""
     root = Path(root)
-    if root.exists() and not root.is_dir():
-        raise DatasetError(f"--out: {root} is a file, not a folder")
-    existing = root / "scenario.json"
+    if not ownership.claim(root, "dataset"):  # new, or empty but for our own temporaries
+        return
+    existing = root / ownership.DATASET_RECORD
     if existing.is_file():
         if scenario_json is None:
             scenario_json = ds.json_text(to_dict(s)).encode()
@@ -574,8 +583,6 @@ def claim_folder(root: Path, s: Scenario, scenario_json: bytes | None = None) ->
                 f"{root}: holds a dataset of another scenario or seed{_how_it_differs(existing, s)}; "
                 "choose another --out or delete the folder"
             )
-    elif root.is_dir() and any(not p.name.startswith(".") for p in root.iterdir()):
-        raise DatasetError(f"--out: {root} is not empty and holds no dataset; choose a new or empty folder")
 
 
 @dataclass(frozen=True)
@@ -607,7 +614,7 @@ def render_dataset(
     claim_folder(root, s, meta["scenario.json"])
     if (root / ds.MANIFEST).is_file():
         (root / ds.MANIFEST).unlink()  # re-validated and re-written at the end
-    ds.remove_stale_temporaries(root)  # left by a killed run
+    ds.remove_stale_temporaries(*dataset_folders(root, meta))  # left by a killed run
     for rel, data in meta.items():
         p = root / rel
         if not (p.is_file() and p.read_bytes() == data):

@@ -184,7 +184,7 @@ def test_killed_process_resumes_to_identical_bytes(tiny_dataset, tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).parents[1])
     assert r.returncode == 0, r.stderr
     assert (out / "manifest.json").read_bytes() == (tiny_dataset.root / "manifest.json").read_bytes()
-    assert not list(out.rglob(".*.tmp*"))
+    assert not [p for p in out.rglob(".*.tmp*") if ds.is_temporary(p.name)]
 
 
 def test_other_scenario_in_folder_is_refused(tiny_dataset, tmp_path):
@@ -230,7 +230,7 @@ def test_a_zombie_writers_temporaries_are_removed(tmp_path, zombie):
     from scenegen.io.dataset import process_alive, remove_stale_temporaries
 
     os.kill(zombie.pid, 0)  # the signal check alone sees it as alive
-    stale = tmp_path / f".000003.png.{zombie.pid}.tmp"
+    stale = tmp_path / f".000003.png.{zombie.pid}.uavbench.tmp"
     stale.write_text("x")
     assert not process_alive(zombie.pid) and process_alive(os.getpid())
     assert remove_stale_temporaries(tmp_path) == 1 and not stale.exists()
@@ -244,16 +244,32 @@ def test_temporaries_of_killed_writers_are_removed_and_live_ones_kept(tmp_path):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()  # a PID that no longer runs
     (tmp_path / "a" / "b").mkdir(parents=True)
+    (tmp_path / "a" / "c").mkdir()
     stale = [
-        tmp_path / "a" / f".tiepoints.csv.{dead.pid}.tmp",
-        tmp_path / "a" / "b" / f".000001.exr.{dead.pid}.tmp.exr",
+        tmp_path / "a" / f".tiepoints.csv.{dead.pid}.uavbench.tmp",
+        tmp_path / "a" / "b" / f".000001.exr.{dead.pid}.uavbench.tmp.exr",
     ]
-    live = [tmp_path / "a" / f".summary.json.{os.getppid()}.tmp", tmp_path / "a" / f".x.json.{os.getpid()}.tmp"]
-    other = [tmp_path / "a" / ".notes.tmp", tmp_path / "a" / "data.tmp"]  # not written by our writers
+    live = [
+        tmp_path / "a" / f".summary.json.{os.getppid()}.uavbench.tmp",
+        tmp_path / "a" / f".x.json.{os.getpid()}.uavbench.tmp",
+    ]
+    other = [  # not written by our writers (a user's, without our tag), or in a folder not named
+        tmp_path / "a" / ".notes.tmp",
+        tmp_path / "a" / "data.tmp",
+        tmp_path / "a" / f".notes.{dead.pid}.tmp",
+        tmp_path / "a" / "c" / f".y.json.{dead.pid}.uavbench.tmp",
+    ]
     for p in stale + live + other:
         p.write_text("x")
-    assert remove_stale_temporaries(tmp_path) == 2
+    assert remove_stale_temporaries(tmp_path / "a", tmp_path / "a" / "b", tmp_path / "nowhere") == 2
     assert not any(p.exists() for p in stale) and all(p.exists() for p in live + other)
+
+
+def test_temporary_names_carry_the_tag(tmp_path):
+    p = ds.temporary_path(tmp_path / "000001.exr", ".exr")
+    assert p.parent == tmp_path and p.name == f".000001.exr.{os.getpid()}.uavbench.tmp.exr"
+    assert ds.temporary_pid(p.name) == os.getpid() and ds.is_temporary(p.name)
+    assert not ds.is_temporary(f".000001.exr.{os.getpid()}.tmp") and ds.temporary_pid("notes.txt") is None
 
 
 def test_an_older_dataset_without_a_world_table_had_that_effect_off(tmp_path):

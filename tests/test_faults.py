@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -409,6 +410,94 @@ def test_export_never_touches_a_folder_it_does_not_own(work, tiny_dataset, tmp_p
         code, err, _ = cli(capsys, "export", work, "--format", "colmap", "--out", out)
         assert code == 0, err
     assert (out / "images").is_symlink() and json.loads((out / "export.json").read_text())["complete"]
+
+
+def _dead_pid() -> int:
+    import subprocess
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    return dead.pid
+
+
+def test_a_folder_of_dotfiles_is_someone_elses(tmp_path, capsys):
+    """Only a folder with our record is ours: a .git/ or a .config/ counts as someone's files, and a
+    user's temporary of our writers' old pattern (.notes.PID.tmp) is never removed."""
+    foreign = tmp_path / "x"
+    (foreign / ".git").mkdir(parents=True)
+    (foreign / ".config").mkdir()
+    notes = foreign / ".config" / f".notes.{_dead_pid()}.tmp"
+    notes.write_text("mine")
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", foreign], "not empty", ".config")
+    assert notes.read_text() == "mine" and sorted(p.name for p in foreign.iterdir()) == [".config", ".git"]
+    assert_refused(capsys, ["ablate", "ci-at-clean", "--out", foreign], "not empty", "ablation.json")
+    assert sorted(p.name for p in foreign.iterdir()) == [".config", ".git"]
+    # a folder that holds only a killed first write's temporary is still an empty one
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    (fresh / f".scenario.json.{_dead_pid()}.{ds.TEMPORARY_TAG}.tmp").write_text("{")
+    from scenegen.io.ownership import claim
+
+    assert claim(fresh, "dataset") is False
+
+
+def test_no_output_file_lands_inside_a_managed_folder(work, tmp_path, capsys):
+    """--json into a dataset's truth is refused before any work; the truth is as it was."""
+    code, err, _ = cli(capsys, "export", work, "--format", "opk", "--out", tmp_path / "opk")
+    assert code == 0, err
+    truth = (work / "eo" / "true.csv").read_bytes()
+    opk = tmp_path / "opk" / "eo_true.opk"
+    truth_path = work / "eo" / "true.csv"
+    assert_refused(capsys, ["score", work, "--opk", opk, "--json", truth_path], "--json", "inside the dataset")
+    assert (work / "eo" / "true.csv").read_bytes() == truth
+    assert_refused(capsys, ["score", work, "--opk", opk, "--json", tmp_path / "opk" / "s.json"], "inside the export")
+    link = tmp_path / "link"
+    link.symlink_to(work)  # through a link: the same folder
+    assert_refused(capsys, ["score", work, "--opk", opk, "--json", link / "scores.json"], "inside the dataset")
+    code, err, _ = cli(capsys, "score", work, "--opk", opk, "--json", tmp_path / "scores.json")
+    assert code == 0 and json.loads((tmp_path / "scores.json").read_text())["images_total"] > 0, err
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", work / "images" / "x"], "inside the dataset")
+
+
+def test_export_removes_only_what_it_wrote(work, tmp_path, capsys):
+    out = tmp_path / "exp"
+    code, err, _ = cli(capsys, "export", work, "--format", "colmap", "--out", out)
+    assert code == 0, err
+    rec = json.loads((out / "export.json").read_text())
+    assert rec["written"]["images"].startswith("link:") and "sparse_prior/cameras.txt" in rec["written"]
+    # a user's own images/ where the export's link was: refused, kept
+    (out / "images").unlink()
+    (out / "images").mkdir()
+    (out / "images" / "holiday.jpg").write_bytes(b"precious")
+    assert_refused(capsys, ["export", work, "--format", "colmap", "--out", out], "changed since", "images")
+    assert (out / "images" / "holiday.jpg").read_bytes() == b"precious"
+    shutil.rmtree(out / "images")
+    # a file the export wrote, edited by the user: refused, kept
+    cams = out / "sparse_prior" / "cameras.txt"
+    cams.write_text(cams.read_text() + "# my note\n")
+    assert_refused(capsys, ["export", work, "--format", "colmap", "--out", out], "changed since", "cameras.txt")
+    assert cams.read_text().endswith("# my note\n")
+    cams.unlink()
+    # a file the user added among the export's: refused, kept; one beside them: kept, untouched
+    (out / "sparse_prior" / "notes.txt").write_text("mine")
+    assert_refused(capsys, ["export", work, "--format", "colmap", "--out", out], "not written by", "notes.txt")
+    (out / "sparse_prior" / "notes.txt").rename(out / "notes.txt")
+    code, err, _ = cli(capsys, "export", work, "--format", "colmap", "--out", out)
+    assert code == 0, err
+    assert (out / "notes.txt").read_text() == "mine" and (out / "images").is_symlink() and cams.is_file()
+    # another format into the same folder: the colmap files stay, and stay recorded
+    code, err, _ = cli(capsys, "export", work, "--format", "tum", "--out", out)
+    assert code == 0, err
+    rec = json.loads((out / "export.json").read_text())
+    assert rec["complete"] and "images" in rec["written"] and "groundtruth_body.txt" in rec["written"]
+    # a killed export's staging folder goes; an older record without hashes is refused
+    stale = out / f".staging.{_dead_pid()}.{ds.TEMPORARY_TAG}.tmp"
+    (stale / "sparse_prior").mkdir(parents=True)
+    code, err, _ = cli(capsys, "export", work, "--format", "opk", "--out", out)
+    assert code == 0 and not stale.exists(), err
+    (out / "export.json").write_text(json.dumps({"format": "uavbench-export", "files": ["images"], "complete": True}))
+    assert_refused(capsys, ["export", work, "--format", "colmap", "--out", out], "without its files' hashes")
+    assert (out / "notes.txt").read_text() == "mine" and (out / "images").is_symlink()
 
 
 def test_run_keeps_the_report_when_it_refuses(work, tmp_path, capsys):

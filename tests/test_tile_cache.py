@@ -60,7 +60,7 @@ def test_a_damaged_tile_and_a_dead_makers_lock_are_recovered(tmp_path):
     os.utime(empty, (0, 0))
     assert c.get("4_4_4", lambda: np.ones((4, 4, 3), np.uint8)).sum() == 48
     # a temporary a killed maker left in the (shared, kept) folder is cleared by the next user
-    stale = c.dir / f".6_6_4.{dead.pid}.tmp.npy"
+    stale = c.dir / f".6_6_4.{dead.pid}.uavbench.tmp.npy"
     stale.write_bytes(b"x")
     TileCache(tmp_path, {"world": 2}).get("1_2_4", lambda: np.zeros((4, 4, 3), np.uint8))
     assert not stale.exists()

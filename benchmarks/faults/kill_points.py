@@ -259,7 +259,7 @@ def reference(stage: Stage, work: Path) -> tuple[dict, float, float]:
 
 
 def temporaries(root: Path) -> list[str]:
-    """The atomic writers' temporary files under ``root`` now (``.NAME.PID.tmp*``), outside
+    """The atomic writers' temporary files under ``root`` now (``.NAME.PID.uavbench.tmp*``), outside
     ``cache/`` (a render's tile textures: made first, disposable, and they would take every
     mid-write kill of a small render away from its frames)."""
     found = []

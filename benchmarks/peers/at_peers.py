@@ -197,6 +197,7 @@ def write_peer(case: ATCase, out: str, summary: dict, report_text: str) -> dict:
     """Write a peer's ``report.md`` and ``summary.json`` into ``DIR/out``; returns the summary."""
     folder = case.d.root / out
     folder.mkdir(parents=True, exist_ok=True)
+    ds.remove_stale_temporaries(folder)  # left by a killed peer run
     ds.atomic_write_text(folder / "report.md", report_text)
     ds.atomic_write_text(folder / "summary.json", ds.json_text(summary))
     return summary

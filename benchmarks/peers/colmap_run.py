@@ -298,6 +298,7 @@ def run_colmap(root, cfg: ColmapConfig = ColmapConfig(), progress=None, gravity:
             continue
         summary["scores"][align] = s | score_points(d, m, sim)
     summary["ours"] = _ours(d)
+    ds.remove_stale_temporaries(out)  # left by a killed peer run
     ds.atomic_write_text(out / "report.md", _report(summary))
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
     return summary

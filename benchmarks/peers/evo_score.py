@@ -145,6 +145,7 @@ def run_evo(root) -> dict:
 
     res = {"format": "uavbench-peer-evo", "evo_version": evo.__version__, "max_diff_s": MAX_DIFF_S, "rows": rows,
            "wall_s": time.perf_counter() - t0}  # fmt: skip
+    ds.remove_stale_temporaries(out)  # left by a killed peer run
     ds.atomic_write_text(out / "report.md", report(res))
     ds.atomic_write_text(out / "summary.json", ds.json_text(res))
     return res

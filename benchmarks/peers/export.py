@@ -31,6 +31,7 @@ from scenegen.errors import DatasetError
 from scenegen.geometry.axes import C_wc_from_opk
 from scenegen.geometry.camera import camera_from_dict
 from scenegen.io import dataset as ds
+from scenegen.io import ownership
 from scenegen.io.interchange import colmap_cameras_text, colmap_images_text, colmap_points_text, tum_text
 
 from .opk import write_opk
@@ -38,7 +39,7 @@ from .opk import write_opk
 FORMATS = ("colmap", "opk", "euroc", "tum")
 
 
-RECORD = "export.json"  # written last into every export folder: what made it and what it holds
+RECORD = ownership.EXPORT_RECORD  # what made the folder and every file it wrote, with their hashes
 
 
 def _link(src: Path, dst: Path, copy: bool) -> None:
@@ -176,45 +177,139 @@ def export_tum(d: ds.Dataset, out: Path) -> list[str]:
     return made
 
 
+def _digest(p: Path) -> str:
+    """What an export wrote at ``p``: ``link:TARGET`` for a link, else the file's sha256 (a folder
+    where the export wrote a file or a link is ``folder``: never what it wrote)."""
+    if p.is_symlink():
+        return f"link:{os.readlink(p)}"
+    return "folder" if p.is_dir() else ds.sha256_file(p)
+
+
+def _entries(top: Path, base: Path) -> list[str]:
+    """The files and links at and under ``top`` (links are not followed), relative to ``base``."""
+    if top.is_symlink() or not top.is_dir():
+        return [top.relative_to(base).as_posix()] if top.is_symlink() or top.exists() else []
+    out = []
+    for dirpath, dirnames, filenames in os.walk(top):
+        here = Path(dirpath)
+        out += [(here / n).relative_to(base).as_posix() for n in filenames]
+        out += [(here / n).relative_to(base).as_posix() for n in dirnames if (here / n).is_symlink()]
+    return sorted(out)
+
+
+def _previous(out: Path) -> dict[str, str]:
+    """What the earlier exports into ``out`` wrote, from its record: relative path ->
+    :func:`_digest`. A record without its files' hashes (an earlier uavbench's) is refused: its
+    files cannot be told from the user's."""
+    try:
+        rec = json.loads((out / RECORD).read_text())
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError) as e:
+        raise DatasetError(f"{out / RECORD}: not readable ({e}); choose another --out") from None
+    written = rec.get("written") if isinstance(rec, dict) else None
+    if not isinstance(written, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in written.items()):
+        raise DatasetError(
+            f"{out / RECORD}: written by an earlier uavbench without its files' hashes, so its files cannot be "
+            "told from yours; move what you keep out of the folder and delete it, or choose another --out"
+        )
+    return written
+
+
+def _ours(out: Path, previous: dict[str, str]) -> set[str]:
+    """The entries of ``previous`` still as the export wrote them; one that was changed since is
+    refused (it is the user's now)."""
+    ours = set()
+    for rel, digest in previous.items():
+        parts = Path(rel).parts
+        if not parts or Path(rel).is_absolute() or any(x in ("..", ".") for x in parts):
+            raise DatasetError(f"{out / RECORD}: written: {rel!r} is not a path inside the export folder")
+        p = out.joinpath(*parts)  # not resolved: a link the export made is judged as a link
+        if not (p.exists() or p.is_symlink()):
+            continue
+        if _digest(p) != digest:
+            raise DatasetError(
+                f"--out: {p} was changed since 'uavbench export' wrote it; move it out of {out} or choose another --out"
+            )
+        ours.add(rel)
+    return ours
+
+
+def _remove(out: Path, rels) -> None:
+    """Remove the files and links ``rels`` (relative to ``out``) and the folders they leave empty."""
+    folders = set()
+    for rel in rels:
+        p = out / rel
+        p.unlink()
+        folders.update(q for q in p.parents if out in q.parents)
+    for f in sorted(folders, key=lambda q: len(q.parts), reverse=True):
+        if f.is_dir() and not f.is_symlink() and not any(f.iterdir()):
+            f.rmdir()
+
+
+STAGING = "staging"  # the export is made in out/.staging.PID.uavbench.tmp, then moved into place
+
+
 def export(root, fmt: str, out, copy: bool = False) -> list[str]:
-    """Write dataset ``root`` as ``fmt`` (one of :data:`FORMATS`) into ``out``; the paths made."""
+    """Write dataset ``root`` as ``fmt`` (one of :data:`FORMATS`) into ``out``; the paths made.
+
+    ``out`` is new, empty, or an earlier export's folder (:func:`claim_export_folder`). The export
+    is made in a staging folder inside ``out``; then what earlier exports wrote under the names it
+    makes (as their record lists it, with hashes) is removed, and only that: a file the user added
+    or changed is never removed or overwritten (a name the new export needs that is not ours is
+    refused before anything changes); an earlier export's other files stay, and stay recorded.
+    The record (``export.json``) lists every file and link with its sha256 or target before they
+    are moved into place, and ``complete`` once they are."""
     if fmt not in FORMATS:
         raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
     d = ds.Dataset(root)
     out = Path(out)
     claim_export_folder(d, out)
-    rec = {"format": "uavbench-export", "dataset": str(d.root.resolve()), "export_format": fmt, "copy": copy}
-    # the record goes first (the folder is ours from now on, a killed export can be redone
-    # into it) and again last, with the files made and complete = true
-    ds.atomic_write_text(out / RECORD, ds.json_text(rec | {"complete": False}))
-    made = {"colmap": lambda: export_colmap(d, out, copy), "opk": lambda: export_opk(d, out),
-            "euroc": lambda: export_euroc(d, out, copy), "tum": lambda: export_tum(d, out)}[fmt]()  # fmt: skip
-    ds.atomic_write_text(out / RECORD, ds.json_text(rec | {"files": made, "complete": True}))
+    previous = _previous(out)
+    ours = _ours(out, previous)
+    out.mkdir(parents=True, exist_ok=True)
+    for p in out.glob(f".{STAGING}.*.{ds.TEMPORARY_TAG}.tmp"):  # a killed export's staging folder
+        if p.is_dir() and not p.is_symlink() and not ds.process_alive(ds.temporary_pid(p.name) or -1):
+            shutil.rmtree(p)
+    stage = ds.temporary_path(out / STAGING)
+    stage.mkdir()
+    try:
+        made = {"colmap": lambda: export_colmap(d, stage, copy), "opk": lambda: export_opk(d, stage),
+                "euroc": lambda: export_euroc(d, stage, copy), "tum": lambda: export_tum(d, stage)}[fmt]()  # fmt: skip
+        written = {rel: _digest(stage / rel) for top in made for rel in _entries(stage / top, stage)}
+        for top in made:  # a name the export needs, held by anything that is not ours: refused
+            p = out / top
+            if p.exists() or p.is_symlink():
+                entries = _entries(p, out)
+                foreign = [rel for rel in entries if rel not in ours] or ([] if entries else [top])
+                if foreign:
+                    raise DatasetError(
+                        f"--out: {out / foreign[0]} was not written by 'uavbench export'; "
+                        f"move it out of {out} or choose another --out"
+                    )
+        rec = {"format": "uavbench-export", "dataset": str(d.root.resolve()), "export_format": fmt, "copy": copy}
+        replaced = sorted(rel for rel in ours if rel.split("/")[0] in made)
+        written = {rel: previous[rel] for rel in sorted(ours) if rel not in replaced} | written  # others' kept
+        _remove(out, replaced)
+        # the record lists what is about to be in place before it is: a kill from here on leaves
+        # only files the next export knows as its own
+        ds.atomic_write_text(out / RECORD, ds.json_text(rec | {"files": made, "written": written, "complete": False}))
+        for top in made:
+            os.replace(stage / top, out / top)
+        ds.atomic_write_text(out / RECORD, ds.json_text(rec | {"files": made, "written": written, "complete": True}))
+    finally:
+        if stage.is_dir():
+            shutil.rmtree(stage)
     return made
 
 
 def claim_export_folder(d: ds.Dataset, out: Path) -> None:
     """Refuse an ``--out`` that is the dataset, inside it, a file, another dataset, or a
-    non-empty folder that no export of ours wrote (its ``export.json`` says so): an export
-    replaces only its own files, never someone's images."""
+    non-empty folder that no export of ours wrote (its ``export.json`` says so; see
+    :mod:`scenegen.io.ownership`)."""
     o, r = out.resolve(), d.root.resolve()
     if o == r or r in o.parents:
         raise DatasetError(f"--out: {out} is inside the dataset {d.root}; choose a folder outside it")
     if o in r.parents:
         raise DatasetError(f"--out: {out} contains the dataset {d.root}; choose another folder")
-    if out.exists() and not out.is_dir():
-        raise DatasetError(f"--out: {out} is a file, not a folder")
-    if not out.is_dir() or not any(out.iterdir()):
-        return
-    if (out / ds.MANIFEST).exists() or (out / "scenario.json").exists():
-        raise DatasetError(f"--out: {out} holds a dataset; an export never writes into one")
-    try:
-        rec = json.loads((out / RECORD).read_text())
-        ours = isinstance(rec, dict) and rec.get("format") == "uavbench-export"
-    except (OSError, ValueError):
-        ours = False
-    if not ours:
-        raise DatasetError(
-            f"--out: {out} is not empty and was not written by 'uavbench export' (no {RECORD}); "
-            "choose a new or empty folder"
-        )
+    ownership.claim(out, "export")  # a file, a dataset, someone's folder: refused

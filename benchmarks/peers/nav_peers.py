@@ -102,6 +102,7 @@ def write_peer(case: NavCase, out: str, summary: dict, report_text: str) -> dict
     summary["wall_s"] = time.perf_counter() - case.t_start
     folder = case.d.root / out
     folder.mkdir(parents=True, exist_ok=True)
+    ds.remove_stale_temporaries(folder)  # left by a killed peer run
     ds.atomic_write_text(folder / "report.md", report_text(summary) if callable(report_text) else report_text)
     ds.atomic_write_text(folder / "summary.json", ds.json_text(summary))
     return summary

@@ -141,6 +141,7 @@ def write_table(root) -> dict:
     root = Path(root)
     t = collect(root)
     (root / OUT).mkdir(parents=True, exist_ok=True)
+    ds.remove_stale_temporaries(root / OUT)  # left by a killed table
     ds.atomic_write_text(root / OUT / "report.md", report(t))
     ds.atomic_write_text(root / OUT / "summary.json", ds.json_text(t))
     return t

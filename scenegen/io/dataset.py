@@ -29,19 +29,28 @@ MANIFEST = "manifest.json"
 # ----------------------------------------------------------------------------- writing
 
 
+TEMPORARY_TAG = "uavbench"  # in every temporary file name our writers make, so no one else's file matches
+_TEMPORARY = re.compile(rf"^\.(?P<name>.+)\.(?P<pid>\d+)\.{TEMPORARY_TAG}\.tmp(?P<ext>\.exr|\.npy)?$")
+
+
+def temporary_path(path: Path, ext: str = "") -> Path:
+    """The temporary name an atomic writer of this process writes ``path`` under before the
+    rename: ``.NAME.PID.uavbench.tmp`` in the same folder (``ext``: ``.exr`` or ``.npy``, for
+    writers that choose their format by the name's ending)."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}.{TEMPORARY_TAG}.tmp{ext}")
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = temporary_path(path)
     with open(tmp, "wb") as fh:
         fh.write(data)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
-
-
-_TEMPORARY = re.compile(r"^\..+\.(\d+)\.tmp(\.exr|\.npy)?$")
 
 
 def process_alive(pid: int) -> bool:
@@ -65,26 +74,33 @@ def process_alive(pid: int) -> bool:
 
 
 def temporary_pid(name: str) -> int | None:
-    """The writer's PID in an atomic writer's temporary file name (``.NAME.PID.tmp``,
-    ``.NAME.PID.tmp.exr``, ``.NAME.PID.tmp.npy``), or None if ``name`` is not one."""
+    """The writer's PID in one of our atomic writers' temporary file names
+    (:func:`temporary_path`), or None if ``name`` is not one."""
     m = _TEMPORARY.match(name)
-    return int(m.group(1)) if m else None
+    return int(m.group("pid")) if m else None
 
 
-def remove_stale_temporaries(folder: Path) -> int:
-    """Remove the temporary files the atomic writers leave under ``folder`` when their process
-    is killed between write and rename (``.NAME.PID.tmp``, ``.NAME.PID.tmp.exr``, ``.tmp.npy``) if that PID is
-    no longer alive (:func:`process_alive`): a writer still running keeps its file. Returns how
-    many were removed."""
+def is_temporary(name: str) -> bool:
+    """True if ``name`` is a temporary file name of our atomic writers (:func:`temporary_path`)."""
+    return _TEMPORARY.match(name) is not None
+
+
+def remove_stale_temporaries(*folders) -> int:
+    """Remove the temporary files our atomic writers leave in ``folders`` when their process is
+    killed between write and rename, if that PID is no longer alive (:func:`process_alive`): a
+    writer still running keeps its file. Only the folders named are looked in, not their
+    subfolders, and only names of :func:`temporary_path`'s form (with its tag) are touched,
+    so a user's ``.notes.123.tmp`` is never ours to remove. Returns how many were removed."""
     n = 0
-    if not Path(folder).is_dir():
-        return 0
-    for p in Path(folder).rglob(".*.tmp*"):
-        pid = temporary_pid(p.name)
-        if pid is None or pid == os.getpid() or process_alive(pid):
+    for folder in dict.fromkeys(Path(f) for f in folders):
+        if not folder.is_dir() or folder.is_symlink():
             continue
-        p.unlink(missing_ok=True)
-        n += 1
+        for p in folder.iterdir():
+            pid = temporary_pid(p.name)
+            if pid is None or pid == os.getpid() or process_alive(pid) or not p.is_file() or p.is_symlink():
+                continue
+            p.unlink(missing_ok=True)
+            n += 1
     return n
 
 
@@ -169,7 +185,7 @@ def write_depth_exr(path: Path, depth: np.ndarray, compression: str = "zip") -> 
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.exr")
+    tmp = temporary_path(path, ".exr")
     with OpenEXR.File(header, {"Z": d}) as f:
         f.write(str(tmp))
     with open(tmp, "rb") as fh:

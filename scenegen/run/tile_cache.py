@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.dataset import process_alive, remove_stale_temporaries
+from ..io.dataset import process_alive, remove_stale_temporaries, temporary_path
 
 FORMAT = 1  # bump when tile textures change for the same inputs
 WAIT_S = 600.0  # longest wait for a tile another live worker is making
@@ -71,7 +71,7 @@ class TileCache:
             self._swept = True
         k = self.dir / "key.json"
         if not k.is_file():
-            tmp = self.dir / f".key.{os.getpid()}.tmp"
+            tmp = temporary_path(self.dir / "key")
             tmp.write_text(self._key_text)
             os.replace(tmp, k)
 
@@ -118,7 +118,7 @@ class TileCache:
                 if path.is_file() and self._load(path) is not None:  # made while we waited for the lock
                     continue
                 tex = make()
-                tmp = self.dir / f".{name}.{os.getpid()}.tmp.npy"
+                tmp = temporary_path(self.dir / name, ".npy")
                 np.save(tmp, tex, allow_pickle=False)
                 os.replace(tmp, path)
                 self.made += 1
