@@ -7,6 +7,7 @@ keeps its default. Each field's unit is in its comment and in its name.
 
 import dataclasses
 import math
+import os
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -404,10 +405,23 @@ def _read_toml(text: str, where: str) -> dict:
         raise ScenarioError(f"{where}: not valid TOML ({e})") from None
 
 
-def _raw(name_or_path: str, depth: int = 0) -> dict:
-    if depth > 8:
-        raise ScenarioError("extends: chain longer than 8 (a cycle?)")
+MAX_EXTENDS = 32  # files in one extends chain
+
+
+def _raw(name_or_path: str, chain: tuple[str, ...] = (), base_dir: Path | None = None) -> dict:
+    """The scenario's TOML tables merged down its ``extends`` chain. A name is a named scenario;
+    a path in an ``extends`` is read relative to the folder of the file that names it
+    (``base_dir``). ``chain``: the files and names above this one, for a cycle's message."""
     p = Path(name_or_path)
+    if base_dir is not None and name_or_path not in names() and not p.is_absolute():
+        p = base_dir / p
+    here = name_or_path if name_or_path in names() else str(p)
+    key = f"name:{name_or_path}" if name_or_path in names() else f"file:{os.path.realpath(p)}"
+    seen = [f"name:{c}" if c in names() else f"file:{os.path.realpath(c)}" for c in chain]
+    if key in seen:
+        raise ScenarioError(f"extends: a cycle: {' -> '.join((*chain[seen.index(key):], here))}")
+    if len(chain) > MAX_EXTENDS:
+        raise ScenarioError(f"extends: a chain of more than {MAX_EXTENDS} files ({chain[0]} -> ... -> {here})")
     if name_or_path in names():
         data = _read_toml((_named_dir() / f"{name_or_path}.toml").read_text(), name_or_path)
         data.setdefault("name", name_or_path)
@@ -423,12 +437,14 @@ def _raw(name_or_path: str, depth: int = 0) -> dict:
             )
         data.setdefault("name", p.stem)
     else:
-        raise ScenarioError(f"scenario: expected a TOML file or one of {', '.join(names())}, got {name_or_path!r}")
+        where = f"{chain[-1]}: extends: " if chain else "scenario: "
+        looked = f" (looked for {p})" if base_dir is not None and str(p) != name_or_path else ""
+        raise ScenarioError(f"{where}expected a TOML file or one of {', '.join(names())}, got {name_or_path!r}{looked}")
     base = data.pop("extends", None)
     if base is not None:
         if not isinstance(base, str):
-            raise ScenarioError(f"extends: expected a scenario name, got {base!r}")
-        parent = _raw(base, depth + 1)
+            raise ScenarioError(f"{here}: extends: expected a scenario name or a TOML file, got {base!r}")
+        parent = _raw(base, (*chain, here), None if name_or_path in names() else p.parent)
         if "gates" in data:  # a file's own gates replace its base's (bands are tuned per scenario)
             parent.pop("gates", None)
         data = _merge(parent, data)

@@ -60,7 +60,7 @@ def test_round_trip_through_dict():
         ("[sensors]\nalign_sigma_deg = [1, 2]\n", r"sensors.align_sigma_deg: expected a list of 3 numbers"),
         ("colour = 3\n", r"colour: unknown key"),
         ("[flight\n", r"not valid TOML"),
-        ('extends = "nope"\n', r"scenario: expected a TOML file or one of"),
+        ('extends = "nope"\n', r"s.toml: extends: expected a TOML file or one of .*got 'nope' \(looked for .*nope\)"),
     ],
 )
 def test_bad_scenario_files_name_the_field(tmp_path, text, match):
@@ -68,6 +68,33 @@ def test_bad_scenario_files_name_the_field(tmp_path, text, match):
     p.write_text('extends = "ci-at-clean"\n' + text if not text.startswith("extends") else text)
     with pytest.raises(ScenarioError, match=match):
         scenario.load(str(p))
+
+
+def test_extends_is_read_beside_the_file_that_names_it(tmp_path, monkeypatch):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "base.toml").write_text('extends = "ci-at-clean"\nseed = 7\n')
+    (tmp_path / "a" / "mine.toml").write_text('extends = "base.toml"\n')
+    monkeypatch.chdir(tmp_path)  # not the extending file's folder
+    assert scenario.load("a/mine.toml").seed == 7
+    (tmp_path / "base.toml").write_text('extends = "ci-at-clean"\nseed = 9\n')  # the current folder's is not read
+    assert scenario.load("a/mine.toml").seed == 7
+
+
+def test_extends_cycle_is_named_file_by_file_and_long_chains_load(tmp_path):
+    (tmp_path / "x.toml").write_text('extends = "y.toml"\n')
+    (tmp_path / "y.toml").write_text('extends = "z.toml"\n')
+    (tmp_path / "z.toml").write_text('extends = "y.toml"\n')
+    y, z = tmp_path / "y.toml", tmp_path / "z.toml"
+    with pytest.raises(ScenarioError, match=rf"extends: a cycle: {y} -> {z} -> {y}$"):
+        scenario.load(str(tmp_path / "x.toml"))
+    (tmp_path / "c0.toml").write_text('extends = "ci-at-clean"\nseed = 3\n')
+    for k in range(1, 12):  # a legitimate chain of 12 files (the former limit was 8)
+        (tmp_path / f"c{k}.toml").write_text(f'extends = "c{k - 1}.toml"\n')
+    assert scenario.load(str(tmp_path / "c11.toml")).seed == 3
+    for k in range(12, scenario.MAX_EXTENDS + 1):
+        (tmp_path / f"c{k}.toml").write_text(f'extends = "c{k - 1}.toml"\n')
+    with pytest.raises(ScenarioError, match=rf"a chain of more than {scenario.MAX_EXTENDS} files"):
+        scenario.load(str(tmp_path / f"c{scenario.MAX_EXTENDS}.toml"))
 
 
 def test_extends_overrides_only_what_it_names(tmp_path):

@@ -12,6 +12,11 @@ atomically). :func:`pool` gives a :class:`concurrent.futures.Executor` for them:
   (one machine, or a shared file system) and have this package installed.
 
 A task never depends on which executor runs it, so both give identical results.
+
+Reaching a cluster is bounded: the address is checked first (an unknown scheme or a missing
+port is one line at once), then a handshake with the scheduler must complete within
+:data:`CONNECT_TIMEOUT_S` (a port that accepts and never answers is refused then, instead of
+hanging), and the cluster's connections count as dead after :data:`COMM_TIMEOUT_S` without data.
 """
 
 from __future__ import annotations
@@ -22,6 +27,25 @@ from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 
 from ..errors import UavBenchError
+
+CONNECT_TIMEOUT_S = 20.0  # the scheduler's handshake must complete within this (s)
+COMM_TIMEOUT_S = 60.0  # a cluster connection without data for this long is dead (s)
+
+
+def _probe_scheduler(address: str, timeout_s: float) -> None:
+    """Complete Dask's comm handshake with the scheduler at ``address`` within ``timeout_s``,
+    or raise: ``ValueError`` for an address Dask cannot parse, ``OSError``/``TimeoutError`` for
+    one that does not answer (``distributed.Client`` alone waits without bound on a port that
+    accepts the connection and sends nothing)."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def handshake():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout_s), timeout_s)
+        comm.abort()
+
+    asyncio.run(handshake())
 
 
 def _init_worker(parent_pid: int | None = None) -> None:
@@ -69,15 +93,30 @@ def pool(workers: int | None = None, scheduler=None) -> Iterator[Executor]:
         raise UavBenchError(
             "--scheduler: needs the optional dependency dask[distributed] (pip install uavbench[dask])"
         ) from None
-    try:
-        client = Client(scheduler, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError, TypeError) as e:
-        raise UavBenchError(f"--scheduler: cannot reach the Dask scheduler {scheduler!r} ({e})") from None
-    try:
-        client.run(_init_worker)
-        yield client.get_executor(pure=False)
-    finally:
-        client.close()
+    import dask
+
+    if isinstance(scheduler, str):
+        try:
+            _probe_scheduler(scheduler, CONNECT_TIMEOUT_S)
+        except (ValueError, TypeError) as e:
+            raise UavBenchError(f"--scheduler: {scheduler!r} is not a Dask scheduler address ({e})") from None
+        except (OSError, TimeoutError) as e:
+            why = str(e) or f"no handshake within {CONNECT_TIMEOUT_S:.0f} s"
+            raise UavBenchError(f"--scheduler: cannot reach the Dask scheduler {scheduler!r} ({why})") from None
+    timeouts = {
+        "distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s",
+        "distributed.comm.timeouts.tcp": f"{COMM_TIMEOUT_S}s",
+    }
+    with dask.config.set(timeouts):
+        try:
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError, TypeError) as e:
+            raise UavBenchError(f"--scheduler: cannot reach the Dask scheduler {scheduler!r} ({e})") from None
+        try:
+            client.run(_init_worker)
+            yield client.get_executor(pure=False)
+        finally:
+            client.close()
 
 
 def each(fn, tasks: list[tuple], executor: Executor | None = None) -> Iterator[tuple[tuple, object]]:
