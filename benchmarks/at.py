@@ -34,7 +34,7 @@ from scenegen.io import dataset as ds
 from scenegen.run import parallel
 
 from . import metrics
-from .cache import cached_draw
+from .cache import cached_draw, draw_record
 from .papers import PAPER_A, paper_a_key
 from .spec import check_seeds
 
@@ -387,16 +387,17 @@ def run_at(
     for mode in modes:
         ikey = ikeys[mode] = _inputs_key(d, mode, cfg)
         for k in range(seeds):
-            cached = cached_draw(out / "seeds" / f"{mode}-{k:03d}.json", ikey)
-            files_ok = k != 0 or all((out / f).is_file() for f in SEED0_FILES[mode])
-            if cached is not None and files_ok:
+            files = SEED0_FILES[mode] if k == 0 else ()
+            cached = cached_draw(out / "seeds" / f"{mode}-{k:03d}.json", ikey, f"{mode}-{k:03d}", out, files)
+            if cached is not None:
                 runs[(mode, k)] = cached
             else:
                 todo.append((str(d.root), mode, k, cfg, ikey))
     if todo:
         say(f"at: {len(todo)} adjustment(s) to run, {len(runs)} kept from an earlier run")
     for (_, mode, k, _, _), r in parallel.each(_seed_task, todo, executor):
-        rec = {"inputs": ikeys[mode], "run": r}
+        files = {f: ds.sha256_file(out / f) for f in (SEED0_FILES[mode] if k == 0 else ())}
+        rec = draw_record(ikeys[mode], f"{mode}-{k:03d}", r, files)
         ds.atomic_write_text(out / "seeds" / f"{mode}-{k:03d}.json", ds.json_text(rec))
         runs[(mode, k)] = r
         say(

@@ -1,9 +1,12 @@
 """The per-draw caches of ``DIR/at/seeds/`` and ``DIR/nav/seeds/``.
 
-Each kept draw is a JSON file ``{"inputs": KEY, "run": {...}}``; ``KEY`` names the content
-of everything the draw read (the dataset's verified manifest, the matching outputs'
-sha256, the settings, the cache format). A draw is reused only under the same key; a
-damaged file is deleted and the draw recomputed.
+Each kept draw is a JSON file ``{"inputs": KEY, "draw": ID, "run": {...}, "files": {...}}``;
+``KEY`` names the content of everything the draw read (the dataset's verified manifest, the
+matching outputs' sha256, the settings, the cache format), ``ID`` which draw it is (``a-003``,
+``001``: a file copied over another draw's is not that draw), and ``files`` the sha256 of the
+output files the draw wrote beside it (draw 0's adjusted EO, points, trajectories). A draw is
+reused only under the same key and id, with its files as it wrote them; a damaged record is
+deleted and the draw recomputed.
 """
 
 from __future__ import annotations
@@ -11,9 +14,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from scenegen.io.dataset import sha256_file
 
-def cached_draw(path: Path, key: str) -> dict | None:
-    """The kept draw at ``path`` if it is whole and was computed from inputs ``key``, else None."""
+
+def draw_record(key: str, draw: str, run: dict, files: dict[str, str] | None = None) -> dict:
+    """The record kept for draw ``draw`` (JSON-ready); ``files``: relative path -> sha256 of the
+    output files it wrote, checked again before the draw is reused."""
+    return {"inputs": key, "draw": draw, "run": run, **({"files": files} if files else {})}
+
+
+def cached_draw(path: Path, key: str, draw: str, files_root: Path | None = None, files=()) -> dict | None:
+    """The kept draw at ``path`` if it is whole, is draw ``draw``, was computed from inputs ``key``
+    and (``files``, relative to ``files_root``) its output files still hash as it recorded; else None."""
     try:
         rec = json.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -21,6 +33,16 @@ def cached_draw(path: Path, key: str) -> dict | None:
     except (OSError, ValueError):
         Path(path).unlink(missing_ok=True)
         return None
-    if not isinstance(rec, dict) or rec.get("inputs") != key or not isinstance(rec.get("run"), dict):
+    if not isinstance(rec, dict) or rec.get("inputs") != key or rec.get("draw") != draw:
         return None
+    if not isinstance(rec.get("run"), dict):
+        return None
+    if files:
+        kept = rec.get("files")
+        if not isinstance(kept, dict):
+            return None
+        for rel in files:
+            p = Path(files_root) / rel
+            if not p.is_file() or kept.get(rel) != sha256_file(p):
+                return None
     return rec["run"]

@@ -403,12 +403,19 @@ def _cmd_scenarios(args) -> int:
 def _cmd_info(args) -> int:
     from scenegen.io.dataset import Dataset
 
-    d = Dataset(args.dir, verify=not args.quick)
+    d = Dataset(args.dir, verify=not args.quick, full=args.verify == "full")
     m = d.manifest
-    print(
-        f"{args.dir}: {m['scenario']['name']}, seed {m['seed']}, {m['frames']} frames, "
-        f"{len(m['files'])} files verified" + (" (sizes only)" if args.quick else " (sha256)")
-    )
+    if args.quick:
+        how = "sizes only, no sha256"
+    elif d.trusted == 0:
+        how = f"sha256 of all {d.hashed} hashed now"
+    else:
+        how = (
+            f"sha256 of {d.hashed} hashed now; {d.trusted} unchanged in size and time since they were hashed "
+            "(.verified.json; --verify full hashes every file)"
+        )
+    name, n = m["scenario"]["name"], len(m["files"])
+    print(f"{args.dir}: {name}, seed {m['seed']}, {m['frames']} frames, {n} files ({how})")
     return 0
 
 
@@ -517,6 +524,10 @@ def main(argv=None) -> int:
     i = sub.add_parser("info", help="validate a dataset folder and summarise it")
     i.add_argument("dir")
     i.add_argument("--quick", action="store_true", help="check sizes, not sha256")
+    i.add_argument(
+        "--verify", choices=["record", "full"], default="record",
+        help="record: hash only files whose size or time changed since .verified.json (default); full: hash every file",
+    )  # fmt: skip
     i.set_defaults(func=_cmd_info)
     try:
         args = p.parse_args(argv)

@@ -32,7 +32,7 @@ from scenegen.io import dataset as ds
 from scenegen.io.interchange import tum_text
 from scenegen.run import parallel
 
-from .cache import cached_draw
+from .cache import cached_draw, draw_record
 from .papers import PAPER_B
 from .spec import check_seeds
 
@@ -113,6 +113,9 @@ def stats(e) -> dict:
         }
         for i, a in enumerate(AXES)
     }
+
+
+SEED0_FILES = tuple(f"{n}_{x}" for n in MODES for x in ("tum.txt", "epochs.csv"))  # draw 0 writes these
 
 
 def _seed_task(root: str, k: int, cfg_over: dict | None, imgs: inputs.Images) -> dict:
@@ -252,14 +255,15 @@ def run_nav(
     runs: dict[int, dict] = {}
     todo = []
     for k in range(seeds):
-        cached = cached_draw(out / "seeds" / f"{k:03d}.json", ikey)
-        files_ok = k != 0 or all((out / f"{n}_{x}").is_file() for n in MODES for x in ("tum.txt", "epochs.csv"))
-        if cached is not None and files_ok:
+        files = SEED0_FILES if k == 0 else ()
+        cached = cached_draw(out / "seeds" / f"{k:03d}.json", ikey, f"{k:03d}", out, files)
+        if cached is not None:
             runs[k] = cached
         else:
             todo.append((str(d.root), k, cfg_over, imgs))
     for (_, k, _, _), r in parallel.each(_seed_task, todo, executor):
-        ds.atomic_write_text(out / "seeds" / f"{k:03d}.json", ds.json_text({"inputs": ikey, "run": r}))
+        files = {f: ds.sha256_file(out / f) for f in (SEED0_FILES if k == 0 else ())}
+        ds.atomic_write_text(out / "seeds" / f"{k:03d}.json", ds.json_text(draw_record(ikey, f"{k:03d}", r, files)))
         runs[k] = r
         say(
             f"nav seed {k}: position RMSE INS only {r['ins_only']['position_rmse_m']:.1f} m, with DOP "

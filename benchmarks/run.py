@@ -23,7 +23,7 @@ from pathlib import Path
 
 from matching.config import MatchConfig
 from scenegen import scenario
-from scenegen.errors import UavBenchError
+from scenegen.errors import DatasetError, UavBenchError
 from scenegen.io import dataset as ds
 from scenegen.run import parallel
 
@@ -36,6 +36,14 @@ def _estimator(s: scenario.Scenario, rs: spec.RunSpec) -> str:
     if rs.estimator != "auto":
         return rs.estimator
     return "at" if s.flight.kind == "strips" else "nav"
+
+
+def _decodes(png: Path) -> bool:
+    try:
+        ds.decode_png(png.read_bytes())
+    except (OSError, ValueError, DatasetError):
+        return False
+    return True
 
 
 def _json(path: Path):
@@ -153,7 +161,7 @@ def run(
             d = ds.Dataset(root)
             (root / "plots").mkdir(exist_ok=True)
             ortho = root / "plots" / "orthophoto.png"
-            if not ortho.is_file():
+            if not _decodes(ortho):  # missing or damaged: made again
                 ex.submit(plots.orthophoto_task, str(root), str(ortho)).result()
             made = ["plots/flight.png"]
             plots.flight_map(d, ortho, root / made[0], est)
@@ -183,6 +191,7 @@ def run(
         "gates": report.gate_records(results),
         "plots": made,
         "timing": timing,
+        "inputs": report_inputs(root, est),
     }
     stage_md = [(root / est / "report.md").read_text()]
     ds.remove_stale_temporaries(root, root / "plots")  # left by a killed report
@@ -191,12 +200,35 @@ def run(
     return rep
 
 
+REPORT_INPUTS = ("matching/summary.json", "matching/landmarks_summary.json")  # besides ESTIMATOR/summary.json
+
+
+def report_inputs(root: Path, est: str) -> dict[str, str]:
+    """What a report is made from: the dataset's content key and the sha256 of the stage
+    summaries it reads (JSON-ready; recorded in ``report.json`` and checked again by :func:`gate`)."""
+    root = Path(root)
+    rels = [r for r in (*REPORT_INPUTS, f"{est}/summary.json") if (root / r).is_file()]
+    return {"dataset": ds.Dataset(root).content_key} | {r: ds.sha256_file(root / r) for r in rels}
+
+
 def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
-    """Check ``root/report.json`` against the gates of its scenario (or of ``name_or_path``)."""
+    """Check ``root/report.json`` against the gates of its scenario (or of ``name_or_path``),
+    if the report was made from the dataset and stage outputs as they are now."""
     p = Path(root) / "report.json"
     rep = _json(p)
-    if rep is None or rep.get("format") != report.FORMAT:
+    if not isinstance(rep, dict) or rep.get("format") != report.FORMAT:
         raise UavBenchError(f"{p}: no complete run report (run 'uavbench run SCENARIO --out {root}' first)")
+    made_from = rep.get("inputs")
+    if not isinstance(made_from, dict) or not isinstance(rep.get("estimator"), str):
+        raise UavBenchError(
+            f"{p}: the report does not record its inputs (an earlier version's); run 'uavbench run' again"
+        )
+    now = report_inputs(Path(root), rep["estimator"])
+    changed = sorted(k for k in set(made_from) | set(now) if made_from.get(k) != now.get(k))
+    if changed:
+        raise UavBenchError(
+            f"{p}: made from inputs that have changed since ({', '.join(changed)}); run 'uavbench run' again"
+        )
     if name_or_path is not None:
         gate_list = spec.load(name_or_path)[1]
     else:

@@ -331,7 +331,9 @@ def match_dataset(
             X[task[6]] = Xk
             prog.update()
         clock["tracks"] = time.perf_counter()
-        summary = _write_outputs(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, pool.map)
+        summary, colmap_files = _write_outputs(
+            out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, pool.map
+        )
     clock["write"] = time.perf_counter()
     summary["wall_s"] = {
         "features_and_landmarks": clock["features"] - clock["t0"],
@@ -341,7 +343,8 @@ def match_dataset(
         "workers": workers if executor is None else "executor",
     }
     summary["inputs"] = {"dataset": d.content_key}
-    summary["files"] = {f: ds.sha256_file(out / f) for f in OUTPUTS}
+    # the COLMAP import too: a peer or an export that reads it reads what was matched
+    summary["files"] = {f: ds.sha256_file(out / f) for f in (*OUTPUTS, *colmap_files)}
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))
     return summary
 
@@ -382,8 +385,8 @@ def _write_outputs(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, 
     with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="uavbench-colmap") as writer:
         colmap = writer.submit(write_colmap, out / "colmap", b, feats, tracks)
         summary = _write_tables(out, b, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, map_fn)
-        colmap.result()  # its error, if any, is the stage's
-    return summary
+        made = colmap.result()  # its error, if any, is the stage's
+    return summary, [p.relative_to(out).as_posix() for p in made]
 
 
 def _write_tables(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, marks, conflicts, map_fn) -> dict:
@@ -645,12 +648,13 @@ def _rows_text(head: list[bytes], values: np.ndarray) -> bytes:
     return flat[flat != 0].tobytes()
 
 
-def write_colmap(folder: Path, b: Block, feats, tracks) -> None:
+def write_colmap(folder: Path, b: Block, feats, tracks) -> list[Path]:
     """COLMAP text import: one keypoint file per image (``NAME.txt``: ``N 128`` then
     ``x y scale orientation`` and 128 descriptor bytes per line, COLMAP pixel convention)
     holding the features in tracks, and ``matches.txt`` (``NAME1 NAME2``, index pairs,
     a blank line) of the verified matches between them, for ``colmap feature_importer``
-    and ``colmap matches_importer --match_type inliers``."""
+    and ``colmap matches_importer --match_type inliers``. Returns the files written."""
+    written = []
     obs = np.concatenate([np.asarray(t, dtype=np.int64).reshape(-1, 2) for t in tracks])  # image, feature
     obs = obs[np.lexsort((obs[:, 1], obs[:, 0]))]
     cut = np.flatnonzero(np.r_[True, obs[1:, 0] != obs[:-1, 0], True])
@@ -674,6 +678,7 @@ def write_colmap(folder: Path, b: Block, feats, tracks) -> None:
         ]  # fmt: skip
         text = f"{len(order)} 128\n".encode() + _rows_text(head, desc)
         ds.atomic_write_bytes(folder / "features" / f"{b.names[im]}.txt", text)
+        written.append(folder / "features" / f"{b.names[im]}.txt")
     # every pair of observations of a track, in track order then (a, c) order, grouped by image pair
     parts = []  # (sequence key, i, j, p, q) per length of track
     lengths = np.array([len(t) for t in tracks])
@@ -706,3 +711,4 @@ def write_colmap(folder: Path, b: Block, feats, tracks) -> None:
         out += body[s0:s1]
         out.append("")
     ds.atomic_write_text(folder / "matches.txt", "\n".join(out) + "\n")
+    return [*written, folder / "matches.txt"]

@@ -130,6 +130,8 @@ DATASET_REFUSALS = [
     ("tiepoints-truncated", lambda r: (r / "matching/tiepoints.csv").write_text("image,track\n"), ["at"],
      ["tiepoints.csv"]),
     ("tracks-truth-deleted", lambda r: (r / "matching/tracks_truth.csv").unlink(), ["at"], ["tracks_truth.csv"]),
+    ("colmap-matches-edited", lambda r: same_size_edit(r / "matching/colmap/matches.txt"), ["at"],
+     ["colmap/matches.txt", "changed after matching"]),
     ("tiepoints-truth-deleted", lambda r: (r / "matching/tiepoints_truth.csv").unlink(), ["at"],
      ["tiepoints_truth.csv"]),
     ("frames-disagree", lambda r: _manifest_field(r, "frames", 3), ["at"], ["'frames'"]),
@@ -290,6 +292,48 @@ def test_damaged_draw_cache_is_recomputed(work, capsys):
     assert code == 0, err
     assert at_result(work) == before
     assert json.loads(p.read_text())["run"]["after"] == before
+
+
+def test_info_says_which_check_it_made(work, capsys):
+    n = len(ds.Dataset(work, verify=False).manifest["files"])
+    code, _, out = cli(capsys, "info", work, "--verify", "full")
+    assert code == 0 and f"{n} files (sha256 of all {n} hashed now)" in out
+    code, _, out = cli(capsys, "info", work)  # every file unchanged since: taken on the record, and said so
+    assert code == 0 and f"sha256 of 0 hashed now; {n} unchanged in size and time" in out and "--verify full" in out
+    code, _, out = cli(capsys, "info", work, "--quick")
+    assert code == 0 and "sizes only, no sha256" in out
+
+
+def test_a_draw_copied_over_another_is_not_reused(work, capsys):
+    """Each kept draw names itself: draw 1's file replaced by draw 0's is recomputed, so the
+    Monte-Carlo spread is not made of copies (its sigma came out 0 when this was reused)."""
+    code, err, _ = cli(capsys, "at", work, "--mode", "a", "--seeds", "2")
+    assert code == 0, err
+    seeds = work / "at" / "seeds"
+    draw1 = json.loads((seeds / "a-001.json").read_text())["run"]
+    shutil.copy(seeds / "a-000.json", seeds / "a-001.json")
+    code, err, _ = cli(capsys, "at", work, "--mode", "a", "--seeds", "2")
+    assert code == 0, err
+    assert "1 adjustment(s) to run" in " ".join(err)
+    rec = json.loads((seeds / "a-001.json").read_text())
+    assert rec["draw"] == "a-001" and rec["run"]["after"] == draw1["after"]
+
+
+def test_draw_zeros_files_are_verified_by_hash_before_reuse(work, nav_work, capsys):
+    """A truncated at/eo_adjusted.csv (or nav/with_dop_tum.txt) is written again, not kept because
+    it exists."""
+    eo = work / "at" / "eo_adjusted.csv"
+    whole = eo.read_bytes()
+    eo.write_bytes(whole[: len(whole) // 2])
+    code, err, _ = cli(capsys, "at", work, "--mode", "a")
+    assert code == 0, err
+    assert eo.read_bytes() == whole
+    tum = nav_work / "nav" / "with_dop_tum.txt"
+    whole = tum.read_bytes()
+    tum.write_bytes(whole[:-40])
+    code, err, _ = cli(capsys, "nav", nav_work)
+    assert code == 0, err
+    assert tum.read_bytes() == whole
 
 
 def test_nav_cache_follows_a_recorded_edit_of_the_imu(nav_work, capsys):

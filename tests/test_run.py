@@ -115,6 +115,31 @@ def test_gate_passes_inside_and_fails_outside_naming_the_metric(tiny_run, tiny_f
     assert subprocess.run(cli, capture_output=True, text=True).returncode == 0
 
 
+def test_gate_refuses_a_report_whose_inputs_changed(tiny_run, tiny_file, tmp_path):
+    """A report is gated only while the dataset and the stage outputs it was made from are as they
+    were: an AT summary edited (or re-run) since, or an older report that does not record its
+    inputs, is refused naming what changed."""
+    import shutil
+
+    out = tmp_path / "r"
+    shutil.copytree(tiny_run[0], out, symlinks=True)
+    assert all(r.passed for r in gate(out))
+    s = out / "at" / "summary.json"
+    s.write_text(s.read_text().replace('"draws_run"', '"draws_run_"'))
+    with pytest.raises(UavBenchError, match=r"made from inputs that have changed since \(at/summary.json\)"):
+        gate(out)
+    rep = json.loads((out / "report.json").read_text())
+    del rep["inputs"]
+    (out / "report.json").write_text(json.dumps(rep))
+    with pytest.raises(UavBenchError, match="does not record its inputs"):
+        gate(out)
+    # a damaged orthophoto is made again by the next run, which also writes a report of the inputs now
+    (out / "plots" / "orthophoto.png").write_bytes(b"\x89PNG damaged")
+    run(str(tiny_file), out, workers=2)
+    assert all(r.passed for r in gate(out))
+    assert (out / "plots" / "orthophoto.png").read_bytes() == (tiny_run[0] / "plots" / "orthophoto.png").read_bytes()
+
+
 def test_gate_unit_mismatch_and_missing_metric_fail():
     m = {"a.b": {"value": 1.0, "unit": "m"}}
     r = gates.check(m, [spec.Gate("a.b", 0, 2, "deg"), spec.Gate("c.d", 0, 2, "m"), spec.Gate("a.b", 0, 2, "m", "p95")])

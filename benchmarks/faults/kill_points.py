@@ -116,7 +116,10 @@ def snapshot(root: Path, under: str = "", only: tuple[str, ...] = ()) -> dict[st
         data = p.read_bytes()
         if p.suffix == ".json":
             try:
-                out[rel] = without_timings(json.loads(data))
+                v = without_timings(json.loads(data))
+                if rel == "report.json" and isinstance(v, dict):
+                    v.pop("inputs", None)  # the sha256 of the stage summaries, which hold timings
+                out[rel] = v
                 continue
             except (UnicodeDecodeError, json.JSONDecodeError):
                 pass  # a damaged JSON file is compared by its bytes (and differs)

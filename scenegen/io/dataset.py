@@ -334,7 +334,11 @@ class Dataset:
     (``--no-verify``).
     """
 
-    def __init__(self, root, verify: bool = True):
+    def __init__(self, root, verify: bool = True, full: bool = False):
+        """``verify``: check every file's sha256 (False: sizes only); ``full``: hash every file
+        now, not trusting the size-and-time record of ``.verified.json``. ``hashed`` and
+        ``trusted`` say afterwards how many files were hashed now and how many were taken on
+        that record."""
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
             raise DatasetError(f"{self.root}: not a folder")
@@ -354,8 +358,9 @@ class Dataset:
             raise DatasetError(
                 f"{mpath}: format {m['format']!r} v{m['format_version']}, expected {FORMAT!r} v{FORMAT_VERSION}"
             )
-        known = _read_verified(self.root) if verify else {}
+        known = _read_verified(self.root) if verify and not full else {}
         checked: dict[str, list] = {}
+        self.hashed = self.trusted = 0
         for rel, entry in m["files"].items():
             p = safe_path(self.root, rel)
             if (
@@ -371,15 +376,19 @@ class Dataset:
                 raise DatasetError(f"{self.root}: {rel} has {st.st_size} bytes, manifest says {entry['bytes']}")
             if verify:
                 stamp = [st.st_size, st.st_mtime_ns, entry["sha256"]]
-                if known.get(rel) != stamp and sha256_file(p) != entry["sha256"]:
-                    raise DatasetError(
-                        f"{self.root}: {rel} does not match its sha256 in the manifest (changed after rendering)"
-                    )
+                if known.get(rel) == stamp:
+                    self.trusted += 1
+                else:
+                    self.hashed += 1
+                    if sha256_file(p) != entry["sha256"]:
+                        raise DatasetError(
+                            f"{self.root}: {rel} does not match its sha256 in the manifest (changed after rendering)"
+                        )
                 checked[rel] = stamp
         images = sum(1 for rel in m["files"] if rel.startswith("images/"))
         if images != m["frames"]:
             raise DatasetError(f"{mpath}: field 'frames' is {m['frames']}, but the manifest lists {images} images")
-        if verify and checked != known:
+        if verify and checked != (known if not full else _read_verified(self.root)):
             try:
                 atomic_write_text(self.root / VERIFIED, json.dumps(checked, sort_keys=True))
             except OSError:  # a read-only dataset: verify in full each time
