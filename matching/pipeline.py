@@ -121,10 +121,20 @@ def observation_causes(b: Block, img_idx: np.ndarray, uv: np.ndarray) -> np.ndar
 # ----------------------------------------------------------------------------- worker tasks
 
 
+@functools.lru_cache(maxsize=8)
+def _image_size(root: Path) -> tuple[int, int]:
+    """``(width, height)`` px of the dataset's images (camera.json), once per process and dataset."""
+    return ds.Dataset(root, verify=False).image_size()
+
+
 def _gray(root: Path, name: str) -> np.ndarray:
     img = cv2.imread(str(root / "images" / name), cv2.IMREAD_GRAYSCALE)
     if img is None:
         raise MatchingError(f"{root}: cannot read images/{name}")
+    w, h = _image_size(Path(root))
+    if img.shape != (h, w):
+        got = f"{img.shape[1]} x {img.shape[0]} px"
+        raise MatchingError(f"{root / 'images' / name}: {got}, but camera.json says {w} x {h} px")
     return img
 
 

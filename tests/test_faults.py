@@ -294,6 +294,56 @@ def test_damaged_draw_cache_is_recomputed(work, capsys):
     assert json.loads(p.read_text())["run"]["after"] == before
 
 
+def _swap_rows(path: Path, i: int, j: int) -> None:
+    lines = path.read_text().splitlines(keepends=True)
+    lines[i], lines[j] = lines[j], lines[i]
+    path.write_text("".join(lines))
+
+
+def test_per_image_tables_are_joined_by_name_not_position(work, capsys):
+    """Two rows of eo/measured.csv and eo/true.csv swapped (and recorded in the manifest) give
+    the same adjustment: every table is joined to the frames by image name. A row for no image,
+    an image twice or without a row is refused naming the file and line."""
+    before = at_result(work)
+    for rel in ("eo/measured.csv", "eo/true.csv"):
+        _swap_rows(work / rel, 2, 4)
+    remanifest(work, "eo/measured.csv", "eo/true.csv")
+    code, err, _ = cli(capsys, "match", work)  # the dataset changed: matched and adjusted again
+    assert code == 0, err
+    code, err, _ = cli(capsys, "at", work, "--mode", "a")
+    assert code == 0, err
+    assert at_result(work) == before
+    p = work / "eo" / "measured.csv"
+    lines = p.read_text().splitlines(keepends=True)
+    first = lines[1].split(",")[0]
+    p.write_text("".join([lines[0], lines[1], lines[1], *lines[3:]]))  # line 3 repeats line 2's image
+    remanifest(work, "eo/measured.csv")
+    assert_refused(capsys, ["at", work, "--mode", "a"], "eo/measured.csv:3", f"image {first} again")
+    p.write_text("".join([lines[0], lines[1].replace(first, "999999.png", 1), *lines[2:]]))
+    remanifest(work, "eo/measured.csv")
+    assert_refused(capsys, ["at", work, "--mode", "a"], "eo/measured.csv:2", "'999999.png' is not one of")
+
+
+def test_a_marker_given_twice_is_refused(nav_work, capsys):
+    p = nav_work / "markers" / "survey.csv"
+    lines = p.read_text().splitlines(keepends=True)
+    p.write_text("".join([*lines, lines[1]]))  # the first corner of the first marker again, last
+    remanifest(nav_work, "markers/survey.csv")
+    mid, corner = lines[1].split(",")[:2]
+    assert_refused(capsys, ["nav", nav_work], f"survey.csv:{len(lines) + 1}", f"marker {mid} corner {corner} again")
+
+
+def test_an_image_of_another_size_is_refused(work, capsys):
+    import cv2
+
+    img = work / "images" / "000002.png"
+    small = cv2.imread(str(img))[::2, ::2]
+    img.write_bytes(cv2.imencode(".png", small)[1].tobytes())
+    remanifest(work, "images/000002.png")
+    shutil.rmtree(work / "matching")
+    assert_refused(capsys, ["match", work], "000002.png", "camera.json says")
+
+
 def test_info_says_which_check_it_made(work, capsys):
     n = len(ds.Dataset(work, verify=False).manifest["files"])
     code, _, out = cli(capsys, "info", work, "--verify", "full")

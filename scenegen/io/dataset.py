@@ -427,6 +427,8 @@ class Dataset:
         exposure times ``(n,)`` s, EO ``(n, 6)`` X Y Z (m) omega phi kappa (rad), and the
         sigmas ``(n, 6)`` in the same units where the table has them (else None)."""
         t = self.csv(rel, per_image=True)
+        row = join_by_name(t, self.image_names())  # frame k's row: the table is joined by name, not position
+        t = Table(t.header, [t.names[r] for r in row], t.values[row], t.path)
         eo = np.column_stack([t.cols("X_m", "Y_m", "Z_m"), np.radians(t.cols("omega_deg", "phi_deg", "kappa_deg"))])
         sig = None
         if t.has("sigma_X_m"):
@@ -444,15 +446,79 @@ class Dataset:
     def frames(self) -> int:
         return self.manifest["frames"]
 
+    def image_names(self) -> list[str]:
+        """The image file name of every frame, frame k's at index k (``000007.png``), from the
+        manifest; a frame without exactly one image is refused."""
+        by_frame: dict[int, list[str]] = {}
+        for rel in self.manifest["files"]:
+            if rel.startswith("images/"):
+                name = rel[len("images/") :]
+                stem = name.rsplit(".", 1)[0]
+                if not (stem.isdigit() and len(stem) == 6):
+                    raise DatasetError(f"{self.root / MANIFEST}: {rel} is not a frame's image (images/NNNNNN.png|jpg)")
+                by_frame.setdefault(int(stem), []).append(name)
+        out = []
+        for k in range(self.frames):
+            got = by_frame.get(k, [])
+            if len(got) != 1:
+                raise DatasetError(f"{self.root / MANIFEST}: frame {k} has {len(got)} images listed, expected 1")
+            out.append(got[0])
+        return out
+
+    def image_size(self) -> tuple[int, int]:
+        """``(width, height)`` px of every image and depth map, from ``camera.json``."""
+        cam = self.json("camera.json")
+        model = cam.get("model") if isinstance(cam, dict) else None
+        size = tuple(model.get(k) if isinstance(model, dict) else None for k in ("width_px", "height_px"))
+        if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size):
+            raise DatasetError(f"{self.path('camera.json')}: model.width_px and height_px must be positive integers")
+        return size  # type: ignore[return-value]
+
+    def _check_size(self, rel: str, shape) -> None:
+        w, h = self.image_size()
+        if tuple(shape[:2]) != (h, w):
+            raise DatasetError(
+                f"{self.root / rel}: {shape[1]} x {shape[0]} px, but camera.json says {w} x {h} px"
+            )
+
     def image(self, k: int) -> np.ndarray:
-        """Frame k's image, RGB uint8 (PNG or JPEG)."""
+        """Frame k's image, RGB uint8 (PNG or JPEG), of the camera's size."""
         rel = next((r for r in (f"images/{k:06d}.png", f"images/{k:06d}.jpg") if r in self.manifest["files"]), None)
         if rel is None:
             raise DatasetError(f"{self.root}: no image of frame {k} in the manifest")
-        return storage.decode(self.path(rel).read_bytes())
+        try:
+            img = storage.decode(self.path(rel).read_bytes())
+        except DatasetError as e:
+            raise DatasetError(f"{self.root / rel}: {e}") from None
+        self._check_size(rel, img.shape)
+        return img
 
     def depth(self, k: int) -> np.ndarray:
-        return read_depth_exr(self.path(f"depth/{k:06d}.exr"))
+        """Frame k's z-depth (m), ``(h, w)`` float32, of the camera's size."""
+        rel = f"depth/{k:06d}.exr"
+        z = read_depth_exr(self.path(rel))
+        self._check_size(rel, z.shape)
+        return z
+
+
+def join_by_name(t: Table, names: list[str]) -> np.ndarray:
+    """The row of table ``t`` for each of ``names``, in that order: a per-image table is joined by
+    its first column, never by position. A name given twice, a row for no image and an image
+    without a row are refused naming the file and line."""
+    first: dict[str, int] = {}
+    for r, n in enumerate(t.names):
+        if n in first:
+            raise DatasetError(f"{t.path}:{r + 2}: image {n} again (its first row is line {first[n] + 2})")
+        first[n] = r
+    want = set(names)
+    for r, n in enumerate(t.names):
+        if n not in want:
+            raise DatasetError(f"{t.path}:{r + 2}: image {n!r} is not one of the dataset's images")
+    missing = [n for n in names if n not in first]
+    if missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise DatasetError(f"{t.path}: no row for image {missing[0]}{more}")
+    return np.array([first[n] for n in names], dtype=np.int64)
 
 
 def read_survey(d: Dataset) -> dict[int, np.ndarray]:
@@ -463,11 +529,17 @@ def read_survey(d: Dataset) -> dict[int, np.ndarray]:
         raise DatasetError(f"{t.path}: column 'corner' must be 0..3")
     xyz = t.cols("X_m", "Y_m", "Z_m")
     survey: dict[int, np.ndarray] = {}
-    for mid, c, X in zip(t.names, corner, xyz):
+    line: dict[tuple[int, int], int] = {}
+    for r, (mid, c, X) in enumerate(zip(t.names, corner, xyz)):
         try:
             key = int(mid)
         except ValueError:
-            raise DatasetError(f"{t.path}: marker id {mid!r} is not an integer") from None
+            raise DatasetError(f"{t.path}:{r + 2}: marker id {mid!r} is not an integer") from None
+        if (key, int(c)) in line:
+            raise DatasetError(
+                f"{t.path}:{r + 2}: marker {key} corner {c} again (first at line {line[(key, int(c))]})"
+            )
+        line[(key, int(c))] = r + 2
         survey.setdefault(key, np.full((4, 3), np.nan))[c] = X
     for key, C in survey.items():
         if not np.all(np.isfinite(C)):
