@@ -29,7 +29,6 @@ from matching.pipeline import checked_outputs
 from scenegen.errors import DatasetError
 from scenegen.flight.gps_imu import eo_errors as draw_eo_errors
 from scenegen.flight.gps_imu import sensor_rng
-from scenegen.geometry.camera import camera_from_dict
 from scenegen.io import dataset as ds
 from scenegen.run import parallel
 
@@ -162,7 +161,7 @@ def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg:
     from scenegen.world.terrain import height_points
 
     plan = make_plan(from_dict(d.json("scenario.json")))
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     names, strip, _, _ = eo_prior(d)
     rng = sensor_rng(seed, "image-noise", draw)
     return injected_block(
@@ -383,7 +382,7 @@ def run_at(
     (out / "summary.json").unlink(missing_ok=True)  # written last: marks a complete stage
     runs: dict[tuple[str, int], dict] = {}
     todo, ikeys = [], {}
-    eo_prior(d), true_eo(d), camera_from_dict(d.json("camera.json")["model"])  # refused here, not in a worker
+    eo_prior(d), true_eo(d), d.camera()  # refused here, not in a worker
     for mode in modes:
         ikey = ikeys[mode] = _inputs_key(d, mode, cfg)
         for k in range(seeds):

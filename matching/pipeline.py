@@ -22,7 +22,7 @@ import numpy as np
 
 from scenegen.errors import UavBenchError
 from scenegen.geometry.axes import C_wc_from_opk
-from scenegen.geometry.camera import camera_from_dict, photo_mm_from_px
+from scenegen.geometry.camera import photo_mm_from_px
 from scenegen.io import dataset as ds
 from scenegen.io import storage
 from scenegen.run import parallel
@@ -73,7 +73,7 @@ class Block:
 
 
 def load_block(d: ds.Dataset) -> Block:
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     names, _, meas, _ = d.eo("eo/measured.csv")
     _, _, true, _ = d.eo("eo/true.csv")
     dictionary, survey = None, {}

@@ -229,7 +229,7 @@ def resolve(table: dict | None) -> dict:
     """A ``[realism]`` table with its preset's values filled in (overrides win)."""
     table = dict(table or {})
     name = table.get("preset", "clean")
-    if name not in PRESETS:
+    if not isinstance(name, str) or name not in PRESETS:
         from .errors import ScenarioError
 
         raise ScenarioError(f"realism.preset: expected one of {', '.join(PRESET_NAMES)}, got {name!r}")

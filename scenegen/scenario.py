@@ -465,9 +465,26 @@ def benchmark_tables(name_or_path: str) -> dict:
     return {k: data[k] for k in BENCHMARK_TABLES if k in data}
 
 
+def _refuse_conflicts(data: dict) -> None:
+    """Fields a scenario file sets that contradict each other (one would win without a word)."""
+    rend, real = data.get("render"), data.get("realism")
+    if isinstance(rend, dict) and "image_format" in rend and (real is None or isinstance(real, dict)):
+        fmt = resolve(real).get("image_format")
+        if rend["image_format"] != fmt:
+            src = "realism.image_format" if isinstance(real, dict) and "image_format" in real else (
+                f"realism.preset {resolve(real)['preset']!r}"
+            )
+            raise ScenarioError(
+                f"render.image_format = {rend['image_format']!r} conflicts with {fmt!r} from {src}: the images are "
+                "stored as [realism] says; remove render.image_format or make them agree"
+            )
+
+
 def load(name_or_path: str, seed: int | None = None) -> Scenario:
     """The resolved, validated scenario; ``seed`` overrides the file's."""
-    data = _dataset_part(_raw(str(name_or_path)))
+    raw = _raw(str(name_or_path))
+    _refuse_conflicts(raw)
+    data = _dataset_part(raw)
     if seed is not None:
         data["seed"] = seed
     return from_dict(data)
@@ -479,6 +496,7 @@ def with_overrides(name_or_path: str, *overrides: dict) -> Scenario:
     data = _raw(str(name_or_path))
     for over in overrides:
         data = _merge(data, over)
+    _refuse_conflicts(data)
     return from_dict(_dataset_part(data))
 
 

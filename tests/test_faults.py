@@ -130,6 +130,13 @@ DATASET_REFUSALS = [
     ("tiepoints-truncated", lambda r: (r / "matching/tiepoints.csv").write_text("image,track\n"), ["at"],
      ["tiepoints.csv"]),
     ("tracks-truth-deleted", lambda r: (r / "matching/tracks_truth.csv").unlink(), ["at"], ["tracks_truth.csv"]),
+    # valid JSON of the wrong shape, recorded in the manifest: one line naming the file and field
+    ("camera-json-empty", lambda r: _recorded(r, "camera.json", "{}"), ["at"], ["camera.json", "'model'"]),
+    ("camera-json-list", lambda r: _recorded(r, "camera.json", "[]"), ["at"], ["camera.json", "'model'"]),
+    ("camera-model-field-missing", lambda r: _recorded(r, "camera.json", '{"model": {"name": "x"}}'), ["at"],
+     ["camera.json", "camera.width_px: missing"]),
+    ("camera-model-field-text", lambda r: _edit_camera(r, "focal_m", "long"), ["at"],
+     ["camera.json", "camera.focal_m: expected a finite number"]),
     ("colmap-matches-edited", lambda r: same_size_edit(r / "matching/colmap/matches.txt"), ["at"],
      ["colmap/matches.txt", "changed after matching"]),
     ("tiepoints-truth-deleted", lambda r: (r / "matching/tiepoints_truth.csv").unlink(), ["at"],
@@ -173,6 +180,18 @@ DATASET_REFUSALS = [
     ("score-sha", lambda r: same_size_edit(r / "eo/true.csv"), ["score", "--opk", "x.opk"], ["eo/true.csv"]),
 ]
 # fmt: on
+
+
+def _recorded(root: Path, rel: str, text: str) -> None:
+    """Write ``text`` into ``rel`` and record it in the manifest (an edit made "properly")."""
+    (root / rel).write_text(text)
+    remanifest(root, rel)
+
+
+def _edit_camera(root: Path, field: str, value) -> None:
+    cam = json.loads((root / "camera.json").read_text())
+    cam["model"][field] = value
+    _recorded(root, "camera.json", json.dumps(cam))
 
 
 def _manifest_field(root, key, value):
@@ -651,6 +670,9 @@ SCENARIO_REFUSALS = [
     ("wrong-type", 'extends = "ci-at-clean"\n[flight]\naltitude_m = "high"\n', ["flight.altitude_m", "number"]),
     ("out-of-range", 'extends = "ci-at-clean"\n[flight]\nsidelap = 1.5\n', ["flight.sidelap"]),
     ("bad-extends", 'extends = "no-such"\n', ["no-such"]),
+    ("format-conflict", 'extends = "ci-at-clean"\n[render]\nimage_format = "png"\n[realism]\npreset = "survey"\n',
+     ["render.image_format = 'png' conflicts with 'jpeg'", "realism.preset 'survey'"]),
+    ("preset-list", 'extends = "ci-at-clean"\n[realism]\npreset = ["survey"]\n', ["realism.preset", "expected one of"]),
     ("bad-choice", 'extends = "ci-at-clean"\n[flight]\nkind = "circle"\n', ["flight.kind"]),
     ("run-seeds", 'extends = "ci-at-clean"\n[run]\nseeds = 0\n', ["run.seeds"]),
     ("gate-inf", 'extends = "ci-at-clean"\n[gates]\n"x" = { min = 0.0, max = inf, unit = "m" }\n', ["gates.x.max"]),

@@ -87,6 +87,11 @@ def test_opk_round_trip_and_errors(tmp_path, rng):
     (tmp_path / "b.opk").write_text("000000.png,1,2,3,4,5\n")
     with pytest.raises(DatasetError, match=r"b.opk:1: expected 7 or 13 fields"):
         read_opk(tmp_path / "b.opk")
+    text = (tmp_path / "a.opk").read_text()
+    (tmp_path / "c.opk").write_text(text + text)  # every image twice: not 10 of 5 images
+    first = 1 + text.count("\n")
+    with pytest.raises(DatasetError, match=rf"c.opk:{first + 1}: image 000000.png again \(first at line \d+\)"):
+        read_opk(tmp_path / "c.opk")
 
 
 def test_exports_import_back_to_the_same_poses(matched_tiny, tmp_path):

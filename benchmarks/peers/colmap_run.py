@@ -39,7 +39,6 @@ import numpy as np
 
 from scenegen.errors import UavBenchError
 from scenegen.geometry.axes import C_wc_from_opk
-from scenegen.geometry.camera import camera_from_dict
 from scenegen.geometry.rotations import angle_between
 from scenegen.io import dataset as ds
 from scenegen.run import parallel
@@ -74,7 +73,7 @@ def _pycolmap():
 
 
 def _camera_args(d: ds.Dataset) -> tuple[str, str]:
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     f, cx, cy = cam.f_px, cam.cx_px + 0.5, cam.cy_px + 0.5  # COLMAP pixel centres
     if cam.has_distortion:
         return "OPENCV", ",".join(repr(v) for v in (f, f, cx, cy, cam.k1, cam.k2, cam.p1, cam.p2))

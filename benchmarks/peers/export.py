@@ -59,7 +59,7 @@ def _link(src: Path, dst: Path, copy: bool) -> None:
 
 
 def export_colmap(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     names, _, eo, sig = d.eo("eo/measured.csv")
     C_wc = C_wc_from_opk(eo[:, 3:])
     _link(d.root / "images", out / "images", copy)

@@ -52,6 +52,7 @@ def read_opk(path) -> tuple[list[str], np.ndarray, np.ndarray | None]:
     if not path.is_file():
         raise DatasetError(f"{path}: missing")
     names, rows, sig = [], [], []
+    line_of: dict[str, int] = {}
     for no, ln in enumerate(path.read_text().splitlines(), 1):
         s = ln.strip()
         if not s or s.startswith("#"):
@@ -68,6 +69,9 @@ def read_opk(path) -> tuple[list[str], np.ndarray, np.ndarray | None]:
             raise DatasetError(f"{path}:{no}: not a number in {s[:60]!r}") from None
         if not all(math.isfinite(x) for x in v):
             raise DatasetError(f"{path}:{no}: a value is not finite")
+        if f[0] in line_of:
+            raise DatasetError(f"{path}:{no}: image {f[0]} again (first at line {line_of[f[0]]})")
+        line_of[f[0]] = no
         names.append(f[0])
         rows.append(v[:6])
         sig.append(v[6:] if len(v) == 12 else None)

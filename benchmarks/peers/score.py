@@ -15,7 +15,6 @@ import numpy as np
 
 from scenegen.errors import DatasetError
 from scenegen.geometry.axes import C_wc_from_opk, opk_from_C_wc
-from scenegen.geometry.camera import camera_from_dict
 from scenegen.geometry.rotations import angle_between
 from scenegen.io import dataset as ds
 from scenegen.io.interchange import read_tum
@@ -146,7 +145,7 @@ def true_points(d: ds.Dataset, m: ColmapModel, outlier_px: float = 3.0) -> np.nd
     from benchmarks.at import true_point_seen
     from matching.truth import backproject, depth_at, project_w
 
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     names, eo_true = _truth(d)
     at = {n: k for k, n in enumerate(names)}
     C_true = C_wc_from_opk(eo_true[:, 3:])

@@ -20,7 +20,7 @@ import numpy as np
 
 from estimators.at.inputs import read_table
 from estimators.nav.vision import diagonal_intersection, marker_shape_residual
-from scenegen.geometry.camera import camera_from_dict, rays_c
+from scenegen.geometry.camera import rays_c
 from scenegen.io import dataset as ds
 
 THRESHOLDS_PX = (np.inf, 2.0, 1.0, 0.5)
@@ -37,7 +37,7 @@ def _per_marker(path, cols) -> dict:
 
 def measure(root) -> dict:
     d = ds.Dataset(root)
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     survey = ds.read_survey(d)
     det = _per_marker(d.root / "matching" / "landmarks.csv", ("u_px", "v_px"))
     err = _per_marker(d.root / "matching" / "landmarks_truth.csv", ("err_u_px", "err_v_px"))

@@ -171,11 +171,10 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     ``margin_px`` inside the border) and how many of those detected it."""
     from matching.truth import project_w
     from scenegen.geometry.axes import C_wc_from_opk
-    from scenegen.geometry.camera import camera_from_dict
     from scenegen.io import dataset as ds
 
     d = ds.Dataset(run)
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     names, _, true, _ = d.eo("eo/true.csv")
     survey = ds.read_survey(d)
     ids = list(survey)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from scenegen.errors import DatasetError
-from scenegen.geometry.camera import Camera, camera_from_dict, rays_c
+from scenegen.geometry.camera import Camera, rays_c
 from scenegen.io import dataset as ds
 
 from .problem import Block
@@ -43,7 +43,7 @@ def tiepoint_block(d: ds.Dataset) -> Block:
     match = d.root / "matching"
     if not (match / "summary.json").is_file():
         raise DatasetError(f"{d.root}: not matched (no matching/summary.json); run 'uavbench match {d.root}' first")
-    cam = camera_from_dict(d.json("camera.json")["model"])
+    cam = d.camera()
     names, strip, eo, sig = eo_prior(d)
     tp = read_table(match / "tiepoints.csv")
     index = {n: i for i, n in enumerate(names)}

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from scenegen.errors import DatasetError
-from scenegen.geometry.camera import camera_from_dict, rays_c
+from scenegen.geometry.camera import rays_c
 from scenegen.geometry.earth import Anchor
 from scenegen.geometry.rotations import C_nb_from_rpy
 from scenegen.io import dataset as ds
@@ -66,7 +66,7 @@ def images(d: ds.Dataset) -> Images:
     lm = d.root / "matching" / "landmarks.csv"
     if not lm.is_file():
         raise DatasetError(f"{d.root}: no landmark detections; run 'uavbench match {d.root} --landmarks-only' first")
-    camera = camera_from_dict(d.json("camera.json")["model"])
+    camera = d.camera()
     names, t, _, _ = d.eo("eo/measured.csv")
     survey = ds.read_survey(d)
     tab = read_table(lm)

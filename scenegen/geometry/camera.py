@@ -8,6 +8,7 @@ OpenCV camera frame ``c``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -191,4 +192,21 @@ def camera_to_dict(cam: Camera) -> dict:
 
 
 def camera_from_dict(d: dict) -> Camera:
+    """The camera of a dict as :func:`camera_to_dict` writes it, validated: a missing, unknown or
+    non-numeric field raises ``ValueError`` naming it (never a ``TypeError`` from the constructor)."""
+    if not isinstance(d, dict):
+        raise ValueError(f"camera: expected an object of camera fields, got {type(d).__name__}")
+    fields = Camera.__dataclass_fields__
+    unknown = sorted(set(d) - set(fields))
+    if unknown:
+        raise ValueError(f"camera.{unknown[0]}: unknown field; allowed: {', '.join(fields)}")
+    missing = [k for k, f in fields.items() if f.default is dataclasses.MISSING and k not in d]
+    if missing:
+        raise ValueError(f"camera.{missing[0]}: missing")
+    for k, v in d.items():
+        if k == "name":
+            if not isinstance(v, str):
+                raise ValueError(f"camera.name: expected a string, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ValueError(f"camera.{k}: expected a finite number, got {v!r}")
     return Camera(**d)

@@ -465,6 +465,19 @@ class Dataset:
             out.append(got[0])
         return out
 
+    def camera(self):
+        """The camera model of ``camera.json`` (a :class:`scenegen.geometry.camera.Camera`),
+        validated: one line naming the file and the field."""
+        from ..geometry.camera import camera_from_dict
+
+        cam = self.json("camera.json")
+        if not isinstance(cam, dict) or "model" not in cam:
+            raise DatasetError(f"{self.path('camera.json')}: expected an object with the camera's 'model'")
+        try:
+            return camera_from_dict(cam["model"])
+        except ValueError as e:
+            raise DatasetError(f"{self.path('camera.json')}: model: {e}") from None
+
     def image_size(self) -> tuple[int, int]:
         """``(width, height)`` px of every image and depth map, from ``camera.json``."""
         cam = self.json("camera.json")
