@@ -229,10 +229,18 @@ def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
         raise UavBenchError(
             f"{p}: made from inputs that have changed since ({', '.join(changed)}); run 'uavbench run' again"
         )
+    if not isinstance(rep.get("metrics"), dict):
+        raise UavBenchError(f"{p}: 'metrics' must be an object; run 'uavbench run' again")
     if name_or_path is not None:
         gate_list = spec.load(name_or_path)[1]
     else:
-        gate_list = [spec.Gate(g["metric"], g["min"], g["max"], g["unit"], g["stat"]) for g in rep.get("gates", [])]
+        gate_list = []
+        for i, g in enumerate(rep.get("gates") or []):
+            try:
+                gate_list.append(spec.Gate(str(g["metric"]), float(g["min"]), float(g["max"]), str(g["unit"]),
+                                           str(g["stat"])))  # fmt: skip
+            except (KeyError, TypeError, ValueError) as e:
+                raise UavBenchError(f"{p}: gates[{i}]: missing or not a value: {e}; run 'uavbench run' again") from None
     if not gate_list:
         raise UavBenchError(f"{p}: the scenario has no [gates]; give --scenario FILE with a [gates] table")
     return gates_mod.check(rep["metrics"], gate_list)

@@ -94,6 +94,29 @@ def test_opk_round_trip_and_errors(tmp_path, rng):
         read_opk(tmp_path / "c.opk")
 
 
+@pytest.mark.parametrize(
+    "line,match",
+    [
+        ("1\n", r"cameras.txt:2: expected CAMERA_ID MODEL WIDTH HEIGHT"),
+        ("1 PINHOLE 640 480 500 500 320\n", r"cameras.txt:2: expected CAMERA_ID MODEL"),
+        ("1 PINHOLE 640 x 500 500 320 240\n", r"cameras.txt:2: not a number"),
+        ("1 PINHOLE 640 480 500 500 320 240\n1 PINHOLE 640 480 500 500 320 240\n", r"cameras.txt:3: camera 1 again"),
+    ],
+)
+def test_a_colmap_model_with_a_bad_camera_line_is_one_line(tmp_path, line, match):
+    from benchmarks.peers.colmap_model import read_model
+    from scenegen.io.interchange import read_colmap_camera
+
+    (tmp_path / "cameras.txt").write_text("# Camera list\n" + line)
+    for n in ("images", "points3D"):
+        (tmp_path / f"{n}.txt").write_text("# empty\n")
+    with pytest.raises(DatasetError, match=match):
+        read_model(tmp_path)
+    if "again" not in match:
+        with pytest.raises(DatasetError, match=r"cameras.txt:2: "):
+            read_colmap_camera(tmp_path / "cameras.txt")
+
+
 def test_exports_import_back_to_the_same_poses(matched_tiny, tmp_path):
     root = matched_tiny[0]
     d = ds.Dataset(root, verify=False)

@@ -125,10 +125,16 @@ def test_gate_refuses_a_report_whose_inputs_changed(tiny_run, tiny_file, tmp_pat
     shutil.copytree(tiny_run[0], out, symlinks=True)
     assert all(r.passed for r in gate(out))
     s = out / "at" / "summary.json"
-    s.write_text(s.read_text().replace('"draws_run"', '"draws_run_"'))
+    orig = s.read_text()
+    s.write_text(orig.replace('"draws_run"', '"draws_run_"'))
     with pytest.raises(UavBenchError, match=r"made from inputs that have changed since \(at/summary.json\)"):
         gate(out)
+    s.write_text(orig)
     rep = json.loads((out / "report.json").read_text())
+    edited = {**rep, "gates": [{k: v for k, v in g.items() if k != "min"} for g in rep["gates"]]}
+    (out / "report.json").write_text(json.dumps(edited))
+    with pytest.raises(UavBenchError, match=r"report.json: gates\[0\]: missing or not a value"):
+        gate(out)
     del rep["inputs"]
     (out / "report.json").write_text(json.dumps(rep))
     with pytest.raises(UavBenchError, match="does not record its inputs"):

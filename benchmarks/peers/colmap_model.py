@@ -74,13 +74,22 @@ def _lines(path: Path) -> list[str]:
 
 def _read_text(folder: Path) -> ColmapModel:
     cams = {}
-    for ln in _lines(folder / "cameras.txt"):
+    path = folder / "cameras.txt"
+    for no, ln in enumerate(path.read_text().splitlines(), 1):
         f = ln.split()
-        if not f:
+        if not f or ln.startswith("#"):
             continue
-        if f[1] not in MODEL_PARAMS or len(f) != 4 + MODEL_PARAMS[f[1]]:
-            raise DatasetError(f"{folder}/cameras.txt: line '{ln[:60]}': unknown model or wrong parameter count")
-        cams[int(f[0])] = ColmapCamera(int(f[0]), f[1], int(f[2]), int(f[3]), tuple(float(v) for v in f[4:]))
+        if len(f) < 4 or f[1] not in MODEL_PARAMS or len(f) != 4 + MODEL_PARAMS[f[1]]:
+            raise DatasetError(
+                f"{path}:{no}: expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS... of a known model, got '{ln[:60]}'"
+            )
+        try:
+            cam = ColmapCamera(int(f[0]), f[1], int(f[2]), int(f[3]), tuple(float(v) for v in f[4:]))
+        except ValueError:
+            raise DatasetError(f"{path}:{no}: not a number in '{ln[:60]}'") from None
+        if cam.camera_id in cams:
+            raise DatasetError(f"{path}:{no}: camera {cam.camera_id} again")
+        cams[cam.camera_id] = cam
     lines = _lines(folder / "images.txt")
     ids, names, cids, q, t, xy, p3 = [], [], [], [], [], [], []
     k = 0

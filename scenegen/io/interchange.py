@@ -97,12 +97,21 @@ def read_colmap_images(path: Path) -> ColmapImages:
 
 
 def read_colmap_camera(path: Path) -> Camera:
-    for ln in Path(path).read_text().splitlines():
+    for no, ln in enumerate(Path(path).read_text().splitlines(), 1):
         if ln.startswith("#") or not ln.strip():
             continue
         f = ln.split()
-        model, w, h = f[1], int(f[2]), int(f[3])
-        p = [float(v) for v in f[4:]]
+        model = f[1] if len(f) > 1 else ""
+        if model not in ("PINHOLE", "OPENCV"):
+            raise DatasetError(f"{path}:{no}: camera model {model!r} is not read here (PINHOLE or OPENCV)")
+        n_params = {"PINHOLE": 4, "OPENCV": 8}[model]
+        if len(f) != 4 + n_params:
+            raise DatasetError(f"{path}:{no}: {model} takes {n_params} parameters: '{ln[:60]}'")
+        try:
+            model, w, h = f[1], int(f[2]), int(f[3])
+            p = [float(v) for v in f[4:]]
+        except ValueError:
+            raise DatasetError(f"{path}:{no}: not a number in '{ln[:60]}'") from None
         if model not in ("PINHOLE", "OPENCV") or p[0] != p[1]:
             raise DatasetError(f"{path}: camera model {model} with fx != fy is not read here")
         dist = dict(zip(("k1", "k2", "p1", "p2"), p[4:8])) if model == "OPENCV" else {}
