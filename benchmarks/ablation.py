@@ -20,6 +20,7 @@ sigma (strips), or the with-DOP position RMSE (figure-eight), and the render tim
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from scenegen import realism, scenario
@@ -57,7 +58,7 @@ def _toml_value(v) -> str:
 
 def row_file(base: str, tables: dict, seeds: int) -> str:
     """A scenario file extending ``base`` with one row's ``[realism]`` and ``[light]`` tables."""
-    src = str(Path(base).resolve()) if Path(base).suffix == ".toml" else base
+    src = os.path.realpath(base) if Path(base).suffix == ".toml" else base
     lines = [f"extends = {_toml_value(src)}"]
     for name, table in tables.items():
         lines.append(f"[{name}]")

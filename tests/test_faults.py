@@ -554,6 +554,20 @@ def test_a_folder_of_dotfiles_is_someone_elses(tmp_path, capsys):
     assert claim(fresh, "dataset") is False
 
 
+def test_a_link_loop_is_one_line(work, tmp_path, capsys):
+    """Links that lead to each other (Path.resolve raised RuntimeError: a traceback)."""
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    assert_refused(capsys, ["render", "ci-at-clean", "--out", tmp_path / "a"], "link that leads nowhere")
+    assert_refused(capsys, ["export", work, "--format", "opk", "--out", tmp_path / "a"], "link that leads nowhere")
+    assert_refused(capsys, ["info", tmp_path / "a"], str(tmp_path / "a"))
+    (work / "images" / "loop.png").symlink_to(work / "images" / "loop.png")
+    m = json.loads((work / ds.MANIFEST).read_text())
+    m["files"]["images/loop.png"] = {"sha256": "0" * 64, "bytes": 1}
+    (work / ds.MANIFEST).write_text(json.dumps(m))
+    assert_refused(capsys, ["info", work], "loop.png")
+
+
 def test_no_output_file_lands_inside_a_managed_folder(work, tmp_path, capsys):
     """--json into a dataset's truth is refused before any work; the truth is as it was."""
     code, err, _ = cli(capsys, "export", work, "--format", "opk", "--out", tmp_path / "opk")

@@ -287,7 +287,7 @@ def export(root, fmt: str, out, copy: bool = False) -> list[str]:
                         f"--out: {out / foreign[0]} was not written by 'uavbench export'; "
                         f"move it out of {out} or choose another --out"
                     )
-        rec = {"format": "uavbench-export", "dataset": str(d.root.resolve()), "export_format": fmt, "copy": copy}
+        rec = {"format": "uavbench-export", "dataset": os.path.realpath(d.root), "export_format": fmt, "copy": copy}
         replaced = sorted(rel for rel in ours if rel.split("/")[0] in made)
         written = {rel: previous[rel] for rel in sorted(ours) if rel not in replaced} | written  # others' kept
         _remove(out, replaced)
@@ -307,7 +307,7 @@ def claim_export_folder(d: ds.Dataset, out: Path) -> None:
     """Refuse an ``--out`` that is the dataset, inside it, a file, another dataset, or a
     non-empty folder that no export of ours wrote (its ``export.json`` says so; see
     :mod:`scenegen.io.ownership`)."""
-    o, r = out.resolve(), d.root.resolve()
+    o, r = Path(os.path.realpath(out)), Path(os.path.realpath(d.root))  # a link loop is a path, not an error
     if o == r or r in o.parents:
         raise DatasetError(f"--out: {out} is inside the dataset {d.root}; choose a folder outside it")
     if o in r.parents:

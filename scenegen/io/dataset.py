@@ -294,8 +294,8 @@ def safe_path(root: Path, rel: str) -> Path:
     parts = Path(rel).parts
     if any(p in ("..", ".") for p in parts):
         raise DatasetError(f"manifest: path {rel!r} leaves the dataset folder")
-    root_r = Path(root).resolve()
-    full = (root_r / rel).resolve()
+    root_r = Path(os.path.realpath(root))  # realpath: a link loop stays a path (Path.resolve raises)
+    full = Path(os.path.realpath(root_r / rel))
     if root_r != full and root_r not in full.parents:
         raise DatasetError(f"manifest: path {rel!r} resolves outside the dataset folder")
     return full

@@ -75,6 +75,8 @@ def check_output_file(path, option: str) -> Path:
     """Refuse an output file that lies inside a dataset, a run, an export or an ablation folder
     (it would overwrite or add to what uavbench manages there), or that is a folder."""
     p = Path(path)
+    if p.is_symlink() and not p.exists():
+        raise DatasetError(f"{option}: {path} is a link that leads nowhere (a loop, or its target is gone)")
     inside = managing_folder(p)
     if inside is not None:
         raise DatasetError(
@@ -104,6 +106,8 @@ def claim(folder, kind: str, option: str = "--out") -> bool:
     empty but for our own temporaries, or holds the record of a ``kind`` folder; otherwise one
     line says why not. Returns True when the folder already holds that record (a resume)."""
     folder = Path(folder)
+    if folder.is_symlink() and not folder.exists():
+        raise DatasetError(f"{option}: {folder} is a link that leads nowhere (a loop, or its target is gone)")
     if folder.exists() and not folder.is_dir():
         raise DatasetError(f"{option}: {folder} is a file, not a folder")
     check_not_inside(folder, option)
