@@ -90,8 +90,9 @@ def run(
     if est == "at" and not s.render.depth:
         raise UavBenchError(f"{s.name}: render.depth = false, but the AT scoring needs depth for tie-point truth")
     root = Path(out)
-    from scenegen.generate import claim_folder, render_dataset
+    from scenegen.generate import claim_folder, make_plan, render_dataset
 
+    make_plan(s)  # a flight the world cannot serve (the camera under the terrain): refused before any line
     claim_folder(root, s)  # another scenario's folder, a file, someone's files: refused, nothing touched
     timing: dict[str, dict] = {}
 

@@ -179,9 +179,27 @@ def make_plan(s: Scenario) -> Plan:
         t.road_count,
         land_cover=s.land_cover.enabled,
     )
+    _check_clearance(pos, fl.exposure_t, spec)
     survey = _survey(s, cam, fl, spec)
     anchor = Anchor(np.radians(s.anchor.lat_deg), np.radians(s.anchor.lon_deg), s.anchor.h_m)
     return Plan(s, cam, anchor, fl, C_bc, C_wc, pos, spec, survey)
+
+
+MIN_CLEARANCE_M = 10.0  # the camera's least height above the terrain surface (docs/scenario-limits.md)
+
+
+def _check_clearance(pos_w, t_s, spec: TerrainSpec) -> None:
+    """Refuse a flight whose camera comes closer to the terrain than :data:`MIN_CLEARANCE_M` at
+    an exposure (under it, the frames render black: the renderer sees the ground from below)."""
+    from .world.terrain import surface_height
+
+    clear = pos_w[:, 2] - surface_height(spec, pos_w[:, 0], pos_w[:, 1])
+    k = int(np.argmin(clear))
+    if clear[k] < MIN_CLEARANCE_M:
+        raise ScenarioError(
+            f"flight: the camera is {clear[k]:.1f} m above the terrain at exposure {k} (t = {t_s[k]:.2f} s), "
+            f"expected at least {MIN_CLEARANCE_M:.0f} m: raise flight.altitude_m or lower terrain.relief_m"
+        )
 
 
 def _survey(s: Scenario, cam: Camera, fl: flights.Flight, spec: TerrainSpec):

@@ -262,11 +262,20 @@ def _check_range(path, value, lo=None, hi=None, lo_open=False, hi_open=False):
         )
 
 
+# physical limits (docs/scenario-limits.md gives each its reason)
+DATUM_H_M = (-500.0, 9000.0)  # the map datum's ellipsoidal height: the Dead Sea's shore to above Everest
+LEVER_ARM_MAX_M = 10.0  # |each component| of the antenna-to-camera offset: beyond any survey airframe
+MARKER_SIDE_MAX_M = 100.0  # a surveyed target's side; and at most half the markers' spacing (they must not touch)
+
+
 def validate(s: Scenario) -> Scenario:
     """Range checks that the types alone cannot express; returns ``s``."""
     _check_range("anchor.lat_deg", s.anchor.lat_deg, -89.0, 89.0)
     _check_range("anchor.lon_deg", s.anchor.lon_deg, -180.0, 180.0)
+    _check_range("anchor.h_m", s.anchor.h_m, *DATUM_H_M)
     _check_range("camera.downscale", s.camera.downscale, 1.0, 64.0)
+    for axis, v in zip("xyz", s.camera.lever_arm_m):
+        _check_range(f"camera.lever_arm_m ({axis})", v, -LEVER_ARM_MAX_M, LEVER_ARM_MAX_M)
     f = s.flight
     _check_range("flight.altitude_m", f.altitude_m, 0.0, 10000.0, lo_open=True)
     _check_range("flight.speed_mps", f.speed_mps, 0.0, 300.0, lo_open=True)
@@ -291,8 +300,8 @@ def validate(s: Scenario) -> Scenario:
             f"terrain.class_weights: expected non-negative weights with a positive sum, got {list(t.class_weights)}"
         )
     _check_range("terrain.road_count", t.road_count, 0, 100)
-    _check_range("markers.side_m", s.markers.side_m, 0.0)
     _check_range("markers.spacing_m", s.markers.spacing_m, 1.0)
+    _check_range("markers.side_m", s.markers.side_m, 0.0, min(MARKER_SIDE_MAX_M, s.markers.spacing_m / 2))
     _check_range("markers.lateral_m", s.markers.lateral_m, 0.0)
     se = s.sensors
     for name in (

@@ -686,6 +686,13 @@ SCENARIO_REFUSALS = [
     ("bad-extends", 'extends = "no-such"\n', ["no-such"]),
     ("format-conflict", 'extends = "ci-at-clean"\n[render]\nimage_format = "png"\n[realism]\npreset = "survey"\n',
      ["render.image_format = 'png' conflicts with 'jpeg'", "realism.preset 'survey'"]),
+    # physical limits (docs/scenario-limits.md)
+    ("datum-deep", 'extends = "ci-at-clean"\n[anchor]\nh_m = -1e7\n', ["anchor.h_m", "-500.0, 9000.0"]),
+    ("lever-arm-huge", 'extends = "ci-at-clean"\n[camera]\nlever_arm_m = [0.0, 1e9, 0.0]\n',
+     ["camera.lever_arm_m (y)"]),
+    ("marker-huge", 'extends = "ci-at-clean"\n[markers]\nside_m = 1e6\n', ["markers.side_m"]),
+    ("camera-under-terrain", 'extends = "ci-at-clean"\n[flight]\naltitude_m = 2.0\nstrip_count = 1\n',
+     ["above the terrain at exposure", "at least 10 m"]),
     ("preset-list", 'extends = "ci-at-clean"\n[realism]\npreset = ["survey"]\n', ["realism.preset", "expected one of"]),
     ("bad-choice", 'extends = "ci-at-clean"\n[flight]\nkind = "circle"\n', ["flight.kind"]),
     ("run-seeds", 'extends = "ci-at-clean"\n[run]\nseeds = 0\n', ["run.seeds"]),

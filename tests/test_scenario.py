@@ -148,3 +148,14 @@ def test_paper_b_at_10_hz_stores_jpeg_and_the_flights_extending_it_keep_png():
     for name, fmt in (("paper-b-figure8", "jpeg"), ("paper-b-figure8-2hz", "png")):
         r = scenario.load(name).realism
         assert (r.preset, r.image_format, r.physical) == ("survey", fmt, True)
+
+
+def test_every_named_scenario_plans_within_the_physical_limits():
+    """docs/scenario-limits.md: each named scenario loads and its flight keeps its clearance."""
+    from scenegen.generate import MIN_CLEARANCE_M, make_plan
+    from scenegen.world.terrain import surface_height
+
+    for name in scenario.names():
+        p = make_plan(scenario.load(name))
+        clear = p.pos_w[:, 2] - surface_height(p.terrain, p.pos_w[:, 0], p.pos_w[:, 1])
+        assert clear.min() >= MIN_CLEARANCE_M, name
