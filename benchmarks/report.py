@@ -8,7 +8,12 @@ unit and its Monte-Carlo statistics, and the stage reports side by side with the
      "metrics": {NAME: {"value": seed-0 value, "unit": UNIT,
                         "seeds": {"n", "mean", "std", "p5", "p50", "p95"}}},   # seeds: where per draw
      "gates": [{"metric", "stat", "min", "max", "unit", "value", "passed", "message"}],
-     "plots": [relative PNG paths], "timing": {STAGE: {"wall_s", "peak_rss_mb", "reused"}}}
+     "plots": [relative PNG paths], "timing": {STAGE: {"wall_s", "peak_rss_mb", "reused"}},
+     "inputs": {"dataset": CONTENT_KEY, "matching/summary.json": SHA256, "at/summary.json": SHA256}}
+
+``inputs`` is what the report was made from (:func:`benchmarks.run.report_inputs`): the
+dataset's content key and the stage summaries' :func:`content_sha256` (their values without
+:data:`RUN_KEYS`, so a resumed or re-run stage that computed the same results has the same).
 
 Metric names: ``at.MODE.{before,after}.AXIS.rmse`` (AXIS X Y Z m, omega phi kappa deg,
 GP_X GP_Y GP_Z m), ``at.MODE.posterior.AXIS``, ``at.MODE.{images,ground_points,ground_points_scored,
@@ -21,10 +26,43 @@ from the matching stage. Everything but ``timing`` is a pure function of the inp
 
 from __future__ import annotations
 
+import hashlib
+import json
+from pathlib import Path
+
 from . import metrics as mx
 from .gates import GateResult
 
 FORMAT, FORMAT_VERSION = "uavbench-report", 1
+
+# what in a stage's JSON depends on how long and where a run took, and how much of it this
+# invocation computed rather than reused: not part of the result
+RUN_KEYS = frozenset(
+    {
+        "wall_s", "timings_s", "timing", "cost_per_imu_sample_us", "speed_over_real_time", "peak_rss_mb",
+        "dataset", "draws_run",
+    }
+)  # fmt: skip
+
+
+def without_run_keys(obj):
+    """``obj`` (parsed JSON) with every :data:`RUN_KEYS` field removed, recursively."""
+    if isinstance(obj, dict):
+        return {k: without_run_keys(v) for k, v in obj.items() if k not in RUN_KEYS}
+    if isinstance(obj, list):
+        return [without_run_keys(v) for v in obj]
+    return obj
+
+
+def content_sha256(path: Path) -> str:
+    """sha256 of a JSON file's values without :data:`RUN_KEYS` (canonical: sorted keys); of its
+    bytes if it is not JSON."""
+    data = Path(path).read_bytes()
+    try:
+        data = json.dumps(without_run_keys(json.loads(data)), sort_keys=True).encode()
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        pass
+    return hashlib.sha256(data).hexdigest()
 
 
 def _metric(out: dict, name: str, values: list, unit: str) -> None:

@@ -205,11 +205,12 @@ REPORT_INPUTS = ("matching/summary.json", "matching/landmarks_summary.json")  # 
 
 
 def report_inputs(root: Path, est: str) -> dict[str, str]:
-    """What a report is made from: the dataset's content key and the sha256 of the stage
-    summaries it reads (JSON-ready; recorded in ``report.json`` and checked again by :func:`gate`)."""
+    """What a report is made from: the dataset's content key and the content sha256 of the stage
+    summaries it reads (:func:`benchmarks.report.content_sha256`; JSON-ready; recorded in
+    ``report.json`` and checked again by :func:`gate`)."""
     root = Path(root)
     rels = [r for r in (*REPORT_INPUTS, f"{est}/summary.json") if (root / r).is_file()]
-    return {"dataset": ds.Dataset(root).content_key} | {r: ds.sha256_file(root / r) for r in rels}
+    return {"dataset": ds.Dataset(root).content_key} | {r: report.content_sha256(root / r) for r in rels}
 
 
 def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:

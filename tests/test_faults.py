@@ -711,12 +711,14 @@ def test_bad_scenario_files_are_refused(case, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("value", [float("nan"), "abc", None])
-def test_gate_fails_a_metric_that_is_not_a_finite_number(value, tmp_path, capsys):
+def test_gate_fails_a_metric_that_is_not_a_finite_number(value, work, capsys):
+    from benchmarks.run import report_inputs
+
     m = {"at.x": {"unit": "m", "value": value, "seeds": None}}
-    rep = {"format": "uavbench-report", "metrics": m,
+    rep = {"format": "uavbench-report", "metrics": m, "estimator": "at", "inputs": report_inputs(work, "at"),
            "gates": [{"metric": "at.x", "min": 0.0, "max": 1.0, "unit": "m", "stat": "value"}]}  # fmt: skip
-    (tmp_path / "report.json").write_text(json.dumps(rep))
-    code, _, out = cli(capsys, "gate", tmp_path)
+    (work / "report.json").write_text(json.dumps(rep))
+    code, _, out = cli(capsys, "gate", work)
     assert code == 1
     assert "FAIL" in out and "inside [" not in out
 

@@ -25,6 +25,14 @@ from scenegen.io import dataset as ds
 from scenegen.io.interchange import colmap_cameras_text, colmap_from_cv
 
 
+def copy_without_feature_cache(src, dst) -> None:
+    """A copy of a matched dataset without its feature cache (matching/features/), with the COLMAP
+    import (matching/colmap/features/) that the matching summary lists."""
+    import shutil
+    from pathlib import Path
+
+    shutil.copytree(src, dst, ignore=lambda d, names: ["features"] if Path(d).name == "matching" else [])
+
 def _rot(rng):
     return rotvec_exp(rng.normal(0, 1.0, 3))
 
@@ -238,12 +246,11 @@ def test_read_model_rejects_bad_input(tmp_path):
 
 
 def test_peer_colmap_on_the_tiny_dataset(matched_tiny, tmp_path):
-    import shutil
 
     from benchmarks.peers.colmap_run import ColmapConfig, run_colmap
 
     root = tmp_path / "ds"
-    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    copy_without_feature_cache(matched_tiny[0], root)
     s = run_colmap(root, ColmapConfig(max_num_features=2048, neighbours=10))
     a = s["scores"]["none"]
     assert a["images_registered"] >= 0.8 * a["images_total"]
@@ -339,12 +346,11 @@ def test_gtsam_projects_our_eo_as_our_collinearity_does(rng):
 
 
 def test_peer_gtsam_at_minimises_the_cost_our_last_round_minimised(matched_tiny, tmp_path):
-    import shutil
 
     from benchmarks.peers.gtsam_at import run_gtsam_at
 
     root = tmp_path / "ds"
-    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    copy_without_feature_cache(matched_tiny[0], root)
     s = run_gtsam_at(root)
     m = s["same_cost"]["started_at_ours"]
     # our AT stops when its corrections fall below 1 mm and 1e-5 rad: started at our solution,
@@ -378,7 +384,7 @@ def test_evo_recomputes_our_trajectory_and_eo_scores(matched_tiny, tiny_nav_data
     from benchmarks.peers.evo_score import run_evo
 
     at_root, nav_root = tmp_path / "at", tmp_path / "nav"
-    shutil.copytree(matched_tiny[0], at_root, ignore=shutil.ignore_patterns("features"))
+    copy_without_feature_cache(matched_tiny[0], at_root)
     shutil.copytree(tiny_nav_dataset[0].root, nav_root)
     run_at(at_root, seeds=1)
     run_nav(nav_root, 1)
@@ -480,12 +486,11 @@ def test_colmap_ba_reaches_the_optimum_of_our_positions_only_cost(rng):
 def test_peer_colmap_ba_on_the_tiny_dataset(matched_tiny, tmp_path):
     """On a single strip COLMAP (no attitude prior) has nothing to hold the roll about the strip
     axis: the report says so, and that our AT without attitudes is singular there."""
-    import shutil
 
     from benchmarks.peers.colmap_ba import run_colmap_ba
 
     root = tmp_path / "ds"
-    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    copy_without_feature_cache(matched_tiny[0], root)
     s = run_colmap_ba(root)
     assert s["peer"]["observations"] > 0 and s["peer"]["solve_s"] > 0
     assert set(s["peer"]["eo"]) >= {"X", "Y", "Z", "omega", "phi", "kappa"}
@@ -574,12 +579,11 @@ def test_theia_at_reaches_the_optimum_of_our_cost(rng):
 
 
 def test_peer_theia_at_on_the_tiny_dataset(matched_tiny, tmp_path):
-    import shutil
 
     from benchmarks.peers.theia_at import run_theia_at
 
     root = tmp_path / "ds"
-    shutil.copytree(matched_tiny[0], root, ignore=shutil.ignore_patterns("features"))
+    copy_without_feature_cache(matched_tiny[0], root)
     from estimators.at.problem import ATConfig
 
     s = run_theia_at(root, ATConfig(thin_per_cell=3))  # fewer tracks per cell: the test's time

@@ -58,17 +58,15 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.report import RUN_KEYS, without_run_keys
 from scenegen.io import dataset as ds
 
 REPO = Path(__file__).resolve().parents[2]
 # what depends on how long and where a run took, and how much of it this invocation computed
-# rather than reused (draws_run, the stage records' "reused"): not part of the result
-TIMING_KEYS = frozenset(
-    {
-        "wall_s", "timings_s", "timing", "cost_per_imu_sample_us", "speed_over_real_time", "peak_rss_mb",
-        "dataset", "draws_run",
-    }
-)  # fmt: skip
+# rather than reused (draws_run, the stage records' "reused"): not part of the result; the same
+# rule as the report's record of its inputs
+TIMING_KEYS = RUN_KEYS
+without_timings = without_run_keys
 SKIP_NAMES = frozenset({".verified.json", "report.md"})
 STAGES = ("render", "match", "at", "nav", "report")
 
@@ -91,15 +89,6 @@ seeds = 3
 """
 
 
-def without_timings(obj):
-    """``obj`` (parsed JSON) with every timing field (and the dataset's path) removed, recursively."""
-    if isinstance(obj, dict):
-        return {k: without_timings(v) for k, v in obj.items() if k not in TIMING_KEYS}
-    if isinstance(obj, list):
-        return [without_timings(v) for v in obj]
-    return obj
-
-
 def snapshot(root: Path, under: str = "", only: tuple[str, ...] = ()) -> dict[str, object]:
     """What the comparison sees of ``root/under``: relative path → sha256 of the bytes, or the
     parsed JSON without timings; ``only`` limits it to those relative paths (files or folders)."""
@@ -116,10 +105,7 @@ def snapshot(root: Path, under: str = "", only: tuple[str, ...] = ()) -> dict[st
         data = p.read_bytes()
         if p.suffix == ".json":
             try:
-                v = without_timings(json.loads(data))
-                if rel == "report.json" and isinstance(v, dict):
-                    v.pop("inputs", None)  # the sha256 of the stage summaries, which hold timings
-                out[rel] = v
+                out[rel] = without_timings(json.loads(data))
                 continue
             except (UnicodeDecodeError, json.JSONDecodeError):
                 pass  # a damaged JSON file is compared by its bytes (and differs)
