@@ -157,10 +157,9 @@ def true_point_seen(obs_track, obs_outlier, track_ids) -> np.ndarray:
 
 def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg: ATConfig):
     from scenegen.generate import make_plan
-    from scenegen.scenario import from_dict
     from scenegen.world.terrain import height_points
 
-    plan = make_plan(from_dict(d.json("scenario.json")))
+    plan = make_plan(d.scenario())
     cam = d.camera()
     names, strip, _, _ = eo_prior(d)
     rng = sensor_rng(seed, "image-noise", draw)
@@ -298,7 +297,7 @@ def _seed_task(root: str, mode: str, k: int, cfg: ATConfig, ikey: str) -> dict:
         full, block, obs, X_true, tp_truth = _mode_a_inputs(d, cfg, ikey)
         block = replace(block, eo_prior=prior)
     else:
-        block, X_true = _mode_b_block(d, eo_true, prior, sig, int(d.json("scenario.json")["seed"]), k, cfg)
+        block, X_true = _mode_b_block(d, eo_true, prior, sig, d.scenario().seed, k, cfg)
     res = adjust(block, replace(cfg, thin_per_cell=0))
     r = score(res, block, eo_true, X_true)
     if mode == "a":

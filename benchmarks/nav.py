@@ -86,19 +86,19 @@ def _imu_draw(d: ds.Dataset, draw: int):
     t, f, w = inputs.imu(d)
     if draw == 0:
         return t, f, w, None
-    sc = d.json("scenario.json")
-    se, seed = sc["sensors"], int(sc["seed"])
+    sc = d.scenario()
+    se, seed = sc.sensors, sc.seed
     _, ft, wt = inputs.imu(d, "imu/truth.csv")
     err = draw_imu_errors(
         sensor_rng(seed, "imu", 1000 + draw),
-        se["accel_bias_mg"],
-        se["accel_vrw_mps_rthr"],
-        se["gyro_bias_dph"],
-        se["gyro_arw_deg_rthr"],
+        se.accel_bias_mg,
+        se.accel_vrw_mps_rthr,
+        se.gyro_bias_dph,
+        se.gyro_arw_deg_rthr,
     )
     fa, wg = imu_measurements(sensor_rng(seed, "imu", 2000 + draw), ft, wt, float(t[1] - t[0]), err)
     e = d.json("imu/errors.json")
-    align = sensor_rng(seed, "align", draw).normal(0.0, 1.0, 3) * np.radians(se["align_sigma_deg"])
+    align = sensor_rng(seed, "align", draw).normal(0.0, 1.0, 3) * np.radians(se.align_sigma_deg)
     return t, fa, wg, np.radians(e["initial_truth"]["rpy_n_deg"]) + align
 
 

@@ -48,11 +48,10 @@ def orthophoto_task(root: str, path: str) -> str:
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     from scenegen.generate import make_plan
     from scenegen.render import render_orthophoto
-    from scenegen.scenario import from_dict
 
     d = ds.Dataset(root)
     x0, x1, y0, y1, gsd = ortho_extent(d)
-    img = render_orthophoto(make_plan(from_dict(d.json("scenario.json"))).scene(), x0, x1, y0, y1, gsd)
+    img = render_orthophoto(make_plan(d.scenario()).scene(), x0, x1, y0, y1, gsd)
     ds.atomic_write_bytes(Path(path), ds.encode_png(img))
     return path
 

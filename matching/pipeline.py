@@ -27,7 +27,6 @@ from scenegen.io import dataset as ds
 from scenegen.io import storage
 from scenegen.run import parallel
 from scenegen.run.progress import Progress
-from scenegen.scenario import from_dict as scenario_from_dict
 from scenegen.world import masks
 
 from . import causes
@@ -99,7 +98,7 @@ def _masks_of(d: ds.Dataset, n: int) -> tuple[list[str] | None, tuple[int, ...]]
     rels = [f"masks/{k:06d}.png" for k in range(n)]
     if not all(r in d.manifest["files"] for r in rels):
         return None, ()
-    sc = scenario_from_dict(d.json("scenario.json"))
+    sc = d.scenario()
     return rels, masks.moving_codes(sc.wind.enabled, sc.traffic.enabled, sc.water.enabled)
 
 
@@ -267,7 +266,7 @@ def match_dataset(
     from .pairs import select_pairs
 
     d = ds.Dataset(root, verify=verify)
-    if not d.json("scenario.json")["render"].get("depth", True):
+    if not d.scenario().render.depth:
         raise MatchingError(
             f"{d.root}: rendered without depth (render.depth = false), which the tie-point truth needs; "
             "use --landmarks-only, or render with depth"

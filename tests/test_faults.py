@@ -132,9 +132,13 @@ DATASET_REFUSALS = [
     ("tracks-truth-deleted", lambda r: (r / "matching/tracks_truth.csv").unlink(), ["at"], ["tracks_truth.csv"]),
     # valid JSON of the wrong shape, recorded in the manifest: one line naming the file and field
     ("camera-json-empty", lambda r: _recorded(r, "camera.json", "{}"), ["at"], ["camera.json", "'model'"]),
-    ("camera-json-list", lambda r: _recorded(r, "camera.json", "[]"), ["at"], ["camera.json", "'model'"]),
-    ("camera-model-field-missing", lambda r: _recorded(r, "camera.json", '{"model": {"name": "x"}}'), ["at"],
+    ("camera-json-list", lambda r: _recorded(r, "camera.json", "[]"), ["at"], ["camera.json", "expected an object"]),
+    ("camera-model-field-missing", lambda r: _edit_json(r, "camera.json", ("model",), {"name": "x"}), ["at"],
      ["camera.json", "camera.width_px: missing"]),
+    ("survey-json-empty", lambda r: _recorded(r, "markers/survey.json", "{}"), ["match"],
+     ["survey.json", "'dictionary'"]),
+    ("scenario-json-empty", lambda r: _recorded(r, "scenario.json", "{}"), ["match"],
+     ["scenario.json", "'name' is missing"]),
     ("camera-model-field-text", lambda r: _edit_camera(r, "focal_m", "long"), ["at"],
      ["camera.json", "camera.focal_m: expected a finite number"]),
     ("colmap-matches-edited", lambda r: same_size_edit(r / "matching/colmap/matches.txt"), ["at"],
@@ -186,6 +190,15 @@ def _recorded(root: Path, rel: str, text: str) -> None:
     """Write ``text`` into ``rel`` and record it in the manifest (an edit made "properly")."""
     (root / rel).write_text(text)
     remanifest(root, rel)
+
+
+def _edit_json(root: Path, rel: str, keys: tuple[str, ...], value) -> None:
+    obj = json.loads((root / rel).read_text())
+    node = obj
+    for k in keys[:-1]:
+        node = node[k]
+    node[keys[-1]] = value
+    _recorded(root, rel, json.dumps(obj))
 
 
 def _edit_camera(root: Path, field: str, value) -> None:
@@ -250,6 +263,13 @@ NAV_REFUSALS = [
      ["survey.csv", "corners"]),
     ("imu-errors-json", lambda r: ((r / "imu/errors.json").write_text("{"), remanifest(r, "imu/errors.json")),
      ["imu/errors.json", "not valid JSON"]),
+    # valid JSON of the wrong shape, recorded in the manifest (JSON_SCHEMAS): one line naming the field
+    ("anchor-json-empty", lambda r: _recorded(r, "anchor.json", "{}"), ["anchor.json", "'lat_deg' is missing"]),
+    ("imu-errors-list", lambda r: _recorded(r, "imu/errors.json", "[]"), ["imu/errors.json", "expected an object"]),
+    ("imu-errors-field", lambda r: _edit_json(r, "imu/errors.json", ("spec", "gyro_bias_dph"), "fast"),
+     ["imu/errors.json", "'spec.gyro_bias_dph'", "finite number"]),
+    ("imu-errors-short", lambda r: _edit_json(r, "imu/errors.json", ("initial_ins_rpy_n_deg",), [1.0, 2.0]),
+     ["imu/errors.json", "'initial_ins_rpy_n_deg'", "a list of 3"]),
     ("nav-seeds-huge", lambda r: None, ["seeds"]),
 ]
 # fmt: on

@@ -118,14 +118,14 @@ def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     T_bs = np.eye(4)
     T_bs[:3, :3] = np.array(cj["C_bc"])
     T_bs[:3, 3] = cj["lever_arm_b_m"]
-    sc = d.json("scenario.json")
+    sc = d.scenario()
     ds.atomic_write_text(
         mav / "cam0" / "sensor.yaml",
         _yaml({
             "sensor_type": "camera",
             "comment": "uavbench: body b is FRD, camera axes OpenCV; T_BS maps camera into body",
             "T_BS": {"cols": 4, "rows": 4, "data": T_bs.ravel().tolist()},
-            "rate_hz": sc["flight"]["frame_rate_hz"],
+            "rate_hz": sc.flight.frame_rate_hz,
             "resolution": [int(cam.width_px), int(cam.height_px)],
             "camera_model": "pinhole",
             "intrinsics": [cam.f_px, cam.f_px, cam.cx_px, cam.cy_px],

@@ -312,6 +312,56 @@ _SCHEMA = {
 }
 
 
+# the dataset's JSON files as their writers make them (scenegen.generate.metadata_files): a field
+# is a type (float: a finite number), a list [type, n] of n of them, or a nested table
+NUM = float
+JSON_SCHEMAS: dict[str, dict] = {
+    "anchor.json": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM},
+    "camera.json": {"model": dict, "C_bc": [[NUM, 3], 3], "lever_arm_b_m": [NUM, 3]},
+    "imu/errors.json": {
+        "rate_hz": NUM,
+        "accel_bias_b_mps2": [NUM, 3],
+        "gyro_bias_b_radps": [NUM, 3],
+        "accel_noise_density_mps_rts": NUM,
+        "gyro_noise_density_rad_rts": NUM,
+        "spec": {"accel_bias_mg": NUM, "accel_vrw_mps_rthr": NUM, "gyro_bias_dph": NUM, "gyro_arw_deg_rthr": NUM,
+                 "align_sigma_deg": [NUM, 3]},  # fmt: skip
+        "initial_truth": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM, "vel_n_mps": [NUM, 3], "rpy_n_deg": [NUM, 3]},
+        "initial_ins_rpy_n_deg": [NUM, 3],
+    },
+    "markers/survey.json": {"dictionary": str},
+    "scenario.json": {"name": str, "seed": int},
+}
+
+
+def check_json(obj, schema, where: str, field: str = "") -> None:
+    """Refuse ``obj`` unless it has every field of ``schema`` with its type (extra fields are
+    allowed: they are documentation); one line names the file and the field."""
+    name = field or "the file"
+    if isinstance(schema, dict):
+        if not isinstance(obj, dict):
+            raise DatasetError(f"{where}: {name}: expected an object, got {type(obj).__name__}")
+        for k, sub in schema.items():
+            path = f"{field}.{k}" if field else k
+            if k not in obj:
+                raise DatasetError(f"{where}: field {path!r} is missing")
+            check_json(obj[k], sub, where, path)
+    elif isinstance(schema, list):
+        item, n = schema
+        if not isinstance(obj, list) or len(obj) != n:
+            raise DatasetError(f"{where}: field {name!r}: expected a list of {n}, got {obj!r:.60}")
+        for i, v in enumerate(obj):
+            check_json(v, item, where, f"{field}[{i}]")
+    elif schema is NUM:
+        if isinstance(obj, bool) or not isinstance(obj, (int, float)) or not np.isfinite(obj):
+            raise DatasetError(f"{where}: field {name!r}: expected a finite number, got {obj!r:.60}")
+    elif schema is int:
+        if isinstance(obj, bool) or not isinstance(obj, int):
+            raise DatasetError(f"{where}: field {name!r}: expected an integer, got {obj!r:.60}")
+    elif not isinstance(obj, schema):
+        raise DatasetError(f"{where}: field {name!r}: expected {schema.__name__}, got {type(obj).__name__}")
+
+
 VERIFIED = ".verified.json"  # size, mtime and sha256 of files already checked (the fast path)
 
 
@@ -413,10 +463,25 @@ class Dataset:
         return hashlib.sha256(json.dumps(self.manifest["files"], sort_keys=True).encode()).hexdigest()
 
     def json(self, rel: str):
+        """The parsed JSON file ``rel``; where :data:`JSON_SCHEMAS` has the file, checked against
+        it (shape, types, finite numbers), so a field read from it is there and of its type."""
         try:
-            return json.loads(self.path(rel).read_text())
+            obj = json.loads(self.path(rel).read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise DatasetError(f"{self.root}/{rel}: not valid JSON ({e})") from None
+        if rel in JSON_SCHEMAS:
+            check_json(obj, JSON_SCHEMAS[rel], f"{self.root}/{rel}")
+        return obj
+
+    def scenario(self):
+        """The dataset's scenario (``scenario.json``), validated field by field."""
+        from ..errors import ScenarioError
+        from ..scenario import from_dict
+
+        try:
+            return from_dict(self.json("scenario.json"))
+        except ScenarioError as e:
+            raise DatasetError(f"{self.root}/scenario.json: {e}") from None
 
     def csv(self, rel: str, finite: bool = True, per_image: bool = False) -> Table:
         """One of the dataset's CSV files (:func:`read_csv`); ``per_image``: one row per frame."""
