@@ -31,6 +31,7 @@ from scenegen.flight.gps_imu import eo_errors as draw_eo_errors
 from scenegen.flight.gps_imu import sensor_rng
 from scenegen.io import dataset as ds
 from scenegen.run import parallel
+from scenegen.scenario import of_dataset as scenario_of_dataset
 
 from . import metrics
 from .cache import cached_draw, draw_record
@@ -159,7 +160,7 @@ def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg:
     from scenegen.generate import make_plan
     from scenegen.world.terrain import height_points
 
-    plan = make_plan(d.scenario())
+    plan = make_plan(scenario_of_dataset(d))
     cam = d.camera()
     names, strip, _, _ = eo_prior(d)
     rng = sensor_rng(seed, "image-noise", draw)
@@ -297,7 +298,7 @@ def _seed_task(root: str, mode: str, k: int, cfg: ATConfig, ikey: str) -> dict:
         full, block, obs, X_true, tp_truth = _mode_a_inputs(d, cfg, ikey)
         block = replace(block, eo_prior=prior)
     else:
-        block, X_true = _mode_b_block(d, eo_true, prior, sig, d.scenario().seed, k, cfg)
+        block, X_true = _mode_b_block(d, eo_true, prior, sig, scenario_of_dataset(d).seed, k, cfg)
     res = adjust(block, replace(cfg, thin_per_cell=0))
     r = score(res, block, eo_true, X_true)
     if mode == "a":

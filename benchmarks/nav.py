@@ -31,6 +31,7 @@ from scenegen.geometry.rotations import C_nb_from_rpy
 from scenegen.io import dataset as ds
 from scenegen.io.interchange import tum_text
 from scenegen.run import parallel
+from scenegen.scenario import of_dataset as scenario_of_dataset
 
 from .cache import cached_draw, draw_record
 from .papers import PAPER_B
@@ -86,7 +87,7 @@ def _imu_draw(d: ds.Dataset, draw: int):
     t, f, w = inputs.imu(d)
     if draw == 0:
         return t, f, w, None
-    sc = d.scenario()
+    sc = scenario_of_dataset(d)
     se, seed = sc.sensors, sc.seed
     _, ft, wt = inputs.imu(d, "imu/truth.csv")
     err = draw_imu_errors(

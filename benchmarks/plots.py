@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from scenegen.io import dataset as ds
+from scenegen.scenario import of_dataset as scenario_of_dataset
 
 ORTHO_MAX_PX = 2400  # the orthophoto's longer side (px)
 
@@ -51,7 +52,7 @@ def orthophoto_task(root: str, path: str) -> str:
 
     d = ds.Dataset(root)
     x0, x1, y0, y1, gsd = ortho_extent(d)
-    img = render_orthophoto(make_plan(d.scenario()).scene(), x0, x1, y0, y1, gsd)
+    img = render_orthophoto(make_plan(scenario_of_dataset(d)).scene(), x0, x1, y0, y1, gsd)
     ds.atomic_write_bytes(Path(path), ds.encode_png(img))
     return path
 

@@ -27,6 +27,7 @@ from scenegen.io import dataset as ds
 from scenegen.io import storage
 from scenegen.run import parallel
 from scenegen.run.progress import Progress
+from scenegen.scenario import of_dataset as scenario_of_dataset
 from scenegen.world import masks
 
 from . import causes
@@ -98,7 +99,7 @@ def _masks_of(d: ds.Dataset, n: int) -> tuple[list[str] | None, tuple[int, ...]]
     rels = [f"masks/{k:06d}.png" for k in range(n)]
     if not all(r in d.manifest["files"] for r in rels):
         return None, ()
-    sc = d.scenario()
+    sc = scenario_of_dataset(d)
     return rels, masks.moving_codes(sc.wind.enabled, sc.traffic.enabled, sc.water.enabled)
 
 
@@ -266,7 +267,7 @@ def match_dataset(
     from .pairs import select_pairs
 
     d = ds.Dataset(root, verify=verify)
-    if not d.scenario().render.depth:
+    if not scenario_of_dataset(d).render.depth:
         raise MatchingError(
             f"{d.root}: rendered without depth (render.depth = false), which the tie-point truth needs; "
             "use --landmarks-only, or render with depth"

@@ -536,6 +536,17 @@ def from_dict(data: dict) -> Scenario:
     return validate(_build(Scenario, data, ""))
 
 
+def of_dataset(d) -> Scenario:
+    """The scenario of dataset ``d`` (a :class:`scenegen.io.dataset.Dataset`; its ``scenario.json``),
+    validated field by field: one line naming the file and the field."""
+    from .errors import DatasetError
+
+    try:
+        return from_dict(d.json("scenario.json"))
+    except ScenarioError as e:
+        raise DatasetError(f"{d.root}/scenario.json: {e}") from None
+
+
 def to_dict(s: Scenario) -> dict:
     def conv(v):
         if isinstance(v, tuple):

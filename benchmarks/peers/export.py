@@ -33,6 +33,7 @@ from scenegen.geometry.camera import camera_from_dict
 from scenegen.io import dataset as ds
 from scenegen.io import ownership
 from scenegen.io.interchange import colmap_cameras_text, colmap_images_text, colmap_points_text, tum_text
+from scenegen.scenario import of_dataset as scenario_of_dataset
 
 from .opk import write_opk
 
@@ -118,7 +119,7 @@ def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     T_bs = np.eye(4)
     T_bs[:3, :3] = np.array(cj["C_bc"])
     T_bs[:3, 3] = cj["lever_arm_b_m"]
-    sc = d.scenario()
+    sc = scenario_of_dataset(d)
     ds.atomic_write_text(
         mav / "cam0" / "sensor.yaml",
         _yaml({

@@ -473,16 +473,6 @@ class Dataset:
             check_json(obj, JSON_SCHEMAS[rel], f"{self.root}/{rel}")
         return obj
 
-    def scenario(self):
-        """The dataset's scenario (``scenario.json``), validated field by field."""
-        from ..errors import ScenarioError
-        from ..scenario import from_dict
-
-        try:
-            return from_dict(self.json("scenario.json"))
-        except ScenarioError as e:
-            raise DatasetError(f"{self.root}/scenario.json: {e}") from None
-
     def csv(self, rel: str, finite: bool = True, per_image: bool = False) -> Table:
         """One of the dataset's CSV files (:func:`read_csv`); ``per_image``: one row per frame."""
         return read_csv(self.path(rel), finite=finite, rows=self.frames if per_image else None)
