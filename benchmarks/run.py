@@ -192,7 +192,7 @@ def run(
         "gates": report.gate_records(results),
         "plots": made,
         "timing": timing,
-        "inputs": report_inputs(root, est),
+        "inputs": report_inputs(root, est, d),
     }
     stage_md = [(root / est / "report.md").read_text()]
     ds.remove_stale_temporaries(root, root / "plots")  # left by a killed report
@@ -204,13 +204,14 @@ def run(
 REPORT_INPUTS = ("matching/summary.json", "matching/landmarks_summary.json")  # besides ESTIMATOR/summary.json
 
 
-def report_inputs(root: Path, est: str) -> dict[str, str]:
+def report_inputs(root: Path, est: str, d: ds.Dataset | None = None) -> dict[str, str]:
     """What a report is made from: the dataset's content key and the content sha256 of the stage
     summaries it reads (:func:`benchmarks.report.content_sha256`; JSON-ready; recorded in
     ``report.json`` and checked again by :func:`gate`)."""
     root = Path(root)
     rels = [r for r in (*REPORT_INPUTS, f"{est}/summary.json") if (root / r).is_file()]
-    return {"dataset": ds.Dataset(root).content_key} | {r: report.content_sha256(root / r) for r in rels}
+    key = (d or ds.Dataset(root)).content_key  # d: the dataset already opened, verified
+    return {"dataset": key} | {r: report.content_sha256(root / r) for r in rels}
 
 
 def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:

@@ -478,11 +478,11 @@ def _refuse_conflicts(data: dict) -> None:
     """Fields a scenario file sets that contradict each other (one would win without a word)."""
     rend, real = data.get("render"), data.get("realism")
     if isinstance(rend, dict) and "image_format" in rend and (real is None or isinstance(real, dict)):
-        fmt = resolve(real).get("image_format")
+        resolved = resolve(real)
+        fmt = resolved.get("image_format")
         if rend["image_format"] != fmt:
-            src = "realism.image_format" if isinstance(real, dict) and "image_format" in real else (
-                f"realism.preset {resolve(real)['preset']!r}"
-            )
+            own = isinstance(real, dict) and "image_format" in real
+            src = "realism.image_format" if own else f"realism.preset {resolved['preset']!r}"
             raise ScenarioError(
                 f"render.image_format = {rend['image_format']!r} conflicts with {fmt!r} from {src}: the images are "
                 "stored as [realism] says; remove render.image_format or make them agree"

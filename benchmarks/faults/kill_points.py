@@ -58,15 +58,10 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.report import RUN_KEYS, without_run_keys
+from benchmarks.report import without_run_keys
 from scenegen.io import dataset as ds
 
 REPO = Path(__file__).resolve().parents[2]
-# what depends on how long and where a run took, and how much of it this invocation computed
-# rather than reused (draws_run, the stage records' "reused"): not part of the result; the same
-# rule as the report's record of its inputs
-TIMING_KEYS = RUN_KEYS
-without_timings = without_run_keys
 SKIP_NAMES = frozenset({".verified.json", "report.md"})
 STAGES = ("render", "match", "at", "nav", "report")
 
@@ -105,7 +100,7 @@ def snapshot(root: Path, under: str = "", only: tuple[str, ...] = ()) -> dict[st
         data = p.read_bytes()
         if p.suffix == ".json":
             try:
-                out[rel] = without_timings(json.loads(data))
+                out[rel] = without_run_keys(json.loads(data))  # the report's rule (RUN_KEYS)
                 continue
             except (UnicodeDecodeError, json.JSONDecodeError):
                 pass  # a damaged JSON file is compared by its bytes (and differs)

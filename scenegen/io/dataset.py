@@ -445,6 +445,7 @@ class Dataset:
                 pass
         self.manifest = m
         self.verified = verify
+        self._size: tuple[int, int] | None = None  # image_size(), once read
 
     def path(self, rel: str) -> Path:
         if rel not in self.manifest["files"]:
@@ -534,13 +535,11 @@ class Dataset:
             raise DatasetError(f"{self.path('camera.json')}: model: {e}") from None
 
     def image_size(self) -> tuple[int, int]:
-        """``(width, height)`` px of every image and depth map, from ``camera.json``."""
-        cam = self.json("camera.json")
-        model = cam.get("model") if isinstance(cam, dict) else None
-        size = tuple(model.get(k) if isinstance(model, dict) else None for k in ("width_px", "height_px"))
-        if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size):
-            raise DatasetError(f"{self.path('camera.json')}: model.width_px and height_px must be positive integers")
-        return size  # type: ignore[return-value]
+        """``(width, height)`` px of every image and depth map, from ``camera.json`` (read once)."""
+        if self._size is None:
+            cam = self.camera()
+            self._size = (cam.width_px, cam.height_px)
+        return self._size
 
     def _check_size(self, rel: str, shape) -> None:
         w, h = self.image_size()
