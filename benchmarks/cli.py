@@ -218,6 +218,25 @@ def _cmd_peer(args) -> int:
     return rc
 
 
+def _peer_colmap_images(args) -> int:
+    from .peers.colmap_images import HELD_OUT, OUT, run_colmap_images
+
+    if args.pipeline != "colmap":
+        raise ValueError("peer: --images-only goes with colmap")
+    s = run_colmap_images(args.dir, progress=lambda m: print(m, file=sys.stderr), hold_camera=args.hold_camera)
+    a, side = s["scores"]["none"], (s["side_channel"] or {}).get("none")
+    print(f"COLMAP {s['colmap']} from the images alone: {a['images_registered']} of {a['images_total']} images "
+          f"registered, {s['wall_s']['total']:.1f} s")  # fmt: skip
+    rows = (("EO X Y Z (m)", ("X", "Y", "Z"), "eo"), ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"))
+    for label, keys, part in rows:
+        line = f"  {label:14s} images only " + " ".join(f"{a[part][k]['rmse']:8.3f}" for k in keys)
+        if side:
+            line += "   side channel " + " ".join(f"{side[part][k]['rmse']:8.3f}" for k in keys)
+        print(line)
+    print(f"results: {args.dir}/{HELD_OUT if args.hold_camera else OUT}/report.md, summary.json")
+    return 0
+
+
 def _run_peer(args) -> int:
     if args.pipeline == "gtsam-at":
         return _peer_gtsam_at(args)
@@ -233,6 +252,10 @@ def _run_peer(args) -> int:
         return _peer_evo(args)
     from .peers.colmap_run import GRAVITY_OUT, OUT, run_colmap
 
+    if args.hold_camera and not args.images_only:
+        raise ValueError("peer: --hold-camera goes with --images-only")
+    if args.images_only:
+        return _peer_colmap_images(args)
     gravity = args.pipeline == "colmap-gravity"
     s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr), gravity=gravity)
     a = s["scores"]["none"]
@@ -357,6 +380,10 @@ def _cmd_export(args) -> int:
 def _cmd_score(args) -> int:
     from .peers.score import score_file
 
+    if args.checkpoints:
+        return _cmd_score_checkpoints(args)
+    if args.at or args.all_markers:
+        raise ValueError("score: --at and --all-markers go with --checkpoints")
     kinds = [(k, getattr(args, k)) for k in ("colmap", "opk", "tum") if getattr(args, k)]
     if len(kinds) != 1:
         raise ValueError("score: give exactly one of --colmap MODEL, --opk FILE, --tum FILE")
@@ -380,6 +407,33 @@ def _cmd_score(args) -> int:
         from scenegen.io import dataset as ds
 
         ds.atomic_write_text(Path(args.json), ds.json_text(s))
+    return 0
+
+
+def _cmd_score_checkpoints(args) -> int:
+    from .checkpoints import score_file
+
+    kinds = [(k, getattr(args, k)) for k in ("colmap", "opk") if getattr(args, k)] + ([("at", None)] if args.at else [])
+    if len(kinds) != 1 or args.tum:
+        raise ValueError("score --checkpoints: give exactly one of --colmap MODEL, --opk FILE, --at")
+    if args.align != "none":
+        raise ValueError("score --checkpoints: the checkpoints are scored absolute (no --align)")
+    if args.json:
+        from scenegen.io.ownership import check_output_file
+
+        check_output_file(args.json, "--json")
+    s = score_file(args.dir, *kinds[0], every_marker=args.all_markers)
+    print(f"{s.input}: {s.checkpoints_scored} of {s.checkpoints_total} checkpoints scored (seen in >= 2 images)")
+    print(f"  RMSE x {s.rmse_x_m:.3f}  y {s.rmse_y_m:.3f}  H {s.rmse_h_m:.3f}  V {s.rmse_v_m:.3f} m; "
+          f"mean {s.mean_m[0]:+.3f} {s.mean_m[1]:+.3f} {s.mean_m[2]:+.3f} m")  # fmt: skip
+    print(f"  ASPRS (2023): horizontal class {s.horizontal_class_cm:g} cm, vertical class {s.vertical_class_cm:g} cm"
+          + ("" if s.meets_asprs_minimum else " (below the standard's minimum of 30 checkpoints)"))  # fmt: skip
+    if args.json:
+        from pathlib import Path
+
+        from scenegen.io import dataset as ds
+
+        ds.atomic_write_text(Path(args.json), ds.json_text(s.to_dict()))
     return 0
 
 
@@ -501,10 +555,21 @@ def main(argv=None) -> int:
         "rewrite DIR/peers/report.md, the table of every peer run on the dataset (each peer run rewrites it too)",
     )  # fmt: skip
     pe.add_argument("dir", help="a rendered dataset (best also matched and adjusted by 'uavbench run')")
+    pe.add_argument(
+        "--images-only", action="store_true", dest="images_only", help="colmap: give COLMAP only the image files"
+    )
+    pe.add_argument(
+        "--hold-camera", action="store_true", dest="hold_camera", help="with --images-only: hold the EXIF's camera"
+    )
     pe.set_defaults(func=_cmd_peer)
-    ex = sub.add_parser("export", help="write a dataset as COLMAP, OPK, EuRoC/ASL or TUM for other pipelines")
+    ex = sub.add_parser(
+        "export",
+        help="write a dataset for other pipelines: COLMAP, OPK, EuRoC/ASL, TUM, ODM, OpenSfM, Metashape, Pix4D",
+    )
     ex.add_argument("dir", help="a dataset folder")
-    ex.add_argument("--format", required=True, choices=["colmap", "opk", "euroc", "tum"])
+    ex.add_argument(
+        "--format", required=True, choices=["colmap", "opk", "euroc", "tum", "odm", "opensfm", "metashape", "pix4d"]
+    )
     ex.add_argument("--out", required=True, help="folder to write into")
     ex.add_argument("--copy", action="store_true", help="copy the images instead of linking them")
     ex.set_defaults(func=_cmd_export)
@@ -517,6 +582,14 @@ def main(argv=None) -> int:
                     help="camera (OpenCV axes; AT metrics, default) or body (FRD; navigation metrics)")  # fmt: skip
     sc.add_argument("--align", choices=["none", "sim3"], default="none",
                     help="none: absolute (default); sim3: after a 7-parameter similarity to the truth")  # fmt: skip
+    sc.add_argument(
+        "--checkpoints", action="store_true", help="score the checkpoints triangulated with the result's cameras"
+    )
+    sc.add_argument("--at", action="store_true", help="with --checkpoints: our AT's at/eo_adjusted.csv")
+    sc.add_argument(
+        "--all-markers", action="store_true", dest="all_markers",
+        help="with --checkpoints: the result used no ground control, so every marker is a checkpoint",
+    )  # fmt: skip
     sc.add_argument("--json", help="also write the scores to this JSON file")
     sc.set_defaults(func=_cmd_score)
     s = sub.add_parser("scenarios", help="list the named scenarios")

@@ -26,11 +26,11 @@ from .camera.optics import LENS_DISTORTION
 from .errors import DatasetError, ScenarioError
 from .flight import flights
 from .flight.gps_imu import (
-    DEG,
     ImuErrors,
+    MeasuredEO,
     draw_imu_errors,
-    eo_errors,
     imu_measurements,
+    measured_eo,
     navigation_truth,
     sensor_rng,
     true_imu,
@@ -42,6 +42,7 @@ from .geometry.axes import MOUNTS, opk_from_C_wc
 from .geometry.camera import Camera
 from .geometry.earth import Anchor
 from .geometry.rotations import q_wxyz_from_matrix, rpy_from_C_nb
+from .image_tags import FlightTags
 from .io import dataset as ds
 from .io import interchange, ownership, storage
 from .realism import WORLD_PRESETS
@@ -49,6 +50,8 @@ from .run import parallel
 from .run.progress import Progress
 from .scenario import Scenario, from_dict, local_datetime, to_dict
 from .scene import Lighting, SceneModel
+from .survey import control
+from .survey.projection import HEIGHTS_ELLIPSOIDAL, map_crs
 from .world import markers, water
 from .world import masks as masks_mod
 from .world.light import Sun, solar_position
@@ -127,6 +130,15 @@ class Plan:
         if not tr.enabled:
             return None
         return traffic(self.terrain, tr.flow_veh_h, tr.speed_mps, sensor_rng(self.scenario.seed, "traffic"))
+
+    @property
+    def measured_eo(self) -> MeasuredEO:
+        """The GPS/IMU EO of the exposures (the dataset's draw 0): eo/measured.csv and the EXIF."""
+        se = self.scenario.sensors
+        return measured_eo(
+            self.scenario.seed, self.flight.exposure_t, self.pos_w, opk_from_C_wc(self.C_wc),
+            se.eo_position_sigma_m, se.eo_attitude_sigma_deg, se.eo_correlation_s,
+        )  # fmt: skip
 
     def scene(self) -> SceneModel:
         return SceneModel(
@@ -260,6 +272,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     seed = s.seed
     files: dict[str, str] = {}
     names = [image_name(plan.scenario, k) for k in range(plan.frames)]
+    crs = map_crs(s.anchor.lat_deg, s.anchor.lon_deg, s.anchor.epsg)
     files["scenario.json"] = ds.json_text(to_dict(s))
     files["camera.json"] = ds.json_text(
         {
@@ -278,14 +291,14 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     opk = opk_from_C_wc(plan.C_wc)
     t = fl.exposure_t
     se = s.sensors
-    dpos, dang = eo_errors(seed, t, se.eo_position_sigma_m, se.eo_attitude_sigma_deg * DEG, se.eo_correlation_s)
+    meas = plan.measured_eo
     eo_head = ["image", "t_s", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg", "strip"]
     true_rows = np.column_stack([t, plan.pos_w, np.degrees(opk), fl.strip])
     files["eo/true.csv"] = ds.csv_text(eo_head, true_rows, names, int_cols=(7,))
     sig = np.column_stack(
         [np.full((len(t), 3), se.eo_position_sigma_m), np.full((len(t), 3), se.eo_attitude_sigma_deg)]
     )
-    meas_rows = np.column_stack([t, plan.pos_w + dpos, np.degrees(opk + dang), fl.strip, sig])
+    meas_rows = np.column_stack([t, meas.pos_w, np.degrees(meas.opk), fl.strip, sig])
     files["eo/measured.csv"] = ds.csv_text(
         eo_head + ["sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg"],
         meas_rows,
@@ -388,8 +401,16 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
                 "count": len(sv.ids),
                 "corner_order": "ArUco: top-left, top-right, bottom-right, bottom-left of the marker image",
                 "frame": "w (map ENU, m)",
+                "control": {
+                    "file": CONTROL_FILE,
+                    "checkpoints": s.markers.checkpoints,
+                    "centre": "the mean of the marker's four surveyed corners",
+                    "crs": crs.code,
+                    "heights": HEIGHTS_ELLIPSOIDAL,
+                },
             }
         )
+        files[CONTROL_FILE] = control_csv(plan, crs)
     # interchange
     files["colmap/cameras.txt"] = interchange.colmap_cameras_text(cam)
     files["colmap/images.txt"] = interchange.colmap_images_text(names, plan.C_wc, plan.pos_w)
@@ -401,9 +422,31 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
             "h_m": s.anchor.h_m,
             "map_frame": "w: east-north-up tangent plane at the anchor, metres; Earth-fixed",
             "ellipsoid": "WGS-84",
+            "crs": {"epsg": crs.epsg, "name": crs.name, "heights": HEIGHTS_ELLIPSOIDAL},
+            "geoid_undulation_m": s.anchor.geoid_undulation_m,
+            "exif_altitude": "the ellipsoidal height minus geoid_undulation_m (EXIF's GPSAltitude is above sea level)",
         }
     )
     return {k: v.encode("utf-8") for k, v in files.items()}
+
+
+CONTROL_FILE = "markers/control.csv"
+
+
+def control_csv(plan: Plan, crs) -> str:
+    """``markers/control.csv``: each marker's centre (w, the projected CRS, WGS-84) and whether it
+    is a checkpoint (1) or a GCP (0) by ``[markers] checkpoints`` (:mod:`scenegen.survey.control`)."""
+    sv = plan.survey
+    role = control.roles(sv.ids, plan.scenario.markers.checkpoints)
+    X = control.ground_centres(sv.corners_w)
+    lla = plan.anchor.lla_from_w(X)
+    lat, lon = np.degrees(lla[:, 0]), np.degrees(lla[:, 1])
+    e, n = crs.projected_from_lla(lat, lon)
+    check = np.array([role[int(i)] == control.CHECKPOINT for i in sv.ids], float)
+    order = np.argsort(sv.ids)
+    head = ["id", "checkpoint", "X_m", "Y_m", "Z_m", "E_m", "N_m", "h_m", "lat_deg", "lon_deg"]
+    vals = np.column_stack([check, X, e, n, lla[:, 2], lat, lon])[order]
+    return ds.csv_text(head, vals, [str(int(sv.ids[i])) for i in order], int_cols=(0,))
 
 
 def _light_json(plan: Plan) -> dict | None:
@@ -463,16 +506,17 @@ def frame_record_path(root: Path, k: int) -> Path:
     return root / "frames" / f"{frame_name(k)}.json"
 
 
-def frame_done(root: Path, k: int, needs: tuple[str, ...] = ()) -> dict | None:
+def frame_done(root: Path, k: int, needs: tuple[str, ...] = (), metadata: bool = False) -> dict | None:
     """The completion record of frame k if it exists, its files match it and it has the
-    files ``needs`` (relative paths: a mask the scenario now asks for), else None."""
+    files ``needs`` (relative paths: a mask the scenario now asks for) and (``metadata``) an
+    image with its EXIF/XMP (a frame of an older render has none: it is rendered again), else None."""
     rec = frame_record_path(root, k)
     if not rec.is_file():
         return None
     try:
         r = json.loads(rec.read_text())
         ok = all((root / rel).is_file() and ds.sha256_file(root / rel) == h for rel, h in r["files"].items())
-        ok = ok and all(rel in r["files"] for rel in needs)
+        ok = ok and all(rel in r["files"] for rel in needs) and (r.get("metadata") is True or not metadata)
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
         return None
     return r if ok else None
@@ -485,13 +529,15 @@ def frame_needs(s: Scenario, k: int) -> tuple[str, ...]:
 
 def write_frame(
     root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None, camera: dict | None = None,
-    mask: np.ndarray | None = None,
+    mask: np.ndarray | None = None, tag=None,
 ) -> dict:  # fmt: skip
     """The frame's image, (unless None) depth and cause mask, then its completion record
-    (with ``camera``: the frame's exposure time and gain, when the sensor is simulated)."""
+    (with ``camera``: the frame's exposure time and gain, when the sensor is simulated).
+    ``tag(data) -> data``: the image file's bytes with its EXIF/XMP (:class:`FlightTags`)."""
     img_rel, dep_rel = f"images/{image_name(s, k)}", f"depth/{frame_name(k)}.exr"
     r = s.realism
-    ds.atomic_write_bytes(root / img_rel, storage.encode(rgb, r.image_format, r.jpeg_quality))
+    data = storage.encode(rgb, r.image_format, r.jpeg_quality)
+    ds.atomic_write_bytes(root / img_rel, data if tag is None else tag(data))
     files = {img_rel: ds.sha256_file(root / img_rel)}
     if depth is not None:
         ds.write_depth_exr(root / dep_rel, depth, s.render.depth_compression)
@@ -500,7 +546,7 @@ def write_frame(
         mask_rel = f"masks/{frame_name(k)}.png"
         ds.atomic_write_bytes(root / mask_rel, storage.encode_grey_png(mask))
         files[mask_rel] = ds.sha256_file(root / mask_rel)
-    rec = {"frame": k, "files": files, **({"camera": camera} if camera else {})}
+    rec = {"frame": k, "files": files, **({"camera": camera} if camera else {}), **({"metadata": True} if tag else {})}
     ds.atomic_write_text(frame_record_path(root, k), ds.json_text(rec))
     return rec
 
@@ -524,7 +570,8 @@ def _render_task(
         # release the GL context before the interpreter tears down (else PyOpenGL prints
         # its handler table on stdout while deleting it at exit)
         atexit.register(_WORKER["fr"].close)
-    fr = _WORKER["fr"]
+        _WORKER["tags"] = FlightTags(_WORKER["fr"].plan) if _WORKER["fr"].plan.scenario.camera.metadata else None
+    fr, tags = _WORKER["fr"], _WORKER["tags"]
     keep = fr.plan.scenario.render.depth
     out = []
     for k in frames:
@@ -532,7 +579,8 @@ def _render_task(
             os._exit(1)
         rgb, depth = fr.render(k)
         mask = fr.mask(k) if fr.masks else None
-        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None, fr.record(k), mask))
+        tag = None if tags is None else (lambda data, k=k: tags.embed(data, k, *fr.exposure(k)))
+        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None, fr.record(k), mask, tag))
     return out
 
 
@@ -644,7 +692,7 @@ def render_dataset(
             ds.atomic_write_bytes(p, data)
     records: dict[int, dict] = {}
     for k in want:
-        r = frame_done(root, k, frame_needs(s, k))
+        r = frame_done(root, k, frame_needs(s, k), s.camera.metadata)
         if r is not None:
             records[k] = r
     todo = [k for k in want if k not in records]
@@ -676,7 +724,7 @@ def render_dataset(
                         print(warning, file=prog.stream, flush=True)
     for k in range(plan.frames):
         if k not in records:
-            r = frame_done(root, k, frame_needs(s, k))
+            r = frame_done(root, k, frame_needs(s, k), s.camera.metadata)
             if r is not None:
                 records[k] = r
     complete = len(records) == plan.frames

@@ -23,6 +23,8 @@ class AnchorConfig:
     lat_deg: float = 37.5838  # geodetic latitude of the map origin (deg, WGS-84)
     lon_deg: float = 127.0587  # longitude (deg)
     h_m: float = 40.0  # ellipsoidal height of the map datum (m)
+    epsg: int = 0  # the dataset's projected CRS; 0: the anchor's WGS-84 UTM zone (scenegen.survey.projection)
+    geoid_undulation_m: float = 0.0  # geoid above the ellipsoid at the block (m): EXIF altitude = h - this
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,9 @@ class CameraConfig:
     p2: float = 0.0
     mount: str = "nadir"  # nadir | forward (see scenegen.geometry.axes.MOUNTS)
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # camera centre in body FRD (m)
+    metadata: bool = True  # EXIF and XMP in every image, from the measured EO (scenegen.survey; docs/survey.md)
+    make: str = "uavbench"  # EXIF Make
+    model: str = ""  # EXIF Model; empty: the camera preset's name
 
 
 @dataclass(frozen=True)
@@ -76,6 +81,7 @@ class MarkerConfig:
     side_m: float = 0.0  # black-border side (m); 0: 45 pixels at the flight altitude
     spacing_m: float = 60.0  # grid spacing, or mean spacing along the path (m)
     lateral_m: float = 40.0  # path: largest offset from the ground track (m)
+    checkpoints: str = "alternate"  # which markers are checkpoints, never given to a pipeline: alternate | none | all
 
 
 @dataclass(frozen=True)
@@ -179,6 +185,7 @@ CHOICES = {
     "camera.mount": ("nadir", "forward"),
     "flight.kind": ("strips", "figure8"),
     "markers.placement": ("grid", "path", "none"),
+    "markers.checkpoints": ("alternate", "none", "all"),
     "render.image_format": ("png",),
     "render.depth_compression": ("zip", "htj2k"),
     "realism.preset": PRESET_NAMES,
@@ -264,6 +271,7 @@ def _check_range(path, value, lo=None, hi=None, lo_open=False, hi_open=False):
 
 # physical limits (docs/scenario-limits.md gives each its reason)
 DATUM_H_M = (-500.0, 9000.0)  # the map datum's ellipsoidal height: the Dead Sea's shore to above Everest
+GEOID_UNDULATION_M = (-110.0, 90.0)  # EGM2008's extremes are -106 m (Indian Ocean) and +85 m (New Guinea)
 LEVER_ARM_MAX_M = 10.0  # |each component| of the antenna-to-camera offset: beyond any survey airframe
 MARKER_SIDE_MAX_M = 100.0  # a surveyed target's side; and at most half the markers' spacing (they must not touch)
 
@@ -273,6 +281,15 @@ def validate(s: Scenario) -> Scenario:
     _check_range("anchor.lat_deg", s.anchor.lat_deg, -89.0, 89.0)
     _check_range("anchor.lon_deg", s.anchor.lon_deg, -180.0, 180.0)
     _check_range("anchor.h_m", s.anchor.h_m, *DATUM_H_M)
+    _check_range("anchor.geoid_undulation_m", s.anchor.geoid_undulation_m, *GEOID_UNDULATION_M)
+    _check_range("anchor.epsg", s.anchor.epsg, 0, 999_999)
+    from .survey.projection import map_crs
+
+    map_crs(s.anchor.lat_deg, s.anchor.lon_deg, s.anchor.epsg)  # a one-line refusal if it cannot serve
+    for name in ("make", "model"):
+        v = getattr(s.camera, name)
+        if len(v) > 64 or not v.isprintable() or not v.isascii():
+            raise ScenarioError(f"camera.{name}: expected at most 64 printable ASCII characters, got {v!r}")
     _check_range("camera.downscale", s.camera.downscale, 1.0, 64.0)
     for axis, v in zip("xyz", s.camera.lever_arm_m):
         _check_range(f"camera.lever_arm_m ({axis})", v, -LEVER_ARM_MAX_M, LEVER_ARM_MAX_M)
@@ -428,7 +445,7 @@ def _raw(name_or_path: str, chain: tuple[str, ...] = (), base_dir: Path | None =
     key = f"name:{name_or_path}" if name_or_path in names() else f"file:{os.path.realpath(p)}"
     seen = [f"name:{c}" if c in names() else f"file:{os.path.realpath(c)}" for c in chain]
     if key in seen:
-        raise ScenarioError(f"extends: a cycle: {' -> '.join((*chain[seen.index(key):], here))}")
+        raise ScenarioError(f"extends: a cycle: {' -> '.join((*chain[seen.index(key) :], here))}")
     if len(chain) > MAX_EXTENDS:
         raise ScenarioError(f"extends: a chain of more than {MAX_EXTENDS} files ({chain[0]} -> ... -> {here})")
     if name_or_path in names():

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set-up on a Debian machine with Python >= 3.11 (root or sudo, no display, no GPU).
 # Safe to run again: it only installs what is missing.
-#   - Debian's libosmesa6 (off-screen Mesa)
+#   - Debian's libosmesa6 (off-screen Mesa) and libimage-exiftool-perl (exiftool: the tests read
+#     the images' EXIF/XMP with it)
 #   - a virtual environment .venv with this project (editable) and its test extras, at the
 #     versions of scripts/constraints.txt (the ones the tests and gates were measured with)
 #   - PyOpenGL 3.1.10 over pyrender's pin (3.1.0 cannot create an OSMesa context)
@@ -9,13 +10,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; then
-  echo "setup: installing Debian's libosmesa6" >&2
+debs=()
+ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so' || debs+=(libosmesa6)
+command -v exiftool >/dev/null || debs+=(libimage-exiftool-perl)  # the tests read the images' EXIF/XMP with it
+if [ "${#debs[@]}" -gt 0 ]; then
+  echo "setup: installing Debian's ${debs[*]}" >&2
   SUDO=""
   [ "$(id -u)" = 0 ] || SUDO="sudo"
   export DEBIAN_FRONTEND=noninteractive
   $SUDO apt-get update -qq
-  $SUDO apt-get install -y -qq libosmesa6 >/dev/null
+  $SUDO apt-get install -y -qq "${debs[@]}" >/dev/null
 fi
 
 PY="${PYTHON:-python3}"

@@ -321,3 +321,27 @@ def test_csv_text_writes_every_number_as_the_row_by_row_definition(rng):
     assert ds.csv_text(header, rows[:0], [], int_cols=(0,)) == "image,a,b,c,d,e\n"
     with pytest.raises(ValueError, match="integer column 4"):
         ds.csv_text(header, rows, names, int_cols=(4,))
+
+
+def test_frames_without_their_metadata_are_rendered_again(tiny_dataset, tmp_path):
+    """A frame rendered before the images carried EXIF/XMP (its record says nothing of it) is not
+    kept by a resume: the dataset is never half with, half without its metadata."""
+    import json
+
+    from scenegen.survey.embed import read_metadata
+
+    s = scenario.from_dict(tiny_dataset.manifest["scenario"])
+    out = tmp_path / "old"
+    shutil.copytree(tiny_dataset.root, out)
+    (out / "manifest.json").unlink()
+    rec = out / "frames" / "000001.json"
+    r = json.loads(rec.read_text())
+    assert r.pop("metadata") is True
+    img = out / "images" / "000001.png"
+    img.write_bytes(ds.encode_png(ds.decode_png(img.read_bytes())))  # the older render's file: no tags
+    r["files"]["images/000001.png"] = ds.sha256_file(img)
+    rec.write_text(json.dumps(r))
+    res = render_dataset(s, out, workers=1)
+    assert res.complete and res.frames_rendered == 1
+    assert read_metadata(img.read_bytes()) != (None, None)
+    assert (out / "manifest.json").read_bytes() == (tiny_dataset.root / "manifest.json").read_bytes()

@@ -30,6 +30,7 @@ ROOMS_MAY_USE = {
     "scenegen.geometry": ("scenegen.errors",),
     "scenegen.io": ("scenegen.errors", "scenegen.geometry"),
     "scenegen.run": ("scenegen.errors", "scenegen.io"),
+    "scenegen.survey": ("scenegen.errors", "scenegen.geometry", "scenegen.io"),
 }
 
 

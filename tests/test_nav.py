@@ -12,7 +12,6 @@ from estimators.nav.filter import H23, Images, NavConfig, Setup, run
 from estimators.nav.strapdown import NavState, step
 from estimators.nav.vision import (
     VisionError,
-    diagonal_intersection,
     dop,
     marker_shape_residual,
     observation_matrix,
@@ -23,6 +22,7 @@ from estimators.nav.vision import (
 from scenegen import scenario
 from scenegen.generate import make_plan, metadata_files
 from scenegen.geometry.earth import RATE, normal_gravity, radii
+from scenegen.geometry.planar import diagonal_intersection
 from scenegen.geometry.rotations import C_nb_from_rpy, rot_x, rot_z, rpy_from_C_nb
 
 

@@ -742,3 +742,24 @@ def test_a_colmap_point_whose_truth_most_of_its_observations_miss_is_not_scored(
     assert np.isnan(after[p]).all()
     keep = np.arange(len(after)) != p
     np.testing.assert_array_equal(after[keep], before[keep])
+
+
+def test_peer_colmap_from_the_images_alone(matched_tiny, tmp_path):
+    """COLMAP given only the image folder: its camera's focal length and its WGS-84 priors come
+    from the EXIF; the model is put in w by COLMAP's own aligner onto those priors."""
+    from benchmarks.peers.colmap_images import run_colmap_images
+    from benchmarks.peers.colmap_run import ColmapConfig
+
+    root = tmp_path / "ds"
+    copy_without_feature_cache(matched_tiny[0], root)
+    s = run_colmap_images(root, ColmapConfig(max_num_features=2048, neighbours=10), hold_camera=True)
+    r = s["read_from_exif"]
+    f_true = ds.Dataset(root).camera().f_px
+    assert r["cameras"][0]["params"][0] == pytest.approx(f_true, rel=1e-3)
+    assert r["pose_priors"] == s["scores"]["none"]["images_total"] and r["coordinate_systems"] == ["WGS84"]
+    assert r["with_covariance"] == 0  # COLMAP reads no GPS accuracy from the EXIF
+    a = s["scores"]["none"]
+    assert a["images_registered"] >= 0.8 * a["images_total"]
+    assert max(a["eo"][k]["rmse"] for k in ("X", "Y", "Z")) < 5.0  # in the GPS datum, a few sigmas
+    assert s["cameras_refined"][0]["params"][0] == pytest.approx(f_true, rel=1e-3)  # held
+    assert "from the images alone" in (root / "peers" / "colmap-images-held" / "report.md").read_text()

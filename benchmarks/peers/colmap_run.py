@@ -128,6 +128,24 @@ def gravity_similarity(C_wc, pos, down_c, pos_w) -> Similarity:
     return Similarity(scale, C, t)
 
 
+def sift_options(pc, cfg: ColmapConfig, threads: int):
+    """COLMAP's feature extraction options of ``cfg`` (both COLMAP peers use them)."""
+    ext = pc.FeatureExtractionOptions()
+    ext.num_threads = threads
+    ext.sift.max_num_features = cfg.max_num_features
+    ext.sift.first_octave = cfg.first_octave
+    return ext
+
+
+def match_spatially(pc, db_path: Path, cfg: ColmapConfig, threads: int) -> None:
+    """COLMAP's spatial matching (pairs from the priors) and geometric verification, by ``cfg``."""
+    mo = pc.FeatureMatchingOptions()
+    mo.num_threads = threads
+    po = pc.SpatialPairingOptions()
+    po.max_num_neighbors, po.max_distance, po.num_threads = cfg.neighbours, cfg.max_distance_m, threads
+    pc.match_spatial(db_path, matching_options=mo, pairing_options=po, device=pc.Device.cpu)
+
+
 def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[Path, str, dict]:
     """The features and matches stages (in ``peers/colmap``, shared by both mappers): the
     database's path, the stages' key and their wall times."""
@@ -147,10 +165,7 @@ def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[
         say(f"colmap: SIFT features of {len(names)} images")
         reader = pc.ImageReaderOptions()
         reader.camera_model, reader.camera_params = model, params
-        ext = pc.FeatureExtractionOptions()
-        ext.num_threads = threads
-        ext.sift.max_num_features = cfg.max_num_features
-        ext.sift.first_octave = cfg.first_octave
+        ext = sift_options(pc, cfg, threads)
         pc.extract_features(
             db_path, d.root / "images", image_names=list(names), camera_mode=pc.CameraMode.SINGLE,
             reader_options=reader, extraction_options=ext, device=pc.Device.cpu,
@@ -158,6 +173,9 @@ def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[
         at = {n: k for k, n in enumerate(names)}
         db = pc.Database.open(db_path)
         try:
+            # the images' EXIF gave COLMAP WGS-84 priors without a covariance: this run hands it
+            # the side channel instead (the map frame w, with eo/measured.csv's sigmas)
+            db.clear_pose_priors()
             for im in db.read_all_images():
                 k = at[im.name]
                 cov = np.diag(meas_sig[k, :3] ** 2)
@@ -175,11 +193,7 @@ def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[
     t1 = time.perf_counter()
     if not _done(out, "matches", key):
         say("colmap: spatial matching and geometric verification")
-        mo = pc.FeatureMatchingOptions()
-        mo.num_threads = threads
-        po = pc.SpatialPairingOptions()
-        po.max_num_neighbors, po.max_distance, po.num_threads = cfg.neighbours, cfg.max_distance_m, threads
-        pc.match_spatial(db_path, matching_options=mo, pairing_options=po, device=pc.Device.cpu)
+        match_spatially(pc, db_path, cfg, threads)
         _mark(out, "matches", {"key": key, "wall_s": time.perf_counter() - t1})
     wall["matches"] = _done(out, "matches", key)["wall_s"]
     return db_path, key, wall

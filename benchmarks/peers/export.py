@@ -14,6 +14,8 @@
   R = map frame w (ENU), S = body b (FRD), timestamps in ns.
 - ``tum``: ``groundtruth_body.txt``, ``groundtruth_cameras.txt``, ``gps_imu_cameras.txt`` and
   any navigation estimates (``nav_MODE.txt``).
+- ``odm``, ``opensfm``, ``metashape``, ``pix4d``: the survey programs' projects
+  (:mod:`.survey_export`).
 
 Images are linked (symbolic links to the dataset's files), not copied, unless ``copy``.
 """
@@ -36,8 +38,10 @@ from scenegen.io.interchange import colmap_cameras_text, colmap_images_text, col
 from scenegen.scenario import of_dataset as scenario_of_dataset
 
 from .opk import write_opk
+from .survey_export import EXPORTERS as SURVEY_EXPORTERS
+from .survey_export import FORMATS as SURVEY_FORMATS
 
-FORMATS = ("colmap", "opk", "euroc", "tum")
+FORMATS = ("colmap", "opk", "euroc", "tum", *SURVEY_FORMATS)
 
 
 RECORD = ownership.EXPORT_RECORD  # what made the folder and every file it wrote, with their hashes
@@ -275,8 +279,15 @@ def export(root, fmt: str, out, copy: bool = False) -> list[str]:
     stage = ds.temporary_path(out / STAGING)
     stage.mkdir()
     try:
-        made = {"colmap": lambda: export_colmap(d, stage, copy), "opk": lambda: export_opk(d, stage),
-                "euroc": lambda: export_euroc(d, stage, copy), "tum": lambda: export_tum(d, stage)}[fmt]()  # fmt: skip
+        if fmt in SURVEY_EXPORTERS:
+            made = SURVEY_EXPORTERS[fmt](d, stage, lambda src, dst: _link(src, dst, copy))
+        else:
+            made = {
+                "colmap": lambda: export_colmap(d, stage, copy),
+                "opk": lambda: export_opk(d, stage),
+                "euroc": lambda: export_euroc(d, stage, copy),
+                "tum": lambda: export_tum(d, stage),
+            }[fmt]()
         written = {rel: _digest(stage / rel) for top in made for rel in _entries(stage / top, stage)}
         for top in made:  # a name the export needs, held by anything that is not ours: refused
             p = out / top

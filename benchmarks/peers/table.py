@@ -71,6 +71,10 @@ def collect(root) -> dict:
         ("colmap", "COLMAP end to end", "its own features and incremental mapping, GPS priors"),
         ("colmap-gravity", "COLMAP end to end, gravity", "its own features, global mapping with the IMU's gravity, "
          "put in w on the GPS centres"),
+        ("colmap-images", "COLMAP from the images alone", "camera and GPS priors from the EXIF, camera refined, "
+         "aligned to the EXIF's GPS"),
+        ("colmap-images-held", "COLMAP from the images alone, camera held", "camera and GPS priors from the EXIF, "
+         "the EXIF's camera held, aligned to the EXIF's GPS"),
     ):  # fmt: skip
         s = _read(root, name)
         if s is not None and "eo" in s["scores"].get("none", {}):

@@ -19,8 +19,9 @@ import argparse
 import numpy as np
 
 from estimators.at.inputs import read_table
-from estimators.nav.vision import diagonal_intersection, marker_shape_residual
+from estimators.nav.vision import marker_shape_residual
 from scenegen.geometry.camera import rays_c
+from scenegen.geometry.planar import diagonal_intersection
 from scenegen.io import dataset as ds
 
 THRESHOLDS_PX = (np.inf, 2.0, 1.0, 0.5)

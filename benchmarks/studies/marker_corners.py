@@ -16,7 +16,7 @@ Reads ``matching/landmarks.csv`` (the detected corners) and ``matching/landmarks
   each frame's error is new, near 1 when it is the corner's own.
 
 It also gives the error of each marker's **centre** (where the detected corners' diagonals meet,
-:func:`estimators.nav.vision.diagonal_intersection`, against where the true ones' meet), which
+:func:`scenegen.geometry.planar.diagonal_intersection`, against where the true ones' meet), which
 is what the navigation's fixes use, with its own frame-to-frame correlation.
 
 ``--coverage`` counts the views of each surveyed marker wholly inside an image (its four
@@ -106,7 +106,7 @@ def lag_correlation(errors: dict, lag: int) -> tuple[int, float, float]:
 def centre_errors(corners: dict) -> dict[tuple[int, int], np.ndarray]:
     """``{(frame, marker): (1, 2)}``: where the detected corners' diagonals meet minus where
     the true corners' do (px)."""
-    from estimators.nav.vision import diagonal_intersection
+    from scenegen.geometry.planar import diagonal_intersection
 
     keys = list(corners)
     true = np.stack([corners[k][0] for k in keys])

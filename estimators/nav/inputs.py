@@ -10,6 +10,7 @@ import numpy as np
 from scenegen.errors import DatasetError
 from scenegen.geometry.camera import rays_c
 from scenegen.geometry.earth import Anchor
+from scenegen.geometry.planar import diagonal_intersection
 from scenegen.geometry.rotations import C_nb_from_rpy
 from scenegen.io import dataset as ds
 from scenegen.io.interchange import read_euroc_imu
@@ -17,7 +18,7 @@ from scenegen.io.interchange import read_euroc_imu
 from ..at.inputs import read_table
 from .filter import Images, NavConfig, Setup
 from .strapdown import NavState
-from .vision import diagonal_intersection, marker_shape_residual
+from .vision import marker_shape_residual
 
 
 def anchor_of(d: ds.Dataset) -> Anchor:

@@ -32,17 +32,6 @@ class VisionError(UavBenchError):
     """A resection that cannot be solved (too few landmarks, degenerate geometry)."""
 
 
-def diagonal_intersection(corners) -> np.ndarray:
-    """Centre of quadrilaterals ``(k, 4, 2)`` (corners in order): where the diagonals meet, ``(k, 2)``."""
-    c = np.asarray(corners, dtype=float)
-    p, r = c[:, 0], c[:, 2] - c[:, 0]
-    q, s = c[:, 1], c[:, 3] - c[:, 1]
-    cross = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
-    qp = q - p
-    t = (qp[:, 0] * s[:, 1] - qp[:, 1] * s[:, 0]) / cross
-    return p + t[:, None] * r
-
-
 def marker_shape_residual(xy_n, X_w) -> np.ndarray:
     """How far detected corners ``xy_n (k, 4, 2)`` (undistorted normalised image points, OpenCV
     axes, ArUco order) are from the image of their surveyed square ``X_w (k, 4, 3)`` (m) under

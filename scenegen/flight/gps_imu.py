@@ -69,6 +69,22 @@ def eo_errors(seed: int, t, position_sigma_m: float, attitude_sigma_rad: float, 
     return dpos, dang
 
 
+@dataclass(frozen=True)
+class MeasuredEO:
+    """The GPS/IMU exterior orientation of the exposures (``eo/measured.csv``, the images' EXIF/XMP)."""
+
+    pos_w: np.ndarray  # (m, 3) projection centres in w (m)
+    opk: np.ndarray  # (m, 3) omega, phi, kappa (rad)
+    position_sigma_m: float  # 1 sigma per axis
+    attitude_sigma_deg: float  # 1 sigma per angle
+
+
+def measured_eo(seed: int, t, pos_w, opk, position_sigma_m: float, attitude_sigma_deg: float, correlation_s: float):
+    """The dataset's own draw (:func:`eo_errors`, draw 0) added to the true centres and angles."""
+    dpos, dang = eo_errors(seed, t, position_sigma_m, attitude_sigma_deg * DEG, correlation_s)
+    return MeasuredEO(np.asarray(pos_w) + dpos, np.asarray(opk) + dang, position_sigma_m, attitude_sigma_deg)
+
+
 def true_imu(anchor: Anchor, state: TrajectoryState) -> tuple[np.ndarray, np.ndarray]:
     """Error-free specific force f_ib_b (n, 3) m/s^2 and angular rate omega_ib_b (n, 3) rad/s.
 
