@@ -110,7 +110,14 @@ def read_control(d: ds.Dataset) -> Control:
     chk = t.col("checkpoint")
     if not np.all(np.isin(chk, (0.0, 1.0))):
         raise DatasetError(f"{t.path}: checkpoint: expected 0 (GCP) or 1 (checkpoint)")
-    return Control(ids, chk == 1.0, t.cols("X_m", "Y_m", "Z_m"), t.col("E_m"), t.col("N_m"), t.col("h_m"))
+    surveyed = set(ds.read_survey(d))
+    if set(ids.tolist()) != surveyed:
+        odd = sorted(set(ids.tolist()) ^ surveyed)
+        raise DatasetError(f"{t.path}: marker {odd[0]} is in one of it and markers/survey.csv, not in both")
+    o = np.argsort(ids, kind="stable")  # joined by id: the file's row order does not matter
+    return Control(
+        ids[o], (chk == 1.0)[o], t.cols("X_m", "Y_m", "Z_m")[o], t.col("E_m")[o], t.col("N_m")[o], t.col("h_m")[o]
+    )
 
 
 def _landmarks(d: ds.Dataset) -> ds.Table:

@@ -559,9 +559,31 @@ def of_dataset(d) -> Scenario:
     from .errors import DatasetError
 
     try:
-        return from_dict(d.json("scenario.json"))
+        s = from_dict(d.json("scenario.json"))
     except ScenarioError as e:
         raise DatasetError(f"{d.root}/scenario.json: {e}") from None
+    # the manifest keeps the resolved scenario it was written with: a field missing from
+    # scenario.json reads as its default, which must be the value the dataset was made with
+    try:
+        m = from_dict(d.manifest["scenario"])
+    except (ScenarioError, KeyError, TypeError):
+        m = None
+    if m is not None and m != s:
+        raise DatasetError(
+            f"{d.root}/scenario.json: {_first_difference(to_dict(s), to_dict(m))} differs from the scenario "
+            "manifest.json was written with"
+        )
+    return s
+
+
+def _first_difference(a: dict, b: dict, prefix: str = "") -> str:
+    """The dotted path of the first field where two scenario dicts differ."""
+    for k in a:
+        if a[k] != b.get(k):
+            if isinstance(a[k], dict) and isinstance(b.get(k), dict):
+                return _first_difference(a[k], b[k], f"{prefix}{k}.")
+            return f"{prefix}{k}"
+    return prefix.rstrip(".") or "scenario"
 
 
 def to_dict(s: Scenario) -> dict:

@@ -28,7 +28,8 @@ def anchor_of(d: ds.Dataset) -> Anchor:
 
 def imu(d: ds.Dataset, rel: str = "imu/data.csv"):
     """``t_s (n,)``, ``f_b (n, 3)`` (m/s^2), ``w_b (n, 3)`` (rad/s) of an EuRoC IMU file."""
-    t_ns, w, f = read_euroc_imu(d.path(rel))
+    rate = d.json("imu/errors.json")["rate_hz"]
+    t_ns, w, f = read_euroc_imu(d.path(rel), int(round(1e9 / rate)))
     return t_ns * 1e-9, f, w
 
 

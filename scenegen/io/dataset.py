@@ -316,7 +316,8 @@ _SCHEMA = {
 # is a type (float: a finite number), a list [type, n] of n of them, or a nested table
 NUM = float
 JSON_SCHEMAS: dict[str, dict] = {
-    "anchor.json": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM},
+    "anchor.json": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM, "?geoid_undulation_m": NUM,
+                    "?crs": {"epsg": int, "name": str}},  # fmt: skip
     "camera.json": {"model": dict, "C_bc": [[NUM, 3], 3], "lever_arm_b_m": [NUM, 3]},
     "imu/errors.json": {
         "rate_hz": NUM,
@@ -329,9 +330,23 @@ JSON_SCHEMAS: dict[str, dict] = {
         "initial_truth": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM, "vel_n_mps": [NUM, 3], "rpy_n_deg": [NUM, 3]},
         "initial_ins_rpy_n_deg": [NUM, 3],
     },
-    "markers/survey.json": {"dictionary": str},
+    "markers/survey.json": {"dictionary": str, "count": int, "side_m": NUM},
     "scenario.json": {"name": str, "seed": int},
 }
+
+
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs) -> dict:
+    """A JSON object's pairs as a dict, refusing a key given twice (json.loads keeps the last)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
 
 
 def check_json(obj, schema, where: str, field: str = "") -> None:
@@ -342,8 +357,12 @@ def check_json(obj, schema, where: str, field: str = "") -> None:
         if not isinstance(obj, dict):
             raise DatasetError(f"{where}: {name}: expected an object, got {type(obj).__name__}")
         for k, sub in schema.items():
+            optional = k.startswith("?")  # a field later versions added: checked when present
+            k = k.lstrip("?")
             path = f"{field}.{k}" if field else k
             if k not in obj:
+                if optional:
+                    continue
                 raise DatasetError(f"{where}: field {path!r} is missing")
             check_json(obj[k], sub, where, path)
     elif isinstance(schema, list):
@@ -467,9 +486,11 @@ class Dataset:
         """The parsed JSON file ``rel``; where :data:`JSON_SCHEMAS` has the file, checked against
         it (shape, types, finite numbers), so a field read from it is there and of its type."""
         try:
-            obj = json.loads(self.path(rel).read_text())
+            obj = json.loads(self.path(rel).read_text(), object_pairs_hook=_unique_keys)
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise DatasetError(f"{self.root}/{rel}: not valid JSON ({e})") from None
+        except _DuplicateKey as e:
+            raise DatasetError(f"{self.root}/{rel}: field {e.args[0]!r} given twice") from None
         if rel in JSON_SCHEMAS:
             check_json(obj, JSON_SCHEMAS[rel], f"{self.root}/{rel}")
         return obj
@@ -487,6 +508,11 @@ class Dataset:
         t = Table(t.header, [t.names[r] for r in row], t.values[row], t.path)
         eo = np.column_stack([t.cols("X_m", "Y_m", "Z_m"), np.radians(t.cols("omega_deg", "phi_deg", "kappa_deg"))])
         sig = None
+        names = ("sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg")
+        have = [n for n in names if t.has(n)]
+        if have and len(have) != len(names) or rel == "eo/measured.csv" and not have:
+            lack = next(n for n in names if n not in have)
+            raise DatasetError(f"{t.path}: no column {lack!r} (the GPS/IMU EO's sigmas are six columns)")
         if t.has("sigma_X_m"):
             sig = np.column_stack(
                 [
@@ -611,4 +637,7 @@ def read_survey(d: Dataset) -> dict[int, np.ndarray]:
     for key, C in survey.items():
         if not np.all(np.isfinite(C)):
             raise DatasetError(f"{t.path}: marker {key} lacks one of its four corners")
+    count = d.json("markers/survey.json")["count"]
+    if len(survey) != count:
+        raise DatasetError(f"{t.path}: {len(survey)} markers, but markers/survey.json says {count}")
     return survey

@@ -152,11 +152,12 @@ def euroc_imu_text(t_ns, omega_b, f_b) -> str:
     return "\n".join(lines) + "\n"
 
 
-def read_euroc_imu(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def read_euroc_imu(path: Path, period_ns: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Timestamps (n,) ns int64, angular rate (n, 3) rad/s, specific force (n, 3) m/s^2.
 
-    Refuses (file, line and column named) a cell that is not a number, NaN or inf, and
-    timestamps that do not increase."""
+    Refuses (file, line and column named) a cell that is not a number, NaN or inf, timestamps
+    that do not increase, a file without two samples and (``period_ns``: the sampling period the
+    dataset states) a missing or extra sample: a step other than the period (1 ns of rounding)."""
     try:
         lines = Path(path).read_text().splitlines()
     except (OSError, UnicodeDecodeError) as e:
@@ -184,7 +185,17 @@ def read_euroc_imu(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                     ) from None
                 if not np.isfinite(v):
                     raise DatasetError(f"{path}:{k + 2}: column {cols[c].strip()!r}: {cell} (expected a finite number)")
+    if len(body) < 2:
+        raise DatasetError(f"{path}: {len(body)} samples, expected at least 2")
     bad = np.nonzero(np.diff(t) <= 0)[0]
     if len(bad):
         raise DatasetError(f"{path}:{bad[0] + 3}: timestamp does not increase")
+    if period_ns is not None:
+        gap = np.nonzero(np.abs(np.diff(t) - period_ns) > 1)[0]
+        if len(gap):
+            k = int(gap[0])
+            raise DatasetError(
+                f"{path}:{k + 3}: a step of {int(t[k + 1] - t[k])} ns after the sample before, expected the "
+                f"{period_ns} ns period (a sample missing or added)"
+            )
     return t, a[:, :3], a[:, 3:]
