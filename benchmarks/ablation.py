@@ -24,10 +24,13 @@ import os
 from pathlib import Path
 
 from scenegen import realism, scenario
+from scenegen.errors import DatasetError
 from scenegen.io import dataset as ds
 from scenegen.io import ownership
+from scenegen.io.records import NUM, read_json
 
 from .run import run
+from .summaries import read_summary
 
 COLUMNS = [  # (metric key in report.json, label, format)
     ("match.features_per_image_median", "features / image", "{:.0f}"),
@@ -109,8 +112,8 @@ def ablate(name_or_path: str, out, preset: str = "survey", effects=None, seeds: 
         rep = run(str(f), root / "rows" / name, workers=workers, progress=say, tile_cache=root / "tiles")
         m = {k: v["value"] for k, v in rep["metrics"].items() if isinstance(v, dict) and "value" in v}
         summary = root / "rows" / name / "matching" / "summary.json"
-        if summary.is_file():
-            s = json.loads(summary.read_text())
+        s = read_summary(summary, "matching", missing=None)
+        if s is not None:
             if "features_per_image" in s:
                 m["match.features_per_image_median"] = s["features_per_image"]["median"]
             if "true_outliers_by_cause" in s:
@@ -138,14 +141,14 @@ def _render_time(rows: Path, name: str, rep: dict) -> float | None:
     rt = rep["timing"]["render"]
     f = rows / f"{name}.render.json"
     if not rt["reused"]:
-        frames = json.loads((rows / name / "manifest.json").read_text())["frames"]
+        frames = read_json(rows / name / "manifest.json", {"frames": int})["frames"]
         rec = {"seconds_per_frame": rt["wall_s"] / frames, "wall_s": rt["wall_s"], "frames": frames}
         ds.atomic_write_text(f, ds.json_text(rec))
         return rec["seconds_per_frame"]
     try:
-        return float(json.loads(f.read_text())["seconds_per_frame"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+        return float(read_json(f, {"seconds_per_frame": NUM})["seconds_per_frame"])
+    except DatasetError:
+        return None  # not kept, or damaged: the time is unknown, not made up
 
 
 def markdown(res: dict) -> str:

@@ -11,10 +11,13 @@ deleted and the draw recomputed.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from scenegen.errors import DatasetError
 from scenegen.io.dataset import sha256_file
+from scenegen.io.records import read_json
+
+DRAW_RECORD = {"inputs": str, "draw": str, "run": dict, "?files": {"*": str}}  # what draw_record makes
 
 
 def draw_record(key: str, draw: str, run: dict, files: dict[str, str] | None = None) -> dict:
@@ -27,20 +30,14 @@ def cached_draw(path: Path, key: str, draw: str, files_root: Path | None = None,
     """The kept draw at ``path`` if it is whole, is draw ``draw``, was computed from inputs ``key``
     and (``files``, relative to ``files_root``) its output files still hash as it recorded; else None."""
     try:
-        rec = json.loads(Path(path).read_text())
-    except FileNotFoundError:
+        rec = read_json(path, DRAW_RECORD, missing=None)
+    except DatasetError:
+        Path(path).unlink(missing_ok=True)  # damaged: computed again
         return None
-    except (OSError, ValueError):
-        Path(path).unlink(missing_ok=True)
-        return None
-    if not isinstance(rec, dict) or rec.get("inputs") != key or rec.get("draw") != draw:
-        return None
-    if not isinstance(rec.get("run"), dict):
+    if rec is None or rec["inputs"] != key or rec["draw"] != draw:
         return None
     if files:
-        kept = rec.get("files")
-        if not isinstance(kept, dict):
-            return None
+        kept = rec.get("files", {})
         for rel in files:
             p = Path(files_root) / rel
             if not p.is_file() or kept.get(rel) != sha256_file(p):

@@ -10,6 +10,8 @@ import argparse
 import errno
 import sys
 
+from .summaries import read_summary
+
 
 def _positive_int(text: str) -> int:
     try:
@@ -165,7 +167,6 @@ def _print_nav(s: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    import json
     from pathlib import Path
 
     from .run import run
@@ -174,7 +175,7 @@ def _cmd_run(args) -> int:
         args.scenario, args.out, seeds=args.seeds, scheduler=args.scheduler, workers=args.workers,
         progress=lambda m: print(m, file=sys.stderr),
     )  # fmt: skip
-    summary = json.loads((Path(args.out) / rep["estimator"] / "summary.json").read_text())
+    summary = read_summary(Path(args.out) / rep["estimator"] / "summary.json", rep["estimator"])
     (_print_at if rep["estimator"] == "at" else _print_nav)(summary)
     print("  stage      wall (s)  peak memory (MB)")
     for st, t in rep["timing"].items():

@@ -30,6 +30,9 @@ import hashlib
 import json
 from pathlib import Path
 
+from scenegen.errors import DatasetError
+from scenegen.io.records import parse_json
+
 from . import metrics as mx
 from .gates import GateResult
 
@@ -59,9 +62,9 @@ def content_sha256(path: Path) -> str:
     bytes if it is not JSON."""
     data = Path(path).read_bytes()
     try:
-        data = json.dumps(without_run_keys(json.loads(data)), sort_keys=True).encode()
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        pass
+        data = json.dumps(without_run_keys(parse_json(data, str(path))), sort_keys=True).encode()
+    except DatasetError:
+        pass  # hashed by its bytes
     return hashlib.sha256(data).hexdigest()
 
 

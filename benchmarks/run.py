@@ -17,7 +17,6 @@ cluster (:mod:`scenegen.run.parallel`); the results are the same.
 from __future__ import annotations
 
 import contextlib
-import json
 import time
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from matching.config import MatchConfig
 from scenegen import scenario
 from scenegen.errors import DatasetError, UavBenchError
 from scenegen.io import dataset as ds
+from scenegen.io.records import NUM, check_json, read_json
 from scenegen.run import parallel
 
 from . import gates as gates_mod
@@ -46,10 +46,11 @@ def _decodes(png: Path) -> bool:
     return True
 
 
-def _json(path: Path):
+def _json(path: Path, schema=dict):
+    """The JSON file ``path`` if it is there, whole and fits ``schema``, else None."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        return read_json(path, schema, missing=None)
+    except DatasetError:
         return None
 
 
@@ -59,8 +60,8 @@ def _matched(root: Path, config: dict | None, landmarks_only: bool) -> dict | No
     from matching.pipeline import MatchingError, checked_outputs
 
     name = "landmarks_summary.json" if landmarks_only else "summary.json"
-    old = _json(root / "matching" / name)
-    if not isinstance(old, dict) or (config is not None and old.get("config") != config):
+    old = _json(root / "matching" / name, {"?config": dict})
+    if old is None or (config is not None and old.get("config") != config):
         return None
     try:
         checked_outputs(ds.Dataset(root), landmarks_only)
@@ -214,36 +215,40 @@ def report_inputs(root: Path, est: str, d: ds.Dataset | None = None) -> dict[str
     return {"dataset": key} | {r: report.content_sha256(root / r) for r in rels}
 
 
+# report.json as benchmarks.report writes it: the fields gate reads
+REPORT = {
+    "format": str,
+    "estimator": str,
+    "inputs": {"*": str},
+    "metrics": dict,
+    "?gates": [{"metric": str, "min": NUM, "max": NUM, "unit": str, "stat": str}, None],
+}
+
+
 def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
     """Check ``root/report.json`` against the gates of its scenario (or of ``name_or_path``),
     if the report was made from the dataset and stage outputs as they are now."""
     p = Path(root) / "report.json"
-    rep = _json(p)
-    if not isinstance(rep, dict) or rep.get("format") != report.FORMAT:
+    rep = read_json(p, {"format": str}, error=UavBenchError, missing=None) if p.is_file() else None
+    if rep is None or rep["format"] != report.FORMAT:
         raise UavBenchError(f"{p}: no complete run report (run 'uavbench run SCENARIO --out {root}' first)")
-    made_from = rep.get("inputs")
-    if not isinstance(made_from, dict) or not isinstance(rep.get("estimator"), str):
+    if not isinstance(rep.get("inputs"), dict):
         raise UavBenchError(
             f"{p}: the report does not record its inputs (an earlier version's); run 'uavbench run' again"
         )
+    check_json(rep, REPORT, str(p), error=UavBenchError)
     now = report_inputs(Path(root), rep["estimator"])
+    made_from = rep["inputs"]
     changed = sorted(k for k in set(made_from) | set(now) if made_from.get(k) != now.get(k))
     if changed:
         raise UavBenchError(
             f"{p}: made from inputs that have changed since ({', '.join(changed)}); run 'uavbench run' again"
         )
-    if not isinstance(rep.get("metrics"), dict):
-        raise UavBenchError(f"{p}: 'metrics' must be an object; run 'uavbench run' again")
     if name_or_path is not None:
         gate_list = spec.load(name_or_path)[1]
     else:
-        gate_list = []
-        for i, g in enumerate(rep.get("gates") or []):
-            try:
-                gate_list.append(spec.Gate(str(g["metric"]), float(g["min"]), float(g["max"]), str(g["unit"]),
-                                           str(g["stat"])))  # fmt: skip
-            except (KeyError, TypeError, ValueError) as e:
-                raise UavBenchError(f"{p}: gates[{i}]: missing or not a value: {e}; run 'uavbench run' again") from None
+        gate_list = [spec.Gate(g["metric"], float(g["min"]), float(g["max"]), g["unit"], g["stat"])
+                     for g in rep.get("gates", [])]  # fmt: skip
     if not gate_list:
         raise UavBenchError(f"{p}: the scenario has no [gates]; give --scenario FILE with a [gates] table")
     return gates_mod.check(rep["metrics"], gate_list)

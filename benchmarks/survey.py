@@ -9,7 +9,6 @@ scores (:mod:`benchmarks.checkpoints`)."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import cv2
@@ -23,6 +22,8 @@ from scenegen.io import dataset as ds
 from scenegen.survey.attitude import ypr_from_C_wc
 from scenegen.survey.projection import MapCrs, map_crs
 from scenegen.survey.reference import ControlObservation, ControlPoint, ImageReference, label
+
+from .summaries import read_summary
 
 CONTROL_FILE = "markers/control.csv"
 # the accuracy the side files state for the GCPs: a network-RTK survey of targets (1 cm horizontal,
@@ -126,14 +127,11 @@ def _landmarks(d: ds.Dataset) -> ds.Table:
     path = d.root / LANDMARKS
     for summary in ("summary.json", "landmarks_summary.json"):
         sp = d.root / "matching" / summary
-        try:
-            s = json.loads(sp.read_text())
-        except (OSError, ValueError):
+        s = read_summary(sp, "matching", missing=None)
+        if s is None or "landmarks.csv" not in s["files"]:
             continue
-        files = s.get("files") if isinstance(s, dict) else None
-        if not isinstance(files, dict) or "landmarks.csv" not in files:
-            continue
-        if (s.get("inputs") or {}).get("dataset") != d.content_key:
+        files = s["files"]
+        if s["inputs"]["dataset"] != d.content_key:
             raise DatasetError(f"{sp}: made from other dataset files (stale): run 'uavbench match {d.root}' again")
         if not path.is_file() or ds.sha256_file(path) != files["landmarks.csv"]:
             raise DatasetError(

@@ -11,20 +11,19 @@ import concurrent.futures
 import contextlib
 import functools
 import io
-import json
 import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from scenegen.errors import UavBenchError
+from scenegen.errors import DatasetError, UavBenchError
 from scenegen.geometry.axes import C_wc_from_opk
 from scenegen.geometry.camera import photo_mm_from_px
 from scenegen.io import dataset as ds
 from scenegen.io import storage
+from scenegen.io.records import read_json
 from scenegen.run import parallel
 from scenegen.run.progress import Progress
 from scenegen.scenario import of_dataset as scenario_of_dataset
@@ -128,9 +127,11 @@ def _image_size(root: Path) -> tuple[int, int]:
 
 
 def _gray(root: Path, name: str) -> np.ndarray:
-    img = cv2.imread(str(root / "images" / name), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise MatchingError(f"{root}: cannot read images/{name}")
+    path = root / "images" / name
+    try:
+        img = storage.decode_luma(path.read_bytes())
+    except (OSError, DatasetError) as e:
+        raise MatchingError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
     w, h = _image_size(Path(root))
     if img.shape != (h, w):
         got = f"{img.shape[1]} x {img.shape[0]} px"
@@ -359,6 +360,9 @@ def match_dataset(
     return summary
 
 
+SUMMARY_HASHES = {"files": {"*": str}, "inputs": {"dataset": str}}  # what checked_outputs reads of a summary
+
+
 def checked_outputs(d: ds.Dataset, landmarks_only: bool = False) -> dict[str, str]:
     """The sha256 of the matching stage's outputs, after checking that the stage finished
     (its summary is there), was run on this dataset as it is now, and that no output has
@@ -366,17 +370,15 @@ def checked_outputs(d: ds.Dataset, landmarks_only: bool = False) -> dict[str, st
     name = "landmarks_summary.json" if landmarks_only else "summary.json"
     path = d.root / OUT / name
     hint = f"run 'uavbench match {d.root}{' --landmarks-only' if landmarks_only else ''}'"
-    try:
-        s = json.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.is_file():
         if landmarks_only and (d.root / OUT / "summary.json").is_file():
             return checked_outputs(d, False)  # a full match has the landmarks too
-        raise MatchingError(f"{d.root}: not matched (no {OUT}/{name}); {hint} first") from None
-    except (OSError, ValueError):
-        raise MatchingError(f"{path}: damaged (not valid JSON); {hint} again") from None
-    if not isinstance(s, dict) or not isinstance(s.get("files"), dict) or not isinstance(s.get("inputs"), dict):
-        raise MatchingError(f"{path}: written by an older version (no file hashes); {hint} again")
-    if s["inputs"].get("dataset") != d.content_key:
+        raise MatchingError(f"{d.root}: not matched (no {OUT}/{name}); {hint} first")
+    try:
+        s = read_json(path, SUMMARY_HASHES)
+    except DatasetError as e:
+        raise MatchingError(f"{e} (damaged, or written by an older version); {hint} again") from None
+    if s["inputs"]["dataset"] != d.content_key:
         raise MatchingError(f"{path}: the dataset changed after it was matched; {hint} again")
     for rel, h in s["files"].items():
         p = d.root / OUT / rel

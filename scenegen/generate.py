@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import json
 import os
 import platform
 import shutil
@@ -45,6 +44,7 @@ from .geometry.rotations import q_wxyz_from_matrix, rpy_from_C_nb
 from .image_tags import FlightTags
 from .io import dataset as ds
 from .io import interchange, ownership, storage
+from .io.records import read_json
 from .realism import WORLD_PRESETS
 from .run import parallel
 from .run.progress import Progress
@@ -506,6 +506,9 @@ def frame_record_path(root: Path, k: int) -> Path:
     return root / "frames" / f"{frame_name(k)}.json"
 
 
+FRAME_RECORD = {"files": {"*": str}, "?metadata": bool}  # frames/NNNNNN.json, as write_frame makes it
+
+
 def frame_done(root: Path, k: int, needs: tuple[str, ...] = (), metadata: bool = False) -> dict | None:
     """The completion record of frame k if it exists, its files match it and it has the
     files ``needs`` (relative paths: a mask the scenario now asks for) and (``metadata``) an
@@ -514,11 +517,11 @@ def frame_done(root: Path, k: int, needs: tuple[str, ...] = (), metadata: bool =
     if not rec.is_file():
         return None
     try:
-        r = json.loads(rec.read_text())
-        ok = all((root / rel).is_file() and ds.sha256_file(root / rel) == h for rel, h in r["files"].items())
-        ok = ok and all(rel in r["files"] for rel in needs) and (r.get("metadata") is True or not metadata)
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
-        return None
+        r = read_json(rec, FRAME_RECORD)
+    except DatasetError:
+        return None  # a damaged record: the frame is rendered again
+    ok = all((root / rel).is_file() and ds.sha256_file(root / rel) == h for rel, h in r["files"].items())
+    ok = ok and all(rel in r["files"] for rel in needs) and (r.get("metadata") is True or not metadata)
     return r if ok else None
 
 
@@ -604,12 +607,11 @@ def _same_scenario(path: Path, s: Scenario) -> bool:
     table it lacks (``[foliage]``, ``[water]``, ...) is that effect switched off, not the
     preset's: the effect did not exist when the dataset was made."""
     try:
-        data = json.loads(path.read_text())
-        if isinstance(data, dict):
-            for name in WORLD_PRESETS:
-                data.setdefault(name, {"enabled": False})
+        data = read_json(path, dict)
+        for name in WORLD_PRESETS:
+            data.setdefault(name, {"enabled": False})
         return from_dict(data) == s
-    except (ScenarioError, ValueError, TypeError):
+    except (ScenarioError, DatasetError, ValueError, TypeError):
         return False
 
 
@@ -617,10 +619,10 @@ def _how_it_differs(path: Path, s: Scenario) -> str:
     """`` (...)``: the folder's scenario and seed beside the run's, and the tables whose settings
     differ; empty when ``path`` cannot be read as a scenario."""
     try:
-        old = json.loads(path.read_text())
-        name, seed = old["name"], old["seed"]
-    except (OSError, ValueError, TypeError, KeyError):
+        old = read_json(path, ds.JSON_SCHEMAS["scenario.json"])
+    except DatasetError:
         return ""
+    name, seed = old["name"], old["seed"]
     new = to_dict(s)
     tables = sorted(
         k for k in set(old) | set(new) if k not in ("name", "description", "seed") and old.get(k) != new.get(k)

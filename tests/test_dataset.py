@@ -107,7 +107,7 @@ def test_reader_refuses_corruption_and_escaping_paths(tiny_dataset, tmp_path):
     m = json.loads((schema / "manifest.json").read_text())
     m["frames"] = "five"
     (schema / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(DatasetError, match="field 'frames' must be int"):
+    with pytest.raises(DatasetError, match="field 'frames': expected an integer"):
         ds.Dataset(schema)
     with pytest.raises(DatasetError, match="no manifest.json"):
         ds.Dataset(tmp_path)

@@ -132,7 +132,8 @@ DATASET_REFUSALS = [
     ("tracks-truth-deleted", lambda r: (r / "matching/tracks_truth.csv").unlink(), ["at"], ["tracks_truth.csv"]),
     # valid JSON of the wrong shape, recorded in the manifest: one line naming the file and field
     ("camera-json-empty", lambda r: _recorded(r, "camera.json", "{}"), ["at"], ["camera.json", "'model'"]),
-    ("camera-json-list", lambda r: _recorded(r, "camera.json", "[]"), ["at"], ["camera.json", "expected an object"]),
+    ("camera-json-list", lambda r: _recorded(r, "camera.json", "[]"), ["at"],
+     ["camera.json", "expected a JSON object"]),
     ("camera-model-field-missing", lambda r: _edit_json(r, "camera.json", ("model",), {"name": "x"}), ["at"],
      ["camera.json", "camera.width_px: missing"]),
     ("survey-json-empty", lambda r: _recorded(r, "markers/survey.json", "{}"), ["match"],
@@ -265,7 +266,7 @@ NAV_REFUSALS = [
      ["imu/errors.json", "not valid JSON"]),
     # valid JSON of the wrong shape, recorded in the manifest (JSON_SCHEMAS): one line naming the field
     ("anchor-json-empty", lambda r: _recorded(r, "anchor.json", "{}"), ["anchor.json", "'lat_deg' is missing"]),
-    ("imu-errors-list", lambda r: _recorded(r, "imu/errors.json", "[]"), ["imu/errors.json", "expected an object"]),
+    ("imu-errors-list", lambda r: _recorded(r, "imu/errors.json", "[]"), ["imu/errors.json", "expected a JSON object"]),
     ("imu-errors-field", lambda r: _edit_json(r, "imu/errors.json", ("spec", "gyro_bias_dph"), "fast"),
      ["imu/errors.json", "'spec.gyro_bias_dph'", "finite number"]),
     ("imu-errors-short", lambda r: _edit_json(r, "imu/errors.json", ("initial_ins_rpy_n_deg",), [1.0, 2.0]),
@@ -738,9 +739,12 @@ def test_gate_fails_a_metric_that_is_not_a_finite_number(value, work, capsys):
     rep = {"format": "uavbench-report", "metrics": m, "estimator": "at", "inputs": report_inputs(work, "at"),
            "gates": [{"metric": "at.x", "min": 0.0, "max": 1.0, "unit": "m", "stat": "value"}]}  # fmt: skip
     (work / "report.json").write_text(json.dumps(rep))
-    code, _, out = cli(capsys, "gate", work)
-    assert code == 1
-    assert "FAIL" in out and "inside [" not in out
+    code, err, out = cli(capsys, "gate", work)
+    assert code == 1 and "inside [" not in out
+    if isinstance(value, float):  # NaN is not JSON (our writers refuse it): the report is refused as damaged
+        assert len(err) == 1 and "report.json" in err[0] and "NaN is not a JSON number" in err[0]
+    else:
+        assert "FAIL" in out
 
 
 # ----------------------------------------------------------------------------- process hygiene

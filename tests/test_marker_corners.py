@@ -9,6 +9,7 @@ import pytest
 
 from benchmarks.studies import marker_corners as mc
 from scenegen.colour import srgb_from_linear
+from scenegen.errors import DatasetError
 from scenegen.world.markers import aruco_dictionary
 
 CENTRES = [(300.0, 200.0), (700.0, 450.0), (150.0, 600.0)]
@@ -87,7 +88,7 @@ def test_a_truth_file_out_of_step_is_named_with_its_line(tmp_path):
     lines[3], lines[4] = lines[4], lines[3]
     lines[6] = lines[6].rsplit(",", 1)[0] + ",x"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match=r"landmarks_truth.csv:7: err_v_px: expected a number, got 'x'"):
+    with pytest.raises(DatasetError, match=r"landmarks_truth.csv:7: column 'err_v_px': 'x' is not a number"):
         mc.read_corners(root)
     assert mc.main([str(tmp_path / "missing")]) == 1
 

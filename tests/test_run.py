@@ -133,7 +133,7 @@ def test_gate_refuses_a_report_whose_inputs_changed(tiny_run, tiny_file, tmp_pat
     rep = json.loads((out / "report.json").read_text())
     edited = {**rep, "gates": [{k: v for k, v in g.items() if k != "min"} for g in rep["gates"]]}
     (out / "report.json").write_text(json.dumps(edited))
-    with pytest.raises(UavBenchError, match=r"report.json: gates\[0\]: missing or not a value"):
+    with pytest.raises(UavBenchError, match=r"report.json: field 'gates\[0\].min' is missing"):
         gate(out)
     del rep["inputs"]
     (out / "report.json").write_text(json.dumps(rep))

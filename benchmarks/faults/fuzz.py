@@ -36,6 +36,7 @@ import numpy as np
 
 from scenegen.errors import UavBenchError
 from scenegen.io import dataset as ds
+from scenegen.io.records import parse_json, read_json
 
 from .kill_points import link_copy
 
@@ -150,7 +151,7 @@ def _paths(obj, prefix=()):
 
 
 def _json_mutations(text: str, rng) -> dict:
-    obj = json.loads(text)
+    obj = parse_json(text, "the file mutated")
     paths = list(_paths(obj))
     out = {}
     if not paths:
@@ -165,25 +166,25 @@ def _json_mutations(text: str, rng) -> dict:
         return paths[int(rng.integers(len(paths)))]
 
     p, _ = pick()
-    o = json.loads(text)
+    o = parse_json(text, "the file mutated")
     del at(o, p)[p[-1]]
     out["key deleted"] = json.dumps(o)
     p, v = pick()
-    o = json.loads(text)
+    o = parse_json(text, "the file mutated")
     at(o, p)[p[-1]] = "text" if not isinstance(v, str) else 7
     out["type changed"] = json.dumps(o)
     nums = [(p, v) for p, v in paths if isinstance(v, (int, float)) and not isinstance(v, bool)]
     if nums:
         p, _ = nums[int(rng.integers(len(nums)))]
-        o = json.loads(text)
+        o = parse_json(text, "the file mutated")
         at(o, p)[p[-1]] = float("nan")
         out["number NaN"] = json.dumps(o)
-    o = json.loads(text)
+    o = parse_json(text, "the file mutated")
     if isinstance(o, dict):
         o["extra_key"] = 1
         out["key added"] = json.dumps(o)
-        k = next(iter(json.loads(text)))
-        out["key twice"] = "{" + json.dumps(k) + ": 12345," + json.dumps(json.loads(text))[1:]
+        k = next(iter(parse_json(text, "the file mutated")))
+        out["key twice"] = "{" + json.dumps(k) + ": 12345," + json.dumps(parse_json(text, "the file mutated"))[1:]
     return out
 
 
@@ -235,7 +236,7 @@ def _apply(work: Path, rel: str, recorded: bool, what) -> None:
     if what == "readonly":
         os.chmod(p, 0o444)
     if recorded:
-        m = json.loads((work / ds.MANIFEST).read_text())
+        m = read_json(work / ds.MANIFEST, ds.MANIFEST_SCHEMA)
         m["files"][rel] = {"sha256": ds.sha256_file(p), "bytes": p.stat().st_size}
         (work / ds.MANIFEST).unlink()
         (work / ds.MANIFEST).write_text(ds.json_text(m))

@@ -59,7 +59,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.report import without_run_keys
+from scenegen.errors import DatasetError
 from scenegen.io import dataset as ds
+from scenegen.io.records import parse_json
 
 REPO = Path(__file__).resolve().parents[2]
 SKIP_NAMES = frozenset({".verified.json", "report.md"})
@@ -100,9 +102,9 @@ def snapshot(root: Path, under: str = "", only: tuple[str, ...] = ()) -> dict[st
         data = p.read_bytes()
         if p.suffix == ".json":
             try:
-                out[rel] = without_run_keys(json.loads(data))  # the report's rule (RUN_KEYS)
+                out[rel] = without_run_keys(parse_json(data, rel))  # the report's rule (RUN_KEYS)
                 continue
-            except (UnicodeDecodeError, json.JSONDecodeError):
+            except DatasetError:
                 pass  # a damaged JSON file is compared by its bytes (and differs)
         out[rel] = hashlib.sha256(data).hexdigest()
     return out

@@ -27,7 +27,6 @@ model in w), kept when complete; ``summary.json`` (last) and ``report.md``.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -40,6 +39,7 @@ from scenegen.run import parallel
 from scenegen.survey.read import read_tags
 
 from .. import checkpoints
+from ..summaries import read_summary
 from .colmap_model import read_model
 from .colmap_run import OUT as SIDE_CHANNEL_OUT
 from .colmap_run import ColmapConfig, _done, _mark, _pycolmap, _write_model, match_spatially, sift_options
@@ -165,7 +165,8 @@ def run_colmap_images(root, cfg: ColmapConfig = ColmapConfig(), progress=None, h
     except UavBenchError as e:
         summary["checkpoints"] = {"skipped": str(e)}
     side = d.root / SIDE_CHANNEL_OUT / "summary.json"
-    summary["side_channel"] = json.loads(side.read_text())["scores"] if side.is_file() else None
+    side_s = read_summary(side, "peer-colmap", missing=None)
+    summary["side_channel"] = side_s["scores"] if side_s is not None else None
     ds.remove_stale_temporaries(out)
     ds.atomic_write_text(out / "report.md", report(summary, d.camera()))
     ds.atomic_write_text(out / "summary.json", ds.json_text(summary))

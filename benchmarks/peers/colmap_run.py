@@ -29,7 +29,6 @@ as COLMAP binary and text, in w), so a killed run resumes with the stage it was 
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from dataclasses import asdict, dataclass
@@ -37,14 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
-from scenegen.errors import UavBenchError
+from scenegen.errors import DatasetError, UavBenchError
 from scenegen.geometry.axes import C_wc_from_opk
 from scenegen.geometry.rotations import angle_between
 from scenegen.io import dataset as ds
+from scenegen.io.records import read_json
 from scenegen.run import parallel
 
 from .. import metrics
 from ..at import read_eo_adjusted, scored_track_truth
+from ..summaries import read_summary
 from .colmap_model import read_model
 from .score import Similarity, poses_from_colmap, poses_from_opk, score_points, score_poses
 
@@ -85,11 +86,11 @@ def _mark(out: Path, stage: str, info: dict) -> None:
 
 
 def _done(out: Path, stage: str, key: str) -> dict | None:
-    p = out / f"{stage}.done.json"
-    if not p.is_file():
-        return None
-    info = json.loads(p.read_text())
-    return info if info.get("key") == key else None
+    try:
+        info = read_json(out / f"{stage}.done.json", {"key": str}, missing=None)
+    except DatasetError:
+        return None  # damaged: the stage runs again
+    return info if info is not None and info["key"] == key else None
 
 
 def gravity_similarity(C_wc, pos, down_c, pos_w) -> Similarity:
@@ -323,11 +324,11 @@ def _ours(d: ds.Dataset) -> dict | None:
     mt = d.root / "matching" / "summary.json"
     if not (at.is_file() and mt.is_file()):
         return None
-    a = json.loads(at.read_text())
+    a = read_summary(at, "at")
     if "a" not in a["modes"]:
         return None
     r = a["modes"]["a"]["seed0"]
-    w = json.loads(mt.read_text())["wall_s"]
+    w = read_summary(mt, "matching").get("wall_s", {})
     match_s = sum(v for k, v in w.items() if k != "workers")
     out = {
         "eo": {k: r["after"][k] for k in metrics.EO_AXES},

@@ -23,7 +23,6 @@ our estimates is ours, which is what the comparison checks too.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -35,6 +34,8 @@ from scenegen.errors import DatasetError
 from scenegen.geometry.axes import C_wc_from_opk
 from scenegen.io import dataset as ds
 from scenegen.io.interchange import tum_text
+
+from ..summaries import read_summary
 
 OUT = "peers/evo"
 MAX_DIFF_S = 1e-4  # association tolerance: our estimates are stamped at the truth's exposure times
@@ -73,9 +74,9 @@ def _combined(stats: dict, axes) -> float:
 
 def _nav_rows(d: ds.Dataset) -> list[dict]:
     summary = d.root / "nav" / "summary.json"
-    if not summary.is_file():
+    s = read_summary(summary, "nav", missing=None)
+    if s is None:
         return []
-    s = json.loads(summary.read_text())
     rows = []
     for mode, m in s["modes"].items():
         tum = d.root / "nav" / f"{mode}_tum.txt"
@@ -101,7 +102,7 @@ def _at_rows(d: ds.Dataset, out: Path) -> list[dict]:
     summary, eo = d.root / "at" / "summary.json", d.root / "at" / "eo_adjusted.csv"
     if not (summary.is_file() and eo.is_file()):
         return []
-    s = json.loads(summary.read_text())
+    s = read_summary(summary, "at")
     tab = read_table(eo)
     names = [str(n) for n in tab.names]
     all_names, t_s, _, _ = d.eo("eo/measured.csv")  # the images' exposure times

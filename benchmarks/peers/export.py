@@ -22,7 +22,6 @@ Images are linked (symbolic links to the dataset's files), not copied, unless ``
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 from pathlib import Path
@@ -35,6 +34,7 @@ from scenegen.geometry.camera import camera_from_dict
 from scenegen.io import dataset as ds
 from scenegen.io import ownership
 from scenegen.io.interchange import colmap_cameras_text, colmap_images_text, colmap_points_text, tum_text
+from scenegen.io.records import read_json
 from scenegen.scenario import of_dataset as scenario_of_dataset
 
 from .opk import write_opk
@@ -207,13 +207,13 @@ def _previous(out: Path) -> dict[str, str]:
     :func:`_digest`. A record without its files' hashes (an earlier uavbench's) is refused: its
     files cannot be told from the user's."""
     try:
-        rec = json.loads((out / RECORD).read_text())
-    except FileNotFoundError:
+        rec = read_json(out / RECORD, dict, missing={})
+    except DatasetError as e:
+        raise DatasetError(f"{e}; choose another --out") from None
+    if not rec:
         return {}
-    except (OSError, ValueError) as e:
-        raise DatasetError(f"{out / RECORD}: not readable ({e}); choose another --out") from None
-    written = rec.get("written") if isinstance(rec, dict) else None
-    if not isinstance(written, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in written.items()):
+    written = rec.get("written")
+    if not isinstance(written, dict) or not all(isinstance(v, str) for v in written.values()):
         raise DatasetError(
             f"{out / RECORD}: written by an earlier uavbench without its files' hashes, so its files cannot be "
             "told from yours; move what you keep out of the folder and delete it, or choose another --out"

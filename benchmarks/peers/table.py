@@ -10,10 +10,12 @@ each peer on our IMU and our fixes (``gtsam-nav``, ``pyins``). The same metrics 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from scenegen.io import dataset as ds
+from scenegen.io.records import check_json
+
+from ..summaries import PEER_COLMAP_SCORE, read_summary
 
 OUT = "peers"
 EO = ("X", "Y", "Z", "omega", "phi", "kappa")
@@ -21,9 +23,12 @@ GP = ("GP_X", "GP_Y", "GP_Z")
 NAV = ("N", "E", "D", "roll", "pitch", "yaw")
 
 
+PEER_KINDS = {"gtsam-at": "peer-at", "theia-at": "peer-at", "colmap-ba": "peer-at", "gtsam-nav": "peer-nav",
+              "pyins": "peer-nav"}  # fmt: skip  # the rest (colmap, colmap-gravity, ...): peer-colmap
+
+
 def _read(root: Path, name: str) -> dict | None:
-    p = root / OUT / name / "summary.json"
-    return json.loads(p.read_text()) if p.is_file() else None
+    return read_summary(root / OUT / name / "summary.json", PEER_KINDS.get(name, "peer-colmap"), missing=None)
 
 
 def _at_row(label: str, model: str, r: dict, solve_key: str = "solve_s") -> dict:
@@ -79,6 +84,7 @@ def collect(root) -> dict:
         s = _read(root, name)
         if s is not None and "eo" in s["scores"].get("none", {}):
             a = s["scores"]["none"]
+            check_json(a, PEER_COLMAP_SCORE, str(root / OUT / name / "summary.json"), "scores.none")
             row = _at_row(label, f"{how}; {a['images_registered']} of {a['images_total']} images registered", a)
             row["solve_s"] = s["wall_s"]["total"]
             at.append(row)

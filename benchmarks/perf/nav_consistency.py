@@ -14,7 +14,6 @@ landmarks dropped by the shape check and by the landmark gate.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import tempfile
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.nav import run_nav
+from scenegen.io.records import NUM, read_json
 
 NO_SHAPE = {"marker_shape_px": 1e9}
 SETTINGS = (
@@ -40,6 +40,9 @@ SETTINGS = (
 def _rng(v) -> str:
     v = np.asarray(v, dtype=float)
     return f"{v.min():.3g}-{v.max():.3g} (mean {v.mean():.3g})"
+
+
+DRAW = {"run": {"with_dop": {"nees_inside_95pct": NUM, "nis_mean": NUM}}}  # what a kept draw gives this table
 
 
 def main(argv=None) -> int:
@@ -61,10 +64,7 @@ def main(argv=None) -> int:
         shutil.copytree(a.dir, root, copy_function=os.link, ignore=shutil.ignore_patterns("nav", "report.*", "plots"))
         s = run_nav(root, a.seeds, over or None)
         m = s["modes"]["with_dop"]
-        per = [
-            json.loads((root / "nav" / "seeds" / f"{k:03d}.json").read_text())["run"]["with_dop"]
-            for k in range(a.seeds)
-        ]
+        per = [read_json(root / "nav" / "seeds" / f"{k:03d}.json", DRAW)["run"]["with_dop"] for k in range(a.seeds)]
         print(
             f"| {label} | {a.seeds} | {_rng(m['position_rmse_m_over_seeds'])} | {_rng(m['nees_mean_over_seeds'])}"
             f" | {_rng([p['nees_inside_95pct'] for p in per])} | {_rng([p['nis_mean'] for p in per])}"

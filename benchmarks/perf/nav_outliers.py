@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.nav import run_nav
+from benchmarks.summaries import read_summary
 from scenegen.io import dataset as ds
 
 
@@ -56,7 +57,7 @@ def corrupt(root: Path, fraction: float, rng: np.random.Generator) -> dict:
     # a marker id that now appears twice in one image: the detector would keep neither
     p.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
     sp = root / "matching" / "landmarks_summary.json"
-    s = json.loads(sp.read_text())
+    s = read_summary(sp, "matching")
     s["files"]["landmarks.csv"] = ds.sha256_file(p)
     s["corrupted"] = {"fraction": fraction, "wrong_id": wrong_id, "corner_moved": moved, "of": len(keys)}
     ds.atomic_write_text(sp, ds.json_text(s))

@@ -23,9 +23,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from scenegen.io import storage
+
 
 def _sift_counts(path: str) -> tuple[int, list[int]]:
-    img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+    img = storage.decode_luma(Path(path).read_bytes())
     kp = cv2.SIFT_create().detect(img, None)
     h, w = img.shape
     pts = np.array([k.pt for k in kp]).reshape(-1, 2)

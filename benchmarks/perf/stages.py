@@ -21,11 +21,14 @@ import os
 import sys
 from pathlib import Path
 
+from scenegen.errors import DatasetError
+from scenegen.io.records import read_json
+
 
 def _json(path: Path) -> dict | None:
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
+        return read_json(path, dict, missing=None)
+    except DatasetError:
         return None
 
 

@@ -23,13 +23,14 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tomllib
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from benchmarks.studies.texture_stats import linear_luminance, radial_spectrum, slope
+from scenegen.errors import DatasetError
+from scenegen.io import storage
+from scenegen.io.records import NUM, read_toml
 
 REGIONS = Path(__file__).with_name("aerial_regions.toml")
 
@@ -59,13 +60,17 @@ def statistics(windows: np.ndarray) -> dict:
     }
 
 
+# aerial_regions.toml: the photographs' source, and per land cover [photo name, x0, y0, x1, y1] boxes
+REGIONS_SCHEMA = {"source": str, "commit": str, "gsd_m": NUM, "regions": {"*": [[(str, int), 5], None]}}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.studies.aerial_stats", description=__doc__.split("\n")[0])
     ap.add_argument("photos", help="the folder of the photographs (the repository's img/)")
     ap.add_argument("--regions", default=str(REGIONS), help="the regions file (default: the one beside this script)")
     ap.add_argument("--patch", type=int, default=64, help="window side in px (default 64)")
     a = ap.parse_args(argv)
-    spec = tomllib.loads(Path(a.regions).read_text())
+    spec = read_toml(Path(a.regions), REGIONS_SCHEMA)
     cache: dict[str, np.ndarray] = {}
     print(f"# {spec['source']} at {spec['commit'][:7]}, GSD {spec['gsd_m'] * 100:g} cm, windows {a.patch} px, "
           f"load {os.getloadavg()[0]:.1f}")  # fmt: skip
@@ -75,11 +80,11 @@ def main(argv=None) -> int:
         parts = []
         for name, *box in boxes:
             if name not in cache:
-                im = cv2.imread(str(Path(a.photos) / name), cv2.IMREAD_COLOR)
-                if im is None:
+                try:
+                    cache[name] = storage.decode((Path(a.photos) / name).read_bytes())  # RGB
+                except (OSError, DatasetError):
                     print(f"{Path(a.photos) / name}: not found or not an image", file=sys.stderr)
                     return 1
-                cache[name] = im[:, :, ::-1]
             parts.append(region_windows(cache[name], box, a.patch))
         s = statistics(np.concatenate(parts))
         print(f"| {cover} | {s['windows']} | {s['mean']:.3f} | {s['contrast']:.3f} | {s['slope_4_32']:.2f} | "

@@ -36,13 +36,16 @@ an encoded edge that the optics blurred in linear light lies off the edge.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import sys
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+
+from scenegen.errors import DatasetError
+from scenegen.io import dataset as ds
+from scenegen.io import storage
+from scenegen.io.records import read_json
 
 MIN_SEEN = 3  # a corner's mean error is a bias estimate from this many detections on
 
@@ -52,16 +55,21 @@ def read_corners(run: Path) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarra
     that have all four corners."""
     m = Path(run) / "matching"
     out: dict[tuple[int, int], list] = defaultdict(lambda: [np.full((4, 2), np.nan), np.full((4, 2), np.nan)])
-    det, tru = m / "landmarks.csv", m / "landmarks_truth.csv"
-    with open(det, newline="") as fd, open(tru, newline="") as ft:
-        for n, (d, t) in enumerate(zip(csv.DictReader(fd), csv.DictReader(ft), strict=True), start=2):
-            if (d["image"], d["marker"], d["corner"]) != (t["image"], t["marker"], t["corner"]):
-                raise ValueError(f"{tru}:{n}: not the detection of landmarks.csv's line {n}")
-            key = (_number(det, n, d, "image", int, Path(d["image"]).stem), _number(det, n, d, "marker", int))
-            c = _number(det, n, d, "corner", int)
-            e = np.array([_number(tru, n, t, k, float) for k in ("err_u_px", "err_v_px")])
-            out[key][0][c] = np.array([_number(det, n, d, k, float) for k in ("u_px", "v_px")]) - e
-            out[key][1][c] = e
+    det, tru = ds.read_csv(m / "landmarks.csv"), ds.read_csv(m / "landmarks_truth.csv", finite=False)
+    key_d, key_t = det.cols("marker", "corner"), tru.cols("marker", "corner")
+    same = np.array(det.names) == np.array(tru.names) if len(det.names) == len(tru.names) else None
+    if same is None:
+        raise ValueError(f"{tru.path}: {len(tru.names)} rows, landmarks.csv has {len(det.names)}")
+    same &= np.all(key_d == key_t, axis=1)
+    if not same.all():
+        n = int(np.flatnonzero(~same)[0]) + 2
+        raise ValueError(f"{tru.path}:{n}: not the detection of landmarks.csv's line {n}")
+    uv, err = det.cols("u_px", "v_px"), tru.cols("err_u_px", "err_v_px")
+    for i, name in enumerate(det.names):
+        key = (_number(det.path, i + 2, {"image": Path(name).stem}, "image", int), int(key_d[i, 0]))
+        c = int(key_d[i, 1])
+        out[key][0][c] = uv[i] - err[i]
+        out[key][1][c] = err[i]
     return {k: (v[0], v[1]) for k, v in out.items() if np.isfinite(v[1]).all()}
 
 
@@ -171,7 +179,6 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     ``margin_px`` inside the border) and how many of those detected it."""
     from matching.truth import project_w
     from scenegen.geometry.axes import C_wc_from_opk
-    from scenegen.io import dataset as ds
 
     d = ds.Dataset(run)
     cam = d.camera()
@@ -182,9 +189,9 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     tangents = field_tangents(cam)
     lo, hi = margin_px, np.array([cam.width_px, cam.height_px]) - margin_px
     seen: dict[str, set] = defaultdict(set)
-    with open(Path(run) / "matching" / "landmarks.csv", newline="") as f:
-        for row in csv.DictReader(f):
-            seen[row["image"]].add(int(row["marker"]))
+    lm = ds.read_csv(Path(run) / "matching" / "landmarks.csv")
+    for name, marker in zip(lm.names, lm.col("marker").astype(int), strict=True):
+        seen[name].add(int(marker))
     C = C_wc_from_opk(true[:, 3:])
     views, found = defaultdict(int), defaultdict(int)
     for k, name in enumerate(names):
@@ -203,12 +210,10 @@ def no_fix_stretches(run: Path, min_s: float = 2.0) -> tuple[list[tuple[float, f
     """From ``nav/with_dop_epochs.csv``: the stretches of at least ``min_s`` without a vision
     update ``[(t_start, t_end, largest position error m)]``, and the position RMSE (m) over the
     epochs inside them and outside."""
-    path = Path(run) / "nav" / "with_dop_epochs.csv"
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    t = np.array([float(r["t_s"]) for r in rows])
-    up = np.array([int(r["updated"]) for r in rows], dtype=bool)
-    e = np.sqrt(sum(np.array([float(r[f"err_{a}_m"]) for r in rows]) ** 2 for a in "NED"))
+    ep = ds.read_csv(Path(run) / "nav" / "with_dop_epochs.csv", finite=False)
+    t = np.array(ep.names, dtype=float)  # the first column: t_s
+    up = ep.col("updated").astype(bool)
+    e = np.sqrt(sum(ep.col(f"err_{a}_m") ** 2 for a in "NED"))
     out, inside = [], np.zeros(len(t), dtype=bool)
     k = 0
     while k < len(t):
@@ -236,29 +241,28 @@ def normalised_errors(run: Path) -> dict[str, float]:
     epochs of (error / the filter's sigma)^2; 1 for a consistent filter, more where it is
     over-confident. (Roll, pitch and yaw are set against the sigmas of the tilt errors about
     N, E and D, which they equal for a level vehicle.)"""
-    with open(Path(run) / "nav" / "with_dop_epochs.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    return {name: float(np.mean([(float(r[e]) / float(r[sd])) ** 2 for r in rows])) for name, e, sd in STATES}
+    ep = ds.read_csv(Path(run) / "nav" / "with_dop_epochs.csv", finite=False)
+    return {name: float(np.mean((ep.col(e) / ep.col(sd)) ** 2)) for name, e, sd in STATES}
 
 
 def redetect(run: Path, every: int) -> dict[str, tuple[int, float, float]]:
     """``{"as stored" | "linearised": (markers, radial mean px, median corner error px)}`` of
     the markers detected again on every ``every``-th image with a detection."""
-    import cv2
 
     from matching.landmarks import detect_markers
     from scenegen.colour import linear_from_srgb
 
     run = Path(run)
     corners = read_corners(run)
-    dictionary = json.loads((run / "markers" / "survey.json").read_text())["dictionary"]
+    dictionary = read_json(run / "markers" / "survey.json", {"dictionary": str})["dictionary"]
     frames = sorted({k for k, _ in corners})[::every]
     names = {int(p.stem): p for p in (run / "images").iterdir()}
     found: dict[str, list] = {"as stored": [], "linearised": []}
     for k in frames:
-        gray = cv2.imread(str(names[k]), cv2.IMREAD_GRAYSCALE)
-        if gray is None:
-            raise ValueError(f"{names[k]}: not an image OpenCV reads")
+        try:
+            gray = storage.decode_luma(names[k].read_bytes())
+        except DatasetError:
+            raise ValueError(f"{names[k]}: not an image OpenCV reads") from None
         lin = np.rint(255.0 * linear_from_srgb(gray)).astype(np.uint8)
         for look, img in (("as stored", gray), ("linearised", lin)):
             for marker, c in detect_markers(img, dictionary).items():
@@ -318,7 +322,7 @@ def main(argv=None) -> int:
                     f"  detected again, {look}: {n} markers, radial mean {radial:+.3f} px, "
                     f"corner error median {med:.3f} px"
                 )
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, DatasetError) as e:
         print(f"marker_corners: error: {e}", file=sys.stderr)
         return 1
     return 0

@@ -18,7 +18,6 @@ Prints, in Markdown:
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sqlite3
 import subprocess
@@ -30,6 +29,7 @@ import numpy as np
 
 from benchmarks import checkpoints
 from benchmarks.peers.opk import write_opk
+from benchmarks.summaries import read_summary
 from scenegen.io import dataset as ds
 from scenegen.survey.read import read_tags
 
@@ -80,7 +80,7 @@ def _peer(root: Path, *flags: str) -> dict:
     subprocess.run([sys.executable, "-m", "benchmarks.cli", "peer", "colmap", str(root), *flags], check=True,
                    stdout=subprocess.DEVNULL)  # fmt: skip
     sub = "colmap-images-held" if "--hold-camera" in flags else "colmap-images" if flags else "colmap"
-    return json.loads((root / "peers" / sub / "summary.json").read_text())
+    return read_summary(root / "peers" / sub / "summary.json", "peer-colmap")
 
 
 def colmap_section(root: Path) -> tuple[list[str], dict]:

@@ -14,7 +14,6 @@ percentile of their true error (px). Classes with fewer than 50 observations are
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,6 +21,8 @@ import numpy as np
 
 from scenegen import scenario
 from scenegen.generate import make_plan
+from scenegen.io import dataset as ds
+from scenegen.io.records import read_json
 from scenegen.world import terrain
 
 GROUND = 1  # matching.causes' code of the static ground
@@ -29,14 +30,17 @@ GROUND = 1  # matching.causes' code of the static ground
 
 def by_cover(run: Path) -> list[tuple[str, int, float, float]]:
     """``[(class, observations, true error median, p95)]`` of one run folder."""
-    spec = make_plan(scenario.from_dict(json.loads((run / "scenario.json").read_text()))).terrain
-    T = np.genfromtxt(run / "matching" / "tracks_truth.csv", delimiter=",", names=True)
-    O = np.genfromtxt(run / "matching" / "tiepoints_truth.csv", delimiter=",", names=True, usecols=(1, 2, 3, 5))
-    track = O["track"].astype(int)
-    err = np.hypot(O["err_u_px"], O["err_v_px"])
-    cls = terrain.landcover_points(spec, T["X_m"], T["Y_m"])
-    cls = np.where(terrain.on_road(spec, T["X_m"], T["Y_m"]), len(terrain.CLASS_NAMES), cls)[track]
-    ground = O["cause"].astype(int) <= GROUND  # 0: no masks (the clean look), every observation
+    spec = make_plan(scenario.from_dict(read_json(run / "scenario.json", dict))).terrain
+    T = ds.read_csv(run / "matching" / "tracks_truth.csv", finite=False)
+    O = ds.read_csv(run / "matching" / "tiepoints_truth.csv", finite=False)
+    if [int(n) for n in T.names] != list(range(len(T.names))):
+        raise ValueError(f"{T.path}: tracks not numbered 0, 1, ... in order")
+    track = O.col("track").astype(int)
+    err = np.hypot(O.col("err_u_px"), O.col("err_v_px"))
+    X, Y = T.col("X_m"), T.col("Y_m")
+    cls = terrain.landcover_points(spec, X, Y)
+    cls = np.where(terrain.on_road(spec, X, Y), len(terrain.CLASS_NAMES), cls)[track]
+    ground = O.col("cause").astype(int) <= GROUND  # 0: no masks (the clean look), every observation
     out = []
     for k, name in enumerate((*terrain.CLASS_NAMES, "road")):
         e = err[(cls == k) & ground & np.isfinite(err)]

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from . import storage
+from .records import NUM, read_json
 
 FORMAT = "uavbench-dataset"
 FORMAT_VERSION = 1
@@ -301,20 +302,19 @@ def safe_path(root: Path, rel: str) -> Path:
     return full
 
 
-_SCHEMA = {
+MANIFEST_SCHEMA = {
     "format": str,
     "format_version": int,
     "scenario": dict,
     "seed": int,
     "versions": dict,
     "frames": int,
-    "files": dict,
+    "files": {"*": {"sha256": str, "bytes": int}},
 }
 
 
 # the dataset's JSON files as their writers make them (scenegen.generate.metadata_files): a field
 # is a type (float: a finite number), a list [type, n] of n of them, or a nested table
-NUM = float
 JSON_SCHEMAS: dict[str, dict] = {
     "anchor.json": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM, "?geoid_undulation_m": NUM,
                     "?crs": {"epsg": int, "name": str}},  # fmt: skip
@@ -335,60 +335,15 @@ JSON_SCHEMAS: dict[str, dict] = {
 }
 
 
-class _DuplicateKey(ValueError):
-    pass
-
-
-def _unique_keys(pairs) -> dict:
-    """A JSON object's pairs as a dict, refusing a key given twice (json.loads keeps the last)."""
-    out = {}
-    for k, v in pairs:
-        if k in out:
-            raise _DuplicateKey(k)
-        out[k] = v
-    return out
-
-
-def check_json(obj, schema, where: str, field: str = "") -> None:
-    """Refuse ``obj`` unless it has every field of ``schema`` with its type (extra fields are
-    allowed: they are documentation); one line names the file and the field."""
-    name = field or "the file"
-    if isinstance(schema, dict):
-        if not isinstance(obj, dict):
-            raise DatasetError(f"{where}: {name}: expected an object, got {type(obj).__name__}")
-        for k, sub in schema.items():
-            optional = k.startswith("?")  # a field later versions added: checked when present
-            k = k.lstrip("?")
-            path = f"{field}.{k}" if field else k
-            if k not in obj:
-                if optional:
-                    continue
-                raise DatasetError(f"{where}: field {path!r} is missing")
-            check_json(obj[k], sub, where, path)
-    elif isinstance(schema, list):
-        item, n = schema
-        if not isinstance(obj, list) or len(obj) != n:
-            raise DatasetError(f"{where}: field {name!r}: expected a list of {n}, got {obj!r:.60}")
-        for i, v in enumerate(obj):
-            check_json(v, item, where, f"{field}[{i}]")
-    elif schema is NUM:
-        if isinstance(obj, bool) or not isinstance(obj, (int, float)) or not np.isfinite(obj):
-            raise DatasetError(f"{where}: field {name!r}: expected a finite number, got {obj!r:.60}")
-    elif schema is int:
-        if isinstance(obj, bool) or not isinstance(obj, int):
-            raise DatasetError(f"{where}: field {name!r}: expected an integer, got {obj!r:.60}")
-    elif not isinstance(obj, schema):
-        raise DatasetError(f"{where}: field {name!r}: expected {schema.__name__}, got {type(obj).__name__}")
-
-
 VERIFIED = ".verified.json"  # size, mtime and sha256 of files already checked (the fast path)
 
 
 def _read_verified(root: Path) -> dict:
+    """The record of earlier checks, or an empty one where it is missing or damaged (every file
+    is then hashed again: the record only ever saves work)."""
     try:
-        rec = json.loads((root / VERIFIED).read_text())
-        return rec if isinstance(rec, dict) else {}
-    except (OSError, ValueError):
+        return read_json(root / VERIFIED, {"*": [(int, str), 3]}, missing={})
+    except DatasetError:
         return {}
 
 
@@ -414,15 +369,7 @@ class Dataset:
         mpath = self.root / MANIFEST
         if not mpath.is_file():
             raise DatasetError(f"{self.root}: no {MANIFEST} (not a dataset, or its generation has not finished)")
-        try:
-            m = json.loads(mpath.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DatasetError(f"{mpath}: not valid JSON ({e})") from None
-        if not isinstance(m, dict):
-            raise DatasetError(f"{mpath}: expected a JSON object, got {type(m).__name__}")
-        for key, typ in _SCHEMA.items():
-            if not isinstance(m.get(key), typ):
-                raise DatasetError(f"{mpath}: field {key!r} must be {typ.__name__}, got {type(m.get(key)).__name__}")
+        m = read_json(mpath, MANIFEST_SCHEMA)
         if m["format"] != FORMAT or m["format_version"] != FORMAT_VERSION:
             raise DatasetError(
                 f"{mpath}: format {m['format']!r} v{m['format_version']}, expected {FORMAT!r} v{FORMAT_VERSION}"
@@ -432,12 +379,6 @@ class Dataset:
         self.hashed = self.trusted = 0
         for rel, entry in m["files"].items():
             p = safe_path(self.root, rel)
-            if (
-                not isinstance(entry, dict)
-                or not isinstance(entry.get("sha256"), str)
-                or not isinstance(entry.get("bytes"), int)
-            ):
-                raise DatasetError(f"{mpath}: files[{rel!r}] must hold sha256 and bytes")
             if not p.is_file():
                 raise DatasetError(f"{self.root}: {rel} is listed in the manifest but missing")
             st = p.stat()
@@ -485,15 +426,7 @@ class Dataset:
     def json(self, rel: str):
         """The parsed JSON file ``rel``; where :data:`JSON_SCHEMAS` has the file, checked against
         it (shape, types, finite numbers), so a field read from it is there and of its type."""
-        try:
-            obj = json.loads(self.path(rel).read_text(), object_pairs_hook=_unique_keys)
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DatasetError(f"{self.root}/{rel}: not valid JSON ({e})") from None
-        except _DuplicateKey as e:
-            raise DatasetError(f"{self.root}/{rel}: field {e.args[0]!r} given twice") from None
-        if rel in JSON_SCHEMAS:
-            check_json(obj, JSON_SCHEMAS[rel], f"{self.root}/{rel}")
-        return obj
+        return read_json(self.path(rel), JSON_SCHEMAS.get(rel, object))
 
     def csv(self, rel: str, finite: bool = True, per_image: bool = False) -> Table:
         """One of the dataset's CSV files (:func:`read_csv`); ``per_image``: one row per frame."""

@@ -19,12 +19,12 @@ A folder is **managed** by uavbench when it holds one of our records:
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 from ..errors import DatasetError
 from .dataset import is_temporary
+from .records import read_json
 
 DATASET_RECORD = "scenario.json"
 EXPORT_RECORD = "export.json"
@@ -47,10 +47,10 @@ def holds_record(folder: Path, kind: str) -> bool:
     if rec.name not in _FORMATS:
         return True
     try:
-        data = json.loads(rec.read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(data, dict) and data.get("format") == _FORMATS[rec.name]
+        data = read_json(rec, {"format": str})
+    except DatasetError:
+        return False  # a user's file of that name: not our record
+    return data["format"] == _FORMATS[rec.name]
 
 
 def kind_of(folder: Path) -> str | None:

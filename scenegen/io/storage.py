@@ -72,6 +72,15 @@ def decode(data: bytes) -> np.ndarray:
     return im[..., ::-1].copy()
 
 
+def decode_luma(data: bytes) -> np.ndarray:
+    """uint8 (h, w) luma of PNG or JPEG file bytes, as the decoder makes it (for a JPEG its Y
+    plane, not a conversion of the RGB): what feature extraction takes."""
+    im = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+    if im is None:
+        raise DatasetError("not a PNG or JPEG image")
+    return im
+
+
 def encode_grey_png(grey: np.ndarray) -> bytes:
     """PNG bytes of a single-channel uint8 image (the cause masks)."""
     return encode_png(np.asarray(grey, dtype=np.uint8))

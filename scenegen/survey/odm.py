@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ..errors import DatasetError
 from ..geometry.camera import Camera
+from ..io.records import NUM, read_json
 from .reference import ControlObservation, ControlPoint, ImageReference
 
 
@@ -162,20 +163,17 @@ def cameras_json(key: str, cam: Camera) -> str:
 BROWN_KEYS = ("projection_type", "width", "height", "focal_x", "focal_y", "c_x", "c_y", "k1", "k2", "p1", "p2", "k3")
 
 
+BROWN_SCHEMA = {"projection_type": str, **{k: NUM for k in BROWN_KEYS[1:]}}
+
+
 def read_cameras_json(path) -> dict[str, dict]:
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as e:
-        raise DatasetError(f"{path}: not readable as JSON ({e})") from None
-    if not isinstance(data, dict) or not data:
+    """ODM's/OpenSfM's ``cameras.json``: cameras by id, each in the brown model with every field."""
+    data = read_json(path, {"*": BROWN_SCHEMA})
+    if not data:
         raise DatasetError(f"{path}: expected an object of cameras by id")
     for key, c in data.items():
-        if not isinstance(c, dict) or c.get("projection_type") != "brown":
-            raise DatasetError(f"{path}: camera {key!r}: expected projection_type 'brown'")
-        missing = [k for k in BROWN_KEYS if k not in c]
-        if missing:
-            raise DatasetError(f"{path}: camera {key!r}: missing {', '.join(missing)}")
-        bad = [k for k in BROWN_KEYS[1:] if not isinstance(c[k], (int, float)) or isinstance(c[k], bool)]
-        if bad:
-            raise DatasetError(f"{path}: camera {key!r}: {bad[0]}: expected a number, got {c[bad[0]]!r}")
+        if c["projection_type"] != "brown":
+            raise DatasetError(
+                f"{path}: camera {key!r}: expected projection_type 'brown', got {c['projection_type']!r}"
+            )
     return data
