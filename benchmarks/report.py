@@ -9,7 +9,11 @@ unit and its Monte-Carlo statistics, and the stage reports side by side with the
                         "seeds": {"n", "mean", "std", "p5", "p50", "p95"}}},   # seeds: where per draw
      "gates": [{"metric", "stat", "min", "max", "unit", "value", "passed", "message"}],
      "plots": [relative PNG paths], "timing": {STAGE: {"wall_s", "peak_rss_mb", "reused"}},
-     "inputs": {"dataset": CONTENT_KEY, "matching/summary.json": SHA256, "at/summary.json": SHA256}}
+     "inputs": {"dataset": CONTENT_KEY, "matching/summary.json": SHA256, "at/summary.json": SHA256},
+     "seal_sha256": SHA256}
+
+``seal_sha256`` is the sha256 of the report's canonical JSON (sorted keys) without that field
+(:func:`sealed`): ``gate`` refuses a report edited after it was written.
 
 ``inputs`` is what the report was made from (:func:`benchmarks.run.report_inputs`): the
 dataset's content key and the stage summaries' :func:`content_sha256` (their values without
@@ -43,9 +47,25 @@ FORMAT, FORMAT_VERSION = "uavbench-report", 1
 RUN_KEYS = frozenset(
     {
         "wall_s", "timings_s", "timing", "cost_per_imu_sample_us", "speed_over_real_time", "peak_rss_mb",
-        "dataset", "draws_run",
+        "dataset", "draws_run", "seal_sha256",
     }
 )  # fmt: skip
+SEAL = "seal_sha256"  # report.json's own: the sha256 of its canonical JSON without this field
+
+
+def _seal_of(rep: dict) -> str:
+    body = {k: v for k, v in rep.items() if k != SEAL}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=False).encode()).hexdigest()
+
+
+def sealed(rep: dict) -> dict:
+    """``rep`` with its seal: a report edited after it was written (a metric, a gate, a value)
+    no longer matches it, and ``gate`` refuses it rather than gating what someone typed."""
+    return {k: v for k, v in rep.items() if k != SEAL} | {SEAL: _seal_of(rep)}
+
+
+def seal_holds(rep: dict) -> bool:
+    return rep.get(SEAL) == _seal_of(rep)
 
 
 def without_run_keys(obj):

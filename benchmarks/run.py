@@ -198,6 +198,7 @@ def run(
     stage_md = [(root / est / "report.md").read_text()]
     ds.remove_stale_temporaries(root, root / "plots")  # left by a killed report
     ds.atomic_write_text(root / "report.md", report.markdown(rep, stage_md))
+    rep = report.sealed(rep)
     ds.atomic_write_text(root / "report.json", ds.json_text(rep))
     return rep
 
@@ -237,6 +238,11 @@ def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
             f"{p}: the report does not record its inputs (an earlier version's); run 'uavbench run' again"
         )
     check_json(rep, REPORT, str(p), error=UavBenchError)
+    if not report.seal_holds(rep):
+        raise UavBenchError(
+            f"{p}: edited after it was written (its content does not match its {report.SEAL}); "
+            "run 'uavbench run' again (it reuses every finished stage)"
+        )
     now = report_inputs(Path(root), rep["estimator"])
     made_from = rep["inputs"]
     changed = sorted(k for k in set(made_from) | set(now) if made_from.get(k) != now.get(k))

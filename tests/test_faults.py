@@ -23,6 +23,7 @@ import pytest
 from conftest import remanifest
 
 from benchmarks.cli import main
+from benchmarks.report import sealed
 from scenegen.io import dataset as ds
 
 # ----------------------------------------------------------------------------- helpers
@@ -738,7 +739,8 @@ def test_gate_fails_a_metric_that_is_not_a_finite_number(value, work, capsys):
     m = {"at.x": {"unit": "m", "value": value, "seeds": None}}
     rep = {"format": "uavbench-report", "metrics": m, "estimator": "at", "inputs": report_inputs(work, "at"),
            "gates": [{"metric": "at.x", "min": 0.0, "max": 1.0, "unit": "m", "stat": "value"}]}  # fmt: skip
-    (work / "report.json").write_text(json.dumps(rep))
+    # as our writer would have written it (NaN it cannot: not JSON, refused when read)
+    (work / "report.json").write_text(json.dumps(rep if isinstance(value, float) else sealed(rep)))
     code, err, out = cli(capsys, "gate", work)
     assert code == 1 and "inside [" not in out
     if isinstance(value, float):  # NaN is not JSON (our writers refuse it): the report is refused as damaged

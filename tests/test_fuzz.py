@@ -26,7 +26,7 @@ def test_every_mutation_is_refused_in_one_line_or_reads_the_same(outcomes):
 def test_every_file_kind_was_mutated_and_refused_somewhere(outcomes):
     counts, _ = outcomes
     per = counts.pop("by mutation")
-    assert set(counts) == set(fuzz._readers())  # no kind was skipped
+    assert set(counts) == set(fuzz._readers()) - set(fuzz.RUN_KINDS)  # no kind of a dataset was skipped
     for kind, c in counts.items():
         assert c["refused"] > 0 and sum(c.values()) >= 6, (kind, c)
     # the mutations that must read the same did so (a reader that refused everything would pass

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import gates, spec
+from benchmarks import gates, report, spec
 from benchmarks.run import gate, run
 from scenegen.errors import ScenarioError, UavBenchError
 
@@ -39,7 +39,7 @@ at_modes = ["a", "b"]
 
 def _comparable(rep: dict) -> dict:
     """A report without what depends on where and how long it ran."""
-    return {k: v for k, v in rep.items() if k not in ("timing", "dataset")}
+    return {k: v for k, v in rep.items() if k not in ("timing", "dataset", report.SEAL)}
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +135,12 @@ def test_gate_refuses_a_report_whose_inputs_changed(tiny_run, tiny_file, tmp_pat
     (out / "report.json").write_text(json.dumps(edited))
     with pytest.raises(UavBenchError, match=r"report.json: field 'gates\[0\].min' is missing"):
         gate(out)
+    edited = {**rep, "gates": [{**g, "max": g["max"] + 1} for g in rep["gates"]]}  # a band widened by hand
+    (out / "report.json").write_text(json.dumps(edited))
+    with pytest.raises(UavBenchError, match=r"report.json: edited after it was written"):
+        gate(out)
+    (out / "report.json").write_text(json.dumps(report.sealed(edited)))  # the same, sealed: gated as written
+    assert all(r.passed for r in gate(out))
     del rep["inputs"]
     (out / "report.json").write_text(json.dumps(rep))
     with pytest.raises(UavBenchError, match="does not record its inputs"):
@@ -144,6 +150,21 @@ def test_gate_refuses_a_report_whose_inputs_changed(tiny_run, tiny_file, tmp_pat
     run(str(tiny_file), out, workers=2)
     assert all(r.passed for r in gate(out))
     assert (out / "plots" / "orthophoto.png").read_bytes() == (tiny_run[0] / "plots" / "orthophoto.png").read_bytes()
+
+
+def test_every_edit_of_a_runs_outputs_is_refused_by_gate_or_gates_the_same(tiny_run):
+    """The fuzz suite on a run folder's report and summaries (benchmarks.faults.fuzz): each edit
+    (a byte, a digit, a key, a type, NaN, truncation) ends in gate's one-line refusal or in the
+    same gate results."""
+    from benchmarks.faults import fuzz
+
+    kinds = ("report.json", "matching/summary.json", "at/summary.json")
+    bad = []
+    counts = fuzz.soak(tiny_run[0], 3 * 10, seed=4, kinds=kinds, on_bad=lambda *x: bad.append(x))
+    assert not bad, bad[:5]
+    per = counts.pop("by mutation")
+    assert set(counts) == set(kinds) and all(c["refused"] >= 5 for c in counts.values()), counts
+    assert per[("report.json", "read-only", "identical")] == 1  # nothing refuses a sound report
 
 
 def test_gate_unit_mismatch_and_missing_metric_fail():

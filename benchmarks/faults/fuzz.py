@@ -15,7 +15,9 @@ in a traceback or in a vague line. The mutations, drawn from a seeded ``numpy.ra
   two rows swapped and all rows reversed (the same: rows are joined by key), the header only;
 - JSON, recorded: a key deleted, a value's type changed, a number made NaN, a key added (the same),
   a key given twice with another value;
-- images and depth, recorded: the file truncated.
+- images and depth, recorded: the file truncated;
+- on a ``uavbench run`` folder also the run's outputs (``report.json``, the stages' summaries),
+  read as ``uavbench gate`` reads them: an edit must be refused (stale or damaged) or gate the same.
 
 ``tests/test_fuzz.py`` runs a bounded number per kind in CI; the soak is this script.
 """
@@ -66,7 +68,19 @@ def _readers() -> dict:
         "colmap/cameras.txt": lambda d: interchange.read_colmap_camera(d.path("colmap/cameras.txt")),
         "image": lambda d: (d.image(0), read_tags(d.path(_kind_path(d, "image")).read_bytes(), _kind_path(d, "image"))),
         "depth": lambda d: d.depth(0),
+        # a run's outputs (on a ``uavbench run`` folder): what ``gate`` makes of them; a summary or a
+        # report edited in any way must be refused as stale or damaged, or gate the same
+        **{k: _gated for k in RUN_KINDS},
     }
+
+
+RUN_KINDS = ("report.json", "matching/summary.json", "at/summary.json", "nav/summary.json")
+
+
+def _gated(d: ds.Dataset):
+    from benchmarks.run import gate
+
+    return gate(d.root)
 
 
 def _kind_path(d: ds.Dataset, kind: str) -> str:
@@ -191,7 +205,7 @@ def _json_mutations(text: str, rng) -> dict:
 def mutations(d: ds.Dataset, kind: str, rng) -> list[tuple[str, bool, object]]:
     """``(name, recorded in the manifest, new content or a filesystem action)`` for one draw."""
     rel = _kind_path(d, kind)
-    data = d.path(rel).read_bytes()
+    data = (d.path(rel) if rel in d.manifest["files"] else d.root / rel).read_bytes()  # a run's output: no manifest
     out: list[tuple[str, bool, object]] = [
         ("byte flipped", False, _flip(data, rng)),
         ("digit changed", False, _digit(data, rng)),
@@ -235,8 +249,8 @@ def _apply(work: Path, rel: str, recorded: bool, what) -> None:
     p.write_bytes(data if what == "readonly" else what)
     if what == "readonly":
         os.chmod(p, 0o444)
-    if recorded:
-        m = read_json(work / ds.MANIFEST, ds.MANIFEST_SCHEMA)
+    m = read_json(work / ds.MANIFEST, ds.MANIFEST_SCHEMA)
+    if recorded and rel in m["files"]:  # a stage's output is in no manifest: every edit is a raw one
         m["files"][rel] = {"sha256": ds.sha256_file(p), "bytes": p.stat().st_size}
         (work / ds.MANIFEST).unlink()
         (work / ds.MANIFEST).write_text(ds.json_text(m))
