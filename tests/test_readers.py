@@ -28,7 +28,7 @@ READERS: dict[tuple[str, str], tuple[str, ...]] = {
     ("json", "loads"): ("scenegen/io/records.py",),
     ("tomllib", "load"): ("scenegen/io/records.py", "scenegen/scenario.py"),  # scenarios: unknown keys refused
     ("tomllib", "loads"): ("scenegen/io/records.py", "scenegen/scenario.py"),
-    ("np", "loadtxt"): ("scenegen/io/interchange.py",),  # TUM
+    ("np", "loadtxt"): (),  # TUM: scenegen.io.interchange.read_tum (line by line)
     ("np", "genfromtxt"): (),
     ("csv", "reader"): (),  # our CSVs: scenegen.io.dataset.read_csv (file, line and column named)
     ("csv", "DictReader"): (),
@@ -155,3 +155,25 @@ def test_a_number_schema_takes_ints_and_refuses_inf():
     records.check_json({"a": [1, 2.5, np.float64(3)]}, {"a": [records.NUM, None]}, "w")
     with pytest.raises(DatasetError, match=r"field 'a\[1\]'"):
         records.check_json({"a": [1, float("inf")]}, {"a": [records.NUM, None]}, "w")
+
+
+def test_a_tum_trajectory_is_refused_line_by_line(tmp_path):
+    from scenegen.io.interchange import read_tum
+
+    good = ["# t x y z qx qy qz qw", "0.0 1 2 3 0 0 0 1", "", "0.5 1 2 3 0 0 0.7071068 0.7071068"]
+    p = tmp_path / "t.txt"
+    p.write_text("\n".join(good) + "\n")
+    t, pos, C = read_tum(p)
+    assert t.tolist() == [0.0, 0.5] and np.allclose(C[1], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-6)
+    cases = {
+        "0.5 1 2 3 0 0 0 0": ":4: quaternion of norm 0",
+        "0.5 1 2 3 0 0 0 2": ":4: quaternion of norm 2",
+        "0.0 1 2 3 0 0 0 1": ":4: time 0.0 not after",
+        "0.5 1 2 3 0 0 1": ":4: 7 fields, expected 8",
+        "0.5 1 2 nan 0 0 0 1": ":4: NaN or inf",
+        "0.5 1 2 x 0 0 0 1": ":4: not a number",
+    }
+    for line, message in cases.items():
+        p.write_text("\n".join([*good[:3], line]) + "\n")
+        with pytest.raises(DatasetError, match=message):
+            read_tum(p)

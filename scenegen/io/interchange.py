@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -131,13 +132,44 @@ def tum_text(t_s, pos_w, C_ws) -> str:
 
 
 def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Times (n,) s, positions (n, 3) m, rotations sensor-to-world (n, 3, 3)."""
+    """Times (n,) s, positions (n, 3) m, rotations sensor-to-world (n, 3, 3) of a TUM trajectory
+    (``timestamp tx ty tz qx qy qz qw`` per line, ``#`` comments). A line that is not eight finite
+    numbers, a quaternion not of unit norm (to 1e-3: the digits other programs write) and a time
+    not after the one before are refused naming the file and the line."""
+    path = Path(path)
     try:
-        a = np.loadtxt(path, comments="#", ndmin=2)
-    except ValueError as e:
-        raise DatasetError(f"{path}: not a TUM trajectory ({e})") from None
-    if a.shape[1] != 8:
-        raise DatasetError(f"{path}: expected 8 columns (timestamp tx ty tz qx qy qz qw), got {a.shape[1]}")
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a text (UTF-8) TUM trajectory") from None
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot read ({e.strerror})") from None
+    rows, lines = [], []
+    for no, ln in enumerate(text.splitlines(), 1):
+        f = ln.split("#", 1)[0].split()
+        if not f:
+            continue
+        if len(f) != 8:
+            raise DatasetError(f"{path}:{no}: {len(f)} fields, expected 8 (timestamp tx ty tz qx qy qz qw)")
+        try:
+            v = [float(x) for x in f]
+        except ValueError:
+            raise DatasetError(f"{path}:{no}: not a number in {ln.strip()!r:.60}") from None
+        if not all(math.isfinite(x) for x in v):
+            raise DatasetError(f"{path}:{no}: NaN or inf in {ln.strip()!r:.60}")
+        rows.append(v)
+        lines.append(no)
+    if not rows:
+        raise DatasetError(f"{path}: no poses (an empty TUM trajectory)")
+    a = np.array(rows)
+    norm = np.linalg.norm(a[:, 4:8], axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
+    if len(bad):
+        raise DatasetError(f"{path}:{lines[bad[0]]}: quaternion of norm {norm[bad[0]]:.6g}, expected 1 (qx qy qz qw)")
+    back = np.flatnonzero(np.diff(a[:, 0]) <= 0)
+    if len(back):
+        k = back[0] + 1
+        t0, t1 = float(a[k - 1, 0]), float(a[k, 0])
+        raise DatasetError(f"{path}:{lines[k]}: time {t1!r} not after the line before's {t0!r}")
     q = np.column_stack([a[:, 7], a[:, 4:7]])
     return a[:, 0], a[:, 1:4], matrix_from_q_wxyz(q)
 
