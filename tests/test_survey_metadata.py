@@ -154,6 +154,7 @@ def test_exiftool_reads_every_tag(tiny_dataset, tags_of_tiny, tmp_path, kind):
     assert x["GPS:GPSMapDatum"] == "WGS-84"
     assert x["XMP-Camera:Pitch"] == pytest.approx(read_tags(path.read_bytes(), "x").pitch_deg)
     assert "ExifIFD:FocalLengthIn35mmFilm" not in x  # docs/survey.md: an integer both readers prefer
+    assert "XMP-Camera:ModelType" not in x  # docs/survey.md: ODM would take OpenSfM's 'perspective' (k1, k2 only)
 
 
 def test_exifread_gives_the_same_gps_as_odm_reads_it(tiny_dataset, tags_of_tiny):

@@ -29,7 +29,7 @@ def xmp_packet(t: ImageTags) -> bytes:
     attrs = {
         "tiff:Make": t.make,
         "tiff:Model": t.model,
-        "Camera:ModelType": "perspective",
+        # no Camera:ModelType: ODM would take "perspective" as OpenSfM's k1-k2 model (docs/survey.md)
         "Camera:PerspectiveFocalLength": _num(t.focal_mm, 9),
         "Camera:PrincipalPoint": f"{_num(cx, 9)},{_num(cy, 9)}",
         "Camera:Yaw": _num(t.yaw_deg, 9),
