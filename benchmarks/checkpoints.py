@@ -148,12 +148,14 @@ def score_file(root, kind: str, path, every_marker: bool = False) -> CheckpointS
     from .at import read_eo_adjusted
     from .peers.colmap_model import read_model
     from .peers.opk import read_opk
+    from .peers.score import check_model_size
 
     d = ds.Dataset(root)
     cam = d.camera()
     ours = CameraModel(cam.K, cam.dist)
     if kind == "colmap":
         m = read_model(path)
+        check_model_size(m, d.image_size(), path)
         cams = {cid: camera_of_colmap(c) for cid, c in m.cameras.items()}
         cid = dict(zip(m.names, m.camera_ids.tolist()))
         return score_checkpoints(

@@ -385,6 +385,22 @@ def test_an_image_of_another_size_is_refused(work, capsys):
     assert_refused(capsys, ["match", work], "000002.png", "camera.json says")
 
 
+def test_a_colmap_model_of_other_images_is_refused(work, tmp_path, capsys):
+    """A model whose camera is not the size of the dataset's images (another dataset's, with the
+    same image names) is refused by the pose and the checkpoint scores, not scored as if it belonged."""
+    model = tmp_path / "model"
+    shutil.copytree(work / "colmap", model)
+    assert cli(capsys, "score", work, "--colmap", model)[0] == 0
+    cams = (model / "cameras.txt").read_text().splitlines()
+    i = next(k for k, ln in enumerate(cams) if ln and not ln.startswith("#"))
+    f = cams[i].split()
+    f[2] = str(int(f[2]) * 2)
+    cams[i] = " ".join(f)
+    (model / "cameras.txt").write_text("\n".join(cams) + "\n")
+    for extra in ((), ("--checkpoints", "--all-markers")):
+        assert_refused(capsys, ["score", work, "--colmap", model, *extra], "model", "a model of other images")
+
+
 def test_info_says_which_check_it_made(work, capsys):
     n = len(ds.Dataset(work, verify=False).manifest["files"])
     code, _, out = cli(capsys, "info", work, "--verify", "full")

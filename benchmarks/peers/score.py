@@ -65,6 +65,21 @@ def similarity(source, target) -> Similarity:
     return Similarity(s, C, mb - s * C @ ma)
 
 
+def check_model_size(m: ColmapModel, size: tuple[int, int], path) -> None:
+    """Refuse a model whose cameras are not the size of the dataset's images: a model made from
+    other images (another dataset's with the same names, or images resized before matching)."""
+    w, h = size
+    for cid in sorted(set(int(c) for c in m.camera_ids)):
+        cam = m.cameras.get(cid)
+        if cam is None:
+            raise DatasetError(f"{path}: images use camera {cid}, which the model's cameras do not hold")
+        if (cam.width_px, cam.height_px) != (w, h):
+            raise DatasetError(
+                f"{path}: camera {cid} is {cam.width_px} x {cam.height_px} px, the dataset's images are {w} x {h} px"
+                " (a model of other images)"
+            )
+
+
 def poses_from_colmap(m: ColmapModel) -> Poses:
     return Poses(list(m.names), m.C_wc, m.pos_w)
 
@@ -248,6 +263,7 @@ def score_file(root, kind: str, path, align: str = "none") -> dict:
     d = ds.Dataset(root)
     if kind == "colmap":
         m = read_model(path)
+        check_model_size(m, d.image_size(), path)
         out, sim = score_poses(d, poses_from_colmap(m), align)
         return out | score_points(d, m, sim) | {"input": f"COLMAP model {path}"}
     if kind == "tum-body":
