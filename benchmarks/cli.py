@@ -219,6 +219,16 @@ def _cmd_peer(args) -> int:
     return rc
 
 
+def _print_rmse_rows(rows, width: int, first: tuple[str, dict], second: tuple[str, dict | None]) -> None:
+    """One line per ``(label, keys, part)`` of ``rows``: the RMSE of ``keys`` in ``first``'s
+    scores, then in ``second``'s where it has scores."""
+    for label, keys, part in rows:
+        line = f"  {label:{width}s} {first[0]} " + " ".join(f"{first[1][part][k]['rmse']:8.3f}" for k in keys)
+        if second[1]:
+            line += f"   {second[0]} " + " ".join(f"{second[1][part][k]['rmse']:8.3f}" for k in keys)
+        print(line)
+
+
 def _peer_colmap_images(args) -> int:
     from .peers.colmap_images import HELD_OUT, OUT, run_colmap_images
 
@@ -229,11 +239,7 @@ def _peer_colmap_images(args) -> int:
     print(f"COLMAP {s['colmap']} from the images alone: {a['images_registered']} of {a['images_total']} images "
           f"registered, {s['wall_s']['total']:.1f} s")  # fmt: skip
     rows = (("EO X Y Z (m)", ("X", "Y", "Z"), "eo"), ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"))
-    for label, keys, part in rows:
-        line = f"  {label:14s} images only " + " ".join(f"{a[part][k]['rmse']:8.3f}" for k in keys)
-        if side:
-            line += "   side channel " + " ".join(f"{side[part][k]['rmse']:8.3f}" for k in keys)
-        print(line)
+    _print_rmse_rows(rows, 14, ("images only", a), ("side channel", side))
     print(f"results: {args.dir}/{HELD_OUT if args.hold_camera else OUT}/report.md, summary.json")
     return 0
 
@@ -268,11 +274,7 @@ def _run_peer(args) -> int:
         ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
         ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
     )
-    for label, keys, part in rows:
-        line = f"  {label:26s} COLMAP " + " ".join(f"{a[part][k]['rmse']:8.3f}" for k in keys)
-        if o:
-            line += "   ours " + " ".join(f"{o[part][k]['rmse']:8.3f}" for k in keys)
-        print(line)
+    _print_rmse_rows(rows, 26, ("COLMAP", a), ("ours", o))
     print(f"results: {args.dir}/{GRAVITY_OUT if gravity else OUT}/report.md, summary.json")
     return 0
 

@@ -42,7 +42,7 @@ from .. import checkpoints
 from ..summaries import read_summary
 from .colmap_model import read_model
 from .colmap_run import OUT as SIDE_CHANNEL_OUT
-from .colmap_run import ColmapConfig, _done, _mark, _pycolmap, _write_model, match_spatially, sift_options
+from .colmap_run import ColmapConfig, _done, _mark, _pycolmap, _write_model, matches_stage, sift_options
 from .score import poses_from_colmap, score_points, score_poses
 
 OUT = "peers/colmap-images"
@@ -68,12 +68,10 @@ def _stages(pc, d: ds.Dataset, out: Path, cfg: ColmapConfig, threads: int, say) 
         )
         _mark(out, "features", {"key": key, "wall_s": time.perf_counter() - t0})
     wall["features"] = _done(out, "features", key)["wall_s"]
-    t1 = time.perf_counter()
-    if not _done(out, "matches", key):
-        say("colmap (images only): spatial matching (pairs from the EXIF's GPS) and geometric verification")
-        match_spatially(pc, db, cfg, threads)
-        _mark(out, "matches", {"key": key, "wall_s": time.perf_counter() - t1})
-    wall["matches"] = _done(out, "matches", key)["wall_s"]
+    wall["matches"] = matches_stage(
+        pc, db, cfg, threads, out, key,
+        lambda: say("colmap (images only): spatial matching (pairs from the EXIF's GPS) and geometric verification"),
+    )  # fmt: skip
     # what COLMAP took from the EXIF
     con = pc.Database.open(db)
     try:

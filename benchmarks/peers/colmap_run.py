@@ -85,6 +85,17 @@ def _mark(out: Path, stage: str, info: dict) -> None:
     ds.atomic_write_text(out / f"{stage}.done.json", ds.json_text(info))
 
 
+def matches_stage(pc, db, cfg, threads, out: Path, key: str, announce) -> float:
+    """COLMAP's spatial matching into ``db``, run unless a finished one for ``key`` is kept
+    (``announce()`` says it starts); its wall time (s), as measured by the run that made it."""
+    t1 = time.perf_counter()
+    if not _done(out, "matches", key):
+        announce()
+        match_spatially(pc, db, cfg, threads)
+        _mark(out, "matches", {"key": key, "wall_s": time.perf_counter() - t1})
+    return _done(out, "matches", key)["wall_s"]
+
+
 def _done(out: Path, stage: str, key: str) -> dict | None:
     try:
         info = read_json(out / f"{stage}.done.json", {"key": str}, missing=None)
@@ -191,12 +202,8 @@ def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[
         _mark(out, "features", {"key": key, "wall_s": time.perf_counter() - t0})
     wall["features"] = _done(out, "features", key)["wall_s"]
 
-    t1 = time.perf_counter()
-    if not _done(out, "matches", key):
-        say("colmap: spatial matching and geometric verification")
-        match_spatially(pc, db_path, cfg, threads)
-        _mark(out, "matches", {"key": key, "wall_s": time.perf_counter() - t1})
-    wall["matches"] = _done(out, "matches", key)["wall_s"]
+    announce = lambda: say("colmap: spatial matching and geometric verification")  # noqa: E731
+    wall["matches"] = matches_stage(pc, db_path, cfg, threads, out, key, announce)
     return db_path, key, wall
 
 
