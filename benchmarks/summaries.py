@@ -19,7 +19,7 @@ MATCH = {
     "files": {"*": str},
     "inputs": {"dataset": str},
     "?config": dict,
-    "?wall_s": {"*": NUM},
+    "?wall_s": ({"*": (NUM, str)}, NUM),  # per step (s; "workers": a count or "executor"), or the total (landmarks)
     "?features_per_image": {"median": NUM},
     "?true_outliers_by_cause": {"moving": int, "water": int, "repetitive": int, "other": int},
     "?static": ({"?true_pose_residual_px": ({"median": NUM, "mean_inliers": NUM}, None)}, None),

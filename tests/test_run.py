@@ -167,6 +167,17 @@ def test_every_edit_of_a_runs_outputs_is_refused_by_gate_or_gates_the_same(tiny_
     assert per[("report.json", "read-only", "identical")] == 1  # nothing refuses a sound report
 
 
+def test_a_runs_summaries_fit_their_readers_schemas(tiny_run):
+    """Every summary a run writes reads through benchmarks.summaries (a schema narrower than the
+    writer would refuse the run's own outputs: the matching summary's "workers" is "executor"
+    under a run's shared pool)."""
+    from benchmarks.summaries import read_summary
+
+    out = tiny_run[0]
+    assert read_summary(out / "matching" / "summary.json", "matching")["wall_s"]["workers"] == "executor"
+    assert read_summary(out / "at" / "summary.json", "at")["modes"]
+
+
 def test_gate_unit_mismatch_and_missing_metric_fail():
     m = {"a.b": {"value": 1.0, "unit": "m"}}
     r = gates.check(m, [spec.Gate("a.b", 0, 2, "deg"), spec.Gate("c.d", 0, 2, "m"), spec.Gate("a.b", 0, 2, "m", "p95")])
