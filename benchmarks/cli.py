@@ -380,9 +380,81 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _cmd_truth(args) -> int:
+    from scenegen.products.truth import write_truth
+
+    r = write_truth(args.dir, args.gsd, args.cloud_spacing, args.workers)
+    g = r.grid
+    what = "made" if r.made else "up to date, kept"
+    print(f"truth: {r.folder} ({what}, {r.seconds:.1f} s): {g.width} x {g.height} cells of {g.gsd_m:g} m in "
+          f"EPSG:{g.epsg}, {r.cells_covered} in the block, {r.points} cloud points")  # fmt: skip
+    print("  " + ", ".join(f"{n} {b / 1e6:.1f} MB" for n, b in r.bytes.items()))
+    return 0
+
+
+def _cmd_score_products(args) -> int:
+    from scenegen.products.truth import read_products
+
+    from .products import report
+    from .products.dsm import score_dsm
+    from .products.ortho import score_ortho
+    from .products.points import score_points
+
+    if args.colmap or args.opk or args.tum or args.checkpoints:
+        raise ValueError("score: --dsm, --ortho and --points go without --colmap, --opk, --tum and --checkpoints")
+    if args.out:
+        from scenegen.io.ownership import claim
+
+        claim(args.out, "product score")
+    if args.json:
+        from scenegen.io.ownership import check_output_file
+
+        check_output_file(args.json, "--json")
+    pr = read_products(args.dir)
+    dsm = score_dsm(pr, args.dsm, args.crs, args.heights) if args.dsm else None
+    ortho = score_ortho(pr, args.ortho, args.crs) if args.ortho else None
+    pts = score_points(pr, args.points, args.crs) if args.points else None
+    if dsm is not None:
+        e = dsm.overall.errors
+        print(f"{dsm.input}: DSM over {100 * dsm.overall.completeness:.1f} % of the block's {dsm.overall.cells} cells")
+        print(
+            f"  error mean {e.mean_m:+.3f}  RMSE {e.rmse_m:.3f}  NMAD {e.nmad_m:.3f}  LE90 {e.le90_m:.3f}  "
+            f"LE95 {e.le95_m:.3f} m; offset removed: RMSE {e.std_m:.3f}  LE90 {e.le90_offset_removed_m:.3f} m"
+        )
+    if ortho is not None:
+        print(
+            f"{ortho.input}: orthophoto shift on {ortho.tiles_measured} of {ortho.tiles_total} tiles: mean "
+            f"({ortho.mean_shift_m[0]:+.3f}, {ortho.mean_shift_m[1]:+.3f}) m, CE90 {ortho.ce90_m:.3f} m"
+        )
+    if pts is not None:
+        print(
+            f"{pts.input}: {pts.points_scored} of {pts.points} points over the block, median distance "
+            f"{pts.median_distance_m:.3f} m"
+        )
+        for t in pts.tolerances:
+            print(
+                f"  {t.label:>7s}: accuracy {100 * t.accuracy:5.1f} %  completeness {100 * t.completeness:5.1f} %"
+                f"  F {100 * t.f_score:5.1f} %"
+            )
+    if args.out:
+        made = report.write(args.out, args.dir, dsm, ortho, pts)
+        print(f"report: {args.out}: {', '.join(made)}")
+    if args.json:
+        from pathlib import Path
+
+        from scenegen.io import dataset as ds
+
+        ds.atomic_write_text(Path(args.json), ds.json_text({"metrics": report.metrics(dsm, ortho, pts)}))
+    return 0
+
+
 def _cmd_score(args) -> int:
     from .peers.score import score_file
 
+    if args.dsm or args.ortho or args.points:
+        return _cmd_score_products(args)
+    if args.out or args.crs:
+        raise ValueError("score: --out and --crs go with --dsm, --ortho or --points")
     if args.checkpoints:
         return _cmd_score_checkpoints(args)
     if args.at or args.all_markers:
@@ -593,8 +665,22 @@ def main(argv=None) -> int:
         "--all-markers", action="store_true", dest="all_markers",
         help="with --checkpoints: the result used no ground control, so every marker is a checkpoint",
     )  # fmt: skip
+    sc.add_argument("--dsm", help="a pipeline's DSM (GeoTIFF or any GDAL raster, any CRS and cell size)")
+    sc.add_argument("--ortho", help="a pipeline's orthophoto (RGB or RGBA raster)")
+    sc.add_argument("--points", help="a pipeline's point cloud (LAS, LAZ or PLY)")
+    sc.add_argument("--crs", help="with --dsm/--ortho/--points: the CRS of a file that names none (EPSG:NNNN)")
+    sc.add_argument("--heights", choices=["exif", "ellipsoidal"], default="exif",
+                    help="the DSM's heights: the images' EXIF datum (default) or WGS-84 ellipsoidal")  # fmt: skip
+    sc.add_argument("--out", help="with --dsm/--ortho/--points: a folder for report.md, report.json and the maps")
     sc.add_argument("--json", help="also write the scores to this JSON file")
     sc.set_defaults(func=_cmd_score)
+    tr = sub.add_parser("truth", help="the truth DSM, DTM, orthophoto, classes (GeoTIFF) and cloud (LAS) of a dataset")
+    tr.add_argument("dir", help="a rendered dataset")
+    tr.add_argument("--gsd", type=float, default=0.05, help="the products' cell (m, default 0.05)")
+    tr.add_argument("--cloud-spacing", type=float, dest="cloud_spacing",
+                    help="the point cloud's spacing (m, a multiple of --gsd; default twice it)")  # fmt: skip
+    tr.add_argument("--workers", type=_positive_int, help="processes (default: one per core)")
+    tr.set_defaults(func=_cmd_truth)
     s = sub.add_parser("scenarios", help="list the named scenarios")
     s.set_defaults(func=_cmd_scenarios)
     i = sub.add_parser("info", help="validate a dataset folder and summarise it")

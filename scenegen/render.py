@@ -197,6 +197,15 @@ class Renderer:
         exposure's time, where the world moves (None: the crowns at rest and no cars).
         """
         need = self.model.tiles_in_view(self.cam, C_wc, pos_w, self.max_range_m)
+        self._hold(need, t_s)
+        self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
+        color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
+        depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
+        return np.ascontiguousarray(color[..., :3]), depth
+
+    def _hold(self, need, t_s: float | None) -> None:
+        """Put exactly the tiles ``need`` in the scene, the moving parts where they are at ``t_s``
+        (None: at rest, no cars)."""
         for ij in list(self._in_scene):
             if ij not in need:
                 for node in self._in_scene.pop(ij):
@@ -214,10 +223,6 @@ class Renderer:
         if t_s is not None:
             for part in self.model.moving_parts(float(t_s), need):
                 self._dynamic.append(self._scene.add(self._mesh(part, self.model.textures[part.texture])))
-        self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
-        color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
-        depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
-        return np.ascontiguousarray(color[..., :3]), depth
 
     def labels(self) -> np.ndarray:
         """The cause code (:mod:`scenegen.world.masks`) of every pixel of the view :meth:`render`
@@ -228,6 +233,51 @@ class Renderer:
 
     def close(self):
         self._r.delete()
+
+
+class OrthoRenderer(Renderer):
+    """Orthographic views of the static world (crowns at rest, no cars, markers): the truth
+    products' pass (:mod:`scenegen.products`). A view is ``width_px`` x ``height_px`` square
+    pixels over a rectangle of a plane, looking down along the plane's normal."""
+
+    def __init__(self, scene: SceneModel, width_px: int, height_px: int, cache_tiles: int = 64):
+        pr = _import_pyrender()
+        self._pr, self.model, self.cam, self.max_range_m = pr, scene, None, None
+        self.width_px, self.height_px = int(width_px), int(height_px)
+        self._scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
+        self._scene._mesh_nodes = _DrawOrder()
+        self._camera = pr.OrthographicCamera(xmag=1.0, ymag=1.0, znear=1.0, zfar=2.0)
+        self._cam_node = self._scene.add(self._camera, pose=np.eye(4))
+        try:
+            self._r = pr.OffscreenRenderer(self.width_px, self.height_px)
+        except Exception as e:
+            raise RenderError(f"cannot create an OSMesa context: {e}") from e
+        self._shared, self._cache, self._cache_tiles = {}, OrderedDict(), cache_tiles
+        self._in_scene, self._moving, self._dynamic = {}, {}, []
+        for part in scene.marker_parts:
+            self._scene.add(self._mesh(part, scene.textures[part.texture]))
+
+    def view(self, pose_gl: np.ndarray, pixel_m: float, depth_range_m: float, tiles):
+        """RGB uint8 (h, w, 3), the distance (m, float64; inf: nothing) from the view's plane
+        along its normal, and the cause codes (:mod:`scenegen.world.masks`, uint8) of the view
+        from ``pose_gl`` (4 x 4, OpenGL axes: the plane is the camera's x-y, looking down its -z)
+        over ``tiles``, ``pixel_m`` a pixel's side in the plane, surfaces up to
+        ``depth_range_m`` below it."""
+        self._hold(list(tiles), None)
+        cam = self._camera
+        cam.ymag = 0.5 * self.height_px * pixel_m  # pyrender sets xmag from the aspect ratio
+        cam.xmag = 0.5 * self.width_px * pixel_m
+        cam.znear, cam.zfar = 0.5, float(depth_range_m) + 0.5
+        self._scene.set_pose(self._cam_node, np.asarray(pose_gl, float))
+        color, d = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
+        # pyrender linearises every depth buffer as a perspective one's: for an orthographic
+        # projection (NDC depth (2 s - f - n) / (f - n) at distance s) that gives
+        # n f / (f + n - s); undo it
+        n, f = cam.znear, cam.zfar
+        dist = np.full(d.shape, np.inf)
+        hit = d > 0
+        dist[hit] = f + n - n * f / d[hit].astype(np.float64)
+        return np.ascontiguousarray(color[..., :3]), dist, self.labels()
 
 
 def render_orthophoto(scene: SceneModel, x0: float, x1: float, y0: float, y1: float, gsd_m: float) -> np.ndarray:

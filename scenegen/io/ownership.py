@@ -7,6 +7,7 @@ A folder is **managed** by uavbench when it holds one of our records:
 | dataset (``render``, ``run``) | ``scenario.json`` | first, before any frame (the manifest last) |
 | export (``export``) | ``export.json``, ``"format": "uavbench-export"`` | with its files' hashes |
 | ablation (``ablate``) | ``ablation.json``, ``"format": "uavbench-ablation"`` | first, then after every row |
+| product score (``score --dsm --out``) | ``product_score.json``, ``"format": "uavbench-product-score"`` | first |
 
 - :func:`claim` lets a command write a folder of its kind only when the folder is new, empty,
   or holds that kind's record. *Empty* means empty: a ``.git/`` or a ``.notes`` counts, and the
@@ -29,8 +30,11 @@ from .records import read_json
 DATASET_RECORD = "scenario.json"
 EXPORT_RECORD = "export.json"
 ABLATION_RECORD = "ablation.json"
-_FORMATS = {EXPORT_RECORD: "uavbench-export", ABLATION_RECORD: "uavbench-ablation"}
-KINDS = {"dataset": DATASET_RECORD, "export": EXPORT_RECORD, "ablation": ABLATION_RECORD}
+PRODUCT_SCORE_RECORD = "product_score.json"
+_FORMATS = {EXPORT_RECORD: "uavbench-export", ABLATION_RECORD: "uavbench-ablation",
+            PRODUCT_SCORE_RECORD: "uavbench-product-score"}  # fmt: skip
+KINDS = {"dataset": DATASET_RECORD, "export": EXPORT_RECORD, "ablation": ABLATION_RECORD,
+         "product score": PRODUCT_SCORE_RECORD}  # fmt: skip
 
 
 def _real(path) -> Path:
