@@ -244,7 +244,28 @@ def _peer_colmap_images(args) -> int:
     return 0
 
 
+def _peer_sgm(args) -> int:
+    from .peers.dense.run import OUT, SgmConfig, run_sgm
+
+    cfg = SgmConfig(eo=args.eo, base_to_height=args.base_to_height, scale=args.scale)
+    r = run_sgm(args.dir, cfg, args.workers)
+    e = r.dsm.overall.errors
+    print(f"SGM baseline (OpenCV StereoSGBM, {r.pairs} pairs, EO: {cfg.eo}), {r.seconds:.0f} s:")
+    print(f"  DSM: completeness {100 * r.dsm.overall.completeness:.1f} %, mean {e.mean_m:+.3f}  RMSE {e.rmse_m:.3f}  "
+          f"NMAD {e.nmad_m:.3f}  LE90 {e.le90_m:.3f} m")  # fmt: skip
+    if r.ortho is not None:
+        print(f"  orthophoto: CE90 {r.ortho.ce90_m:.3f} m on {r.ortho.tiles_measured} tiles")
+    for label in ("5 cm", "10 cm"):
+        t = r.points.at(label)
+        print(f"  cloud at {label}: accuracy {100 * t.accuracy:.1f} %, completeness {100 * t.completeness:.1f} %, "
+              f"F {100 * t.f_score:.1f} %")  # fmt: skip
+    print(f"results: {args.dir}/{OUT}/dsm.tif, ortho.tif, cloud.las; scores in {args.dir}/{OUT}/scores/report.md")
+    return 0
+
+
 def _run_peer(args) -> int:
+    if args.pipeline == "sgm":
+        return _peer_sgm(args)
     if args.pipeline == "gtsam-at":
         return _peer_gtsam_at(args)
     if args.pipeline == "colmap-ba":
@@ -620,7 +641,8 @@ def main(argv=None) -> int:
     pe = sub.add_parser("peer", help="run another pipeline on a dataset and score it beside ours")
     pe.add_argument(
         "pipeline",
-        choices=["colmap", "colmap-gravity", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo", "table"],
+        choices=["colmap", "colmap-gravity", "gtsam-at", "colmap-ba", "theia-at", "gtsam-nav", "pyins", "evo", "sgm",
+                 "table"],
         help="colmap: pycolmap's features, matching and incremental mapping with GPS priors; colmap-gravity: the "
         "same features and matches, COLMAP's global mapper with the IMU's gravity; gtsam-at: GTSAM's bundle "
         "adjustment on our AT's block; colmap-ba: COLMAP's pose-prior bundle adjuster on our AT's block (GPS "
@@ -633,6 +655,12 @@ def main(argv=None) -> int:
     pe.add_argument(
         "--images-only", action="store_true", dest="images_only", help="colmap: give COLMAP only the image files"
     )
+    pe.add_argument("--eo", choices=["at", "true", "measured"], default="at",
+                    help="sgm: the orientations it matches with (default: our AT's)")  # fmt: skip
+    pe.add_argument("--base-to-height", type=float, default=0.15, dest="base_to_height",
+                    help="sgm: the pairs' base-to-height ratio (default 0.15)")  # fmt: skip
+    pe.add_argument("--scale", type=float, default=1.0, help="sgm: the images' scale for matching (default 1)")
+    pe.add_argument("--workers", type=_positive_int, help="sgm: processes (default: one per core)")
     pe.add_argument(
         "--hold-camera", action="store_true", dest="hold_camera", help="with --images-only: hold the EXIF's camera"
     )

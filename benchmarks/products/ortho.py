@@ -2,7 +2,8 @@
 
 The file is warped onto the truth grid (bilinear) and both are cut into tiles of
 :data:`TILE_CELLS` cells; on every tile that both cover whole and that has texture (the truth's
-grey standard deviation at least :data:`MIN_STD_DN`), OpenCV's phase correlation (a Hanning window,
+grey standard deviation at least :data:`MIN_STD_DN`; both covering :data:`MIN_COVER` of it, the
+cells either lacks set to the tile's mean), OpenCV's phase correlation (a Hanning window,
 sub-pixel peak) gives the shift of the pipeline's image against the truth, kept when its peak's
 response is at least :data:`MIN_RESPONSE`. Shifts are planimetric errors in metres (east, north:
 where the pipeline shows a point, minus where it is). Reported: the tiles measured, the mean shift
@@ -27,12 +28,13 @@ from scenegen.products.truth import Products
 TILE_CELLS = 256
 MIN_STD_DN = 4.0
 MIN_RESPONSE = 0.1
+MIN_COVER = 0.9  # a tile is measured where both cover this share of it
 
 
 @dataclass(frozen=True)
 class OrthoScore:
     input: str
-    tiles_total: int  # tiles of the block both cover whole
+    tiles_total: int  # tiles of the block both cover (MIN_COVER)
     tiles_measured: int
     centres_en: np.ndarray  # (n, 2) m: the measured tiles' centres
     shifts_en: np.ndarray  # (n, 2) m: east, north
@@ -96,10 +98,13 @@ def score_ortho(pr: Products, path, crs: str | None = None) -> OrthoScore:
             pg = grey(np.stack([b.filled(0) for b in bands]))
             for a in range(0, rows - T + 1, T):
                 for b in range(0, cols - T + 1, T):
-                    if not (t_ok[a : a + T, b : b + T].all() and p_ok[a : a + T, b : b + T].all()):
+                    both = t_ok[a : a + T, b : b + T] & p_ok[a : a + T, b : b + T]
+                    if both.mean() < MIN_COVER:
                         continue
                     total += 1
-                    tt, pp = tg[a : a + T, b : b + T], pg[a : a + T, b : b + T]
+                    tt, pp = tg[a : a + T, b : b + T].copy(), pg[a : a + T, b : b + T].copy()
+                    for x in (tt, pp):  # the few cells either lacks: the tile's mean (no edge for the FFT)
+                        x[~both] = x[both].mean()
                     if tt.std() < MIN_STD_DN or pp.std() < MIN_STD_DN:
                         continue
                     dx, dy, resp = tile_shift(tt, pp)
@@ -109,7 +114,8 @@ def score_ortho(pr: Products, path, crs: str | None = None) -> OrthoScore:
                     centres.append([0.5 * (e[0] + e[-1]), 0.5 * (n[0] + n[-1])])
                     shifts.append([dx * g.gsd_m, -dy * g.gsd_m])
     if total == 0:
-        raise DatasetError(f"{path}: covers no {T} x {T}-cell tile of the block whole (nodata or outside)")
+        raise DatasetError(f"{path}: covers {100 * MIN_COVER:g} % of no {T} x {T}-cell tile of the block "
+                           "(nodata or outside)")  # fmt: skip
     if not shifts:
         raise DatasetError(f"{path}: no tile of the {total} it covers matched the true orthophoto "
                            f"(phase-correlation response < {MIN_RESPONSE}): not this block's orthophoto?")  # fmt: skip

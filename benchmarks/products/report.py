@@ -44,8 +44,9 @@ def _cm(x) -> str:
     return "" if x is None else f"{100 * x:.1f}"
 
 
-def markdown(root, dsm: DsmScore | None, ortho: OrthoScore | None, points: PointScore | None) -> str:
-    out = [f"# Product scores against the truth of {root}", ""]
+def markdown(root, dsm: DsmScore | None, ortho: OrthoScore | None, points: PointScore | None,
+             title: str | None = None) -> str:  # fmt: skip
+    out = [f"# Product scores{' of ' + title if title else ''} against the truth of {root}", ""]
     if dsm is not None:
         out += [f"## DSM: {dsm.input}", "",
                 f"CRS {dsm.crs}, cell {dsm.gsd_m:g} m, heights {dsm.heights}; "
@@ -87,10 +88,13 @@ def markdown(root, dsm: DsmScore | None, ortho: OrthoScore | None, points: Point
     return "\n".join(out) + "\n"
 
 
-def write(folder, root, dsm: DsmScore | None, ortho: OrthoScore | None, points: PointScore | None) -> list[str]:
-    """Write the report into ``folder`` (a new or empty folder, or an earlier product score's)."""
+def write(folder, root, dsm: DsmScore | None, ortho: OrthoScore | None, points: PointScore | None,
+          claim_folder: bool = True, title: str | None = None) -> list[str]:  # fmt: skip
+    """Write the report into ``folder`` (a new or empty folder, or an earlier product score's;
+    ``claim_folder=False``: a folder the caller owns, a peer's inside its dataset)."""
     folder = Path(folder)
-    claim(folder, "product score")
+    if claim_folder:
+        claim(folder, "product score")
     folder.mkdir(parents=True, exist_ok=True)
     ds.atomic_write_text(folder / PRODUCT_SCORE_RECORD, ds.json_text({"format": FORMAT, "dataset": str(root)}))
     for stale in ("dsm_error.png", "ortho_shift.png"):
@@ -103,7 +107,7 @@ def write(folder, root, dsm: DsmScore | None, ortho: OrthoScore | None, points: 
     if ortho is not None:
         shift_plot(ortho, folder / "ortho_shift.png")
         made.append("ortho_shift.png")
-    ds.atomic_write_text(folder / "report.md", markdown(root, dsm, ortho, points))
+    ds.atomic_write_text(folder / "report.md", markdown(root, dsm, ortho, points, title))
     body = {"format": FORMAT, "dataset": str(root), "metrics": metrics(dsm, ortho, points),
             "dsm": dsm.to_dict() if dsm else None, "ortho": ortho.to_dict() if ortho else None,
             "points": points.to_dict() if points else None}  # fmt: skip
