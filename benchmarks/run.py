@@ -29,6 +29,7 @@ from scenegen.run import parallel
 
 from . import gates as gates_mod
 from . import plots, report, spec
+from .products import report as product_report
 from .resources import PeakMemory
 
 
@@ -180,7 +181,8 @@ def run(
                 plots.nav_errors(d, root / "plots" / "nav_ins_only.png", runs=("ins_only",))
                 made += ["plots/nav_errors.png", "plots/nav_ins_only.png"]
     metrics = report.match_metrics(match_summary, landmarks_summary) | metrics
-    results = gates_mod.check(metrics, gate_list)
+    # the gates on product metrics apply to a product score (uavbench score --dsm ... --out, peer sgm)
+    results = gates_mod.check(metrics, [g for g in gate_list if not g.metric.startswith(product_report.PREFIX)])
     rep = {
         "format": report.FORMAT,
         "format_version": report.FORMAT_VERSION,
@@ -231,6 +233,10 @@ def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
     if the report was made from the dataset and stage outputs as they are now."""
     p = Path(root) / "report.json"
     rep = read_json(p, {"format": str}, error=UavBenchError, missing=None) if p.is_file() else None
+    if rep is not None and rep["format"] == product_report.FORMAT:
+        if name_or_path is None:
+            raise UavBenchError(f"{p}: a product score: give the scenario whose [gates] apply (--scenario)")
+        return product_report.gate(root, spec.load(name_or_path)[1])
     if rep is None or rep["format"] != report.FORMAT:
         raise UavBenchError(f"{p}: no complete run report (run 'uavbench run SCENARIO --out {root}' first)")
     if not isinstance(rep.get("inputs"), dict):
@@ -255,6 +261,7 @@ def gate(root, name_or_path: str | None = None) -> list[gates_mod.GateResult]:
     else:
         gate_list = [spec.Gate(g["metric"], float(g["min"]), float(g["max"]), g["unit"], g["stat"])
                      for g in rep.get("gates", [])]  # fmt: skip
+    gate_list = [g for g in gate_list if not g.metric.startswith(product_report.PREFIX)]  # a product score's
     if not gate_list:
         raise UavBenchError(f"{p}: the scenario has no [gates]; give --scenario FILE with a [gates] table")
     return gates_mod.check(rep["metrics"], gate_list)

@@ -332,3 +332,47 @@ def test_bad_product_inputs_are_refused_in_one_line(tmp_path, rng):
     with pytest.raises(DatasetError, match="has no CRS"):
         score_points(pr, good)
     assert score_points(pr, good, crs="EPSG:32652").points_scored == 10
+
+
+def test_truth_and_score_commands(truth, tmp_path, capsys):
+    from benchmarks.cli import main
+
+    root, pr = truth
+    assert main(["truth", str(root)]) == 0
+    assert "up to date, kept" in capsys.readouterr().out
+    out = tmp_path / "scores"
+    assert main(["score", str(root), "--dsm", str(pr.path("dsm.tif")), "--points", str(pr.path("cloud.las")),
+                 "--out", str(out)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "DSM over 100.0 %" in text and "accuracy 100.0 %" in text
+    for name in ("report.md", "report.json", "dsm_error.png", "product_score.json"):
+        assert (out / name).is_file()
+    assert main(["score", str(root), "--dsm", str(pr.path("dsm.tif")), "--out", str(root / "x")]) == 1
+    assert "inside the dataset" in capsys.readouterr().err
+    assert main(["score", str(root), "--dsm", str(pr.path("dsm.tif")), "--colmap", "m"]) == 1
+    assert main(["truth", str(root), "--gsd", "0.05", "--cloud-spacing", "0.07"]) == 1
+    assert "whole multiple" in capsys.readouterr().err
+
+
+def test_gates_on_a_product_score(truth, tmp_path, capsys):
+    """A scenario's [gates] on products.* metrics check a product score; the score is refused when
+    a file it scored has changed since; a run's gates leave the product metrics out."""
+    from benchmarks.cli import main
+
+    root, pr = truth
+    mine = tmp_path / "dsm.tif"
+    shutil.copy(pr.path("dsm.tif"), mine)
+    out = tmp_path / "scores"
+    assert main(["score", str(root), "--dsm", str(mine), "--out", str(out)]) == 0
+    scn = tmp_path / "g.toml"
+    scn.write_text('extends = "ci-at-clean"\nname = "g"\n[gates]\n'
+                   '"products.dsm_rmse_m" = { min = 0.0, max = 0.001, unit = "m" }\n'
+                   '"products.dsm_completeness" = { min = 0.999, max = 1.0, unit = "1" }\n'
+                   '"at.a.after.X.rmse" = { min = 0.0, max = 0.3, unit = "m", stat = "mean" }\n')  # fmt: skip
+    capsys.readouterr()
+    assert main(["gate", str(out), "--scenario", str(scn)]) == 0
+    text = capsys.readouterr().out
+    assert "gates: 2 of 2 inside their bands" in text and "at.a.after" not in text
+    mine.write_bytes(mine.read_bytes() + b"\0")
+    assert main(["gate", str(out), "--scenario", str(scn)]) == 1
+    assert "has changed since" in capsys.readouterr().err

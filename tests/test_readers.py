@@ -48,6 +48,7 @@ NPZ_READERS = {
     "matching/landmarks.py": ("cached",),
     "matching/pipeline.py": ("_cached_pair",),
     "scenegen/run/tile_cache.py": ("_load",),
+    "benchmarks/peers/dense/run.py": ("_read_pair",),
 }
 ALIASES = {"numpy": "np", "xml.etree.ElementTree": "ET", "cv": "cv2"}
 

@@ -22,7 +22,7 @@ from scenegen.products.geotiff import open_raster, read_window, warped
 from scenegen.products.truth import NODATA, Products
 from scenegen.world.terrain import CLASS_NAMES
 
-from .stats import ErrorHistogram, VerticalStats
+from .stats import GroupedHistograms, VerticalStats
 
 PREVIEW_PX = 2000  # the error map's longer side, at most
 
@@ -61,6 +61,15 @@ class DsmScore:
                 "by_land_cover": [g.to_dict() for g in self.by_land_cover]}  # fmt: skip
 
 
+def crs_label(wkt: str) -> str:
+    """``EPSG:NNNN (name)`` of a CRS where it has a code, else its name."""
+    from pyproj import CRS
+
+    c = CRS.from_wkt(wkt)
+    code = c.to_epsg()
+    return f"EPSG:{code} ({c.name})" if code else c.name
+
+
 def _block_mean(a: np.ndarray, f: int) -> np.ndarray:
     """Means of ``f`` x ``f`` blocks of ``a`` (NaN ignored; NaN where a block has none)."""
     h, w = a.shape
@@ -74,32 +83,56 @@ def _block_mean(a: np.ndarray, f: int) -> np.ndarray:
         return np.where(cnt > 0, s / np.maximum(cnt, 1), np.nan)
 
 
-def score_dsm(pr: Products, path, crs: str | None = None, heights: str = "exif") -> DsmScore:
+@dataclass
+class _Part:
+    """What a share of the windows adds up to (merged across the workers)."""
+
+    hc: GroupedHistograms
+    hl: GroupedHistograms
+    cells_c: np.ndarray
+    valid_c: np.ndarray
+    cells_l: np.ndarray
+    valid_l: np.ndarray
+    preview: list  # [(r, c, block means)]
+    any_valid: bool = False
+
+    def merge(self, o: _Part) -> None:
+        for h, oh in ((self.hc, o.hc), (self.hl, o.hl)):
+            h.counts += oh.counts
+            h.count += oh.count
+            h.s1 += oh.s1
+            h.s2 += oh.s2
+            h.clipped += oh.clipped
+        self.cells_c += o.cells_c
+        self.valid_c += o.valid_c
+        self.cells_l += o.cells_l
+        self.valid_l += o.valid_l
+        self.preview += o.preview
+        self.any_valid |= o.any_valid
+
+
+_CLASS_CODES = sorted(cls_mod.NAMES)
+_OTHER = len(_CLASS_CODES)  # a class code the truth does not use (never inside our block)
+_NLC = len(CLASS_NAMES)
+
+
+def _part(pr: Products, info, windows, shift: float, f: int) -> _Part:
+    """The errors of ``windows`` of the grid (a task: each worker opens the files itself)."""
     import rasterio
+    from rasterio.windows import Window
 
-    if heights not in ("exif", "ellipsoidal"):
-        raise ValueError(f"--heights: expected exif or ellipsoidal, got {heights!r}")
     g = pr.grid
-    info = open_raster(path, g, crs)
-    shift = pr.undulation_m if heights == "ellipsoidal" else 0.0
-    f = 1
-    while max(g.width, g.height) / f > PREVIEW_PX:
-        f *= 2
-    preview = np.full((-(-g.height // f), -(-g.width // f)), np.nan)
-    hist = {"all": ErrorHistogram()}
-    cells = {"all": 0}
-    valid = {"all": 0}
-    cls_codes = sorted(cls_mod.NAMES)
-    for c in cls_codes:
-        hist[f"c{c}"], cells[f"c{c}"], valid[f"c{c}"] = ErrorHistogram(), 0, 0
-    for k in range(len(CLASS_NAMES)):
-        hist[f"l{k}"], cells[f"l{k}"], valid[f"l{k}"] = ErrorHistogram(), 0, 0
-    any_valid = False
-    with rasterio.open(pr.path("dsm.tif")) as tdsm, rasterio.open(pr.path("classes.tif")) as tcls, \
-            rasterio.open(pr.path("land_cover.tif")) as tlc, warped(info, g) as vrt:  # fmt: skip
-        from rasterio.windows import Window
-
-        for r0, c0, rows, cols in g.windows(2048):
+    lut = np.full(256, _OTHER, np.int64)
+    lut[_CLASS_CODES] = np.arange(len(_CLASS_CODES))
+    z = np.zeros
+    p = _Part(GroupedHistograms(_OTHER + 1), GroupedHistograms(_NLC + 1), z(_OTHER + 1, np.int64),
+              z(_OTHER + 1, np.int64), z(_NLC + 1, np.int64), z(_NLC + 1, np.int64), [])  # fmt: skip
+    # GDAL's block cache at 256 MB a process (its default, 5 % of the RAM, is 1.2 GB here): a
+    # window is read once, so a larger cache holds nothing that is read again
+    with rasterio.Env(GDAL_CACHEMAX=256), rasterio.open(pr.path("dsm.tif")) as tdsm, \
+            rasterio.open(pr.path("classes.tif")) as tcls, rasterio.open(pr.path("land_cover.tif")) as tlc, \
+            warped(info, g) as vrt:  # fmt: skip
+        for r0, c0, rows, cols in windows:
             win = Window(c0, r0, cols, rows)
             truth = tdsm.read(1, window=win).astype(np.float64)
             block = truth != NODATA
@@ -108,30 +141,63 @@ def score_dsm(pr: Products, path, crs: str | None = None, heights: str = "exif")
             pipe = read_window(vrt, 1, r0, c0, rows, cols)
             pv = np.asarray(pipe.filled(np.nan), np.float64) * info.height_scale_m - shift
             have = np.isfinite(pv) & ~np.ma.getmaskarray(pipe)
-            any_valid |= bool(have.any())
+            p.any_valid |= bool(have.any())
             ok = block & have
             e = pv - truth
-            err = np.where(ok, e, np.nan)
-            preview[r0 // f : r0 // f + -(-rows // f), c0 // f : c0 // f + -(-cols // f)] = _block_mean(err, f)
-            cl = tcls.read(1, window=win)
-            lc = tlc.read(1, window=win)
-            groups = [("all", block)] + [(f"c{c}", block & (cl == c)) for c in cls_codes] + \
-                     [(f"l{k}", block & (lc == k)) for k in range(len(CLASS_NAMES))]  # fmt: skip
-            for key, m in groups:
-                cells[key] += int(m.sum())
-                mv = m & ok
-                valid[key] += int(mv.sum())
-                hist[key].add(e[mv])
-    if not any_valid:
+            p.preview.append((r0 // f, c0 // f, _block_mean(np.where(ok, e, np.nan), f)))
+            gc = lut[tcls.read(1, window=win)]
+            gl = np.minimum(tlc.read(1, window=win).astype(np.int64), _NLC)
+            p.cells_c += np.bincount(gc[block], minlength=_OTHER + 1)
+            p.cells_l += np.bincount(gl[block], minlength=_NLC + 1)
+            p.valid_c += np.bincount(gc[ok], minlength=_OTHER + 1)
+            p.valid_l += np.bincount(gl[ok], minlength=_NLC + 1)
+            ev = e[ok]
+            p.hc.add(gc[ok], ev)
+            p.hl.add(gl[ok], ev)
+    return p
+
+
+def score_dsm(
+    pr: Products, path, crs: str | None = None, heights: str = "exif", workers: int | None = None
+) -> DsmScore:
+    """The DSM's scores (module docstring); the windows are shared by ``workers`` processes
+    (default: one per core, for more than four windows)."""
+    if heights not in ("exif", "ellipsoidal"):
+        raise ValueError(f"--heights: expected exif or ellipsoidal, got {heights!r}")
+    from scenegen.run import parallel
+
+    g = pr.grid
+    info = open_raster(path, g, crs)
+    shift = pr.undulation_m if heights == "ellipsoidal" else 0.0
+    f = 1
+    while max(g.width, g.height) / f > PREVIEW_PX:
+        f *= 2
+    windows = list(g.windows(2048))
+    n = workers or parallel.cores()
+    n = 1 if len(windows) <= 4 else max(1, min(n, len(windows)))
+    if n == 1:
+        p = _part(pr, info, windows, shift, f)
+    else:
+        with parallel.pool(n) as ex:
+            futs = [ex.submit(_part, pr, info, windows[k::n], shift, f) for k in range(n)]
+            p = futs[0].result()
+            for fut in futs[1:]:
+                p.merge(fut.result())
+    if not p.any_valid:
         raise DatasetError(f"{path}: holds no valid height over the block (all nodata there)")
+    preview = np.full((-(-g.height // f), -(-g.width // f)), np.nan)
+    for r, c, m in p.preview:
+        preview[r : r + m.shape[0], c : c + m.shape[1]] = m
 
-    def group(key, name):
-        return GroupScore(name, cells[key], valid[key] / cells[key] if cells[key] else 0.0, hist[key].stats())
+    def group(name, cells, valid, hist):
+        return GroupScore(name, int(cells), valid / cells if cells else 0.0, hist.stats())
 
-    by_class = tuple(group(f"c{c}", cls_mod.NAMES[c]) for c in cls_codes if cells[f"c{c}"])
-    by_lc = tuple(group(f"l{k}", CLASS_NAMES[k]) for k in range(len(CLASS_NAMES)) if cells[f"l{k}"])
-    return DsmScore(str(path), info.crs if len(info.crs) < 80 else info.crs[:77] + "...", info.gsd_m, heights,
-                    group("all", "all"), by_class, by_lc, preview, g.gsd_m * f)  # fmt: skip
+    by_class = tuple(group(cls_mod.NAMES[c], p.cells_c[i], p.valid_c[i], p.hc.group(i))
+                     for i, c in enumerate(_CLASS_CODES) if p.cells_c[i])  # fmt: skip
+    by_lc = tuple(group(CLASS_NAMES[k], p.cells_l[k], p.valid_l[k], p.hl.group(k)) for k in range(_NLC) if p.cells_l[k])
+    overall = group("all", p.cells_c.sum(), p.valid_c.sum(), p.hc.merged())
+    return DsmScore(str(path), crs_label(info.crs), info.gsd_m, heights,
+                    overall, by_class, by_lc, preview, g.gsd_m * f)  # fmt: skip
 
 
 def error_map(s: DsmScore, out: Path) -> None:

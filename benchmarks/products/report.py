@@ -9,16 +9,45 @@ from pathlib import Path
 
 from scenegen.io import dataset as ds
 from scenegen.io.ownership import PRODUCT_SCORE_RECORD, claim
+from scenegen.products.truth import FOLDER, RECORD
 
 from .dsm import DsmScore, error_map
 from .ortho import OrthoScore, shift_plot
 from .points import PointScore
 
 FORMAT = "uavbench-product-score"
+TRUTH_RECORD = f"{FOLDER}/{RECORD}"
+REPORT_SCHEMA = {"format": str, "dataset": str, "inputs": {"*": str}, "metrics": {"*": {"value": float, "unit": str}}}
+
+
+def gate(folder, gates: list) -> list:
+    """The product gates (metrics named ``products.*``) of ``gates`` checked against the product
+    score in ``folder``, refused when the files it scored, or the truth, have changed since."""
+    from benchmarks import gates as gates_mod
+    from scenegen.errors import UavBenchError
+    from scenegen.io.records import read_json
+
+    p = Path(folder) / "report.json"
+    rep = read_json(p, REPORT_SCHEMA, error=UavBenchError)
+    for path, sha in rep["inputs"].items():
+        f = Path(rep["dataset"]) / TRUTH_RECORD if path == "truth" else Path(path)
+        if not f.is_file() or ds.sha256_file(f) != sha:
+            raise UavBenchError(f"{p}: made from {f}, which has changed since (or is gone); score it again")
+    mine = [g for g in gates if g.metric.startswith(PREFIX)]
+    if not mine:
+        raise UavBenchError(f"{p}: the scenario has no gates on product metrics ({PREFIX}*) in its [gates]")
+    return gates_mod.check(rep["metrics"], mine)
+
+
+PREFIX = "products."  # a scenario's [gates] on these apply to a product score, not to a run's report
 
 
 def metrics(dsm: DsmScore | None, ortho: OrthoScore | None, points: PointScore | None) -> dict:
-    """Name -> {value, unit}: what a scenario's ``[gates]`` may gate."""
+    """Name -> {value, unit}: what a scenario's ``[gates]`` may gate (``products.dsm_nmad_m``, ...)."""
+    return {PREFIX + k: v for k, v in _metrics(dsm, ortho, points).items()}
+
+
+def _metrics(dsm: DsmScore | None, ortho: OrthoScore | None, points: PointScore | None) -> dict:
     m: dict = {}
     if dsm is not None and dsm.overall.errors is not None:
         e = dsm.overall.errors
@@ -108,7 +137,10 @@ def write(folder, root, dsm: DsmScore | None, ortho: OrthoScore | None, points: 
         shift_plot(ortho, folder / "ortho_shift.png")
         made.append("ortho_shift.png")
     ds.atomic_write_text(folder / "report.md", markdown(root, dsm, ortho, points, title))
-    body = {"format": FORMAT, "dataset": str(root), "metrics": metrics(dsm, ortho, points),
+    scored = [x.input for x in (dsm, ortho, points) if x is not None]
+    inputs = {"truth": ds.sha256_file(Path(root) / TRUTH_RECORD), **{p: ds.sha256_file(Path(p)) for p in scored}}
+    body = {"format": FORMAT, "dataset": str(Path(root).resolve()), "inputs": inputs,
+            "metrics": metrics(dsm, ortho, points),
             "dsm": dsm.to_dict() if dsm else None, "ortho": ortho.to_dict() if ortho else None,
             "points": points.to_dict() if points else None}  # fmt: skip
     ds.atomic_write_text(folder / "report.json", ds.json_text(body))

@@ -42,6 +42,46 @@ class VerticalStats:
         return asdict(self)
 
 
+class GroupedHistograms:
+    """:class:`ErrorHistogram` of ``n`` groups at once: one ``bincount`` per window for all."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.counts = np.zeros(n * NBINS, np.int64)
+        self.count = np.zeros(n, np.int64)
+        self.s1 = np.zeros(n)
+        self.s2 = np.zeros(n)
+        self.clipped = np.zeros(n, np.int64)
+
+    def add(self, groups: np.ndarray, e: np.ndarray) -> None:
+        """Errors ``e`` (m) of cells in ``groups`` (int, 0..n-1)."""
+        if not len(e):
+            return
+        g = groups.astype(np.int64)
+        i = np.floor((e + RANGE_M) / BIN_M).astype(np.int64)
+        out = (i < 0) | (i >= NBINS)
+        np.clip(i, 0, NBINS - 1, out=i)
+        self.counts += np.bincount(g * NBINS + i, minlength=self.n * NBINS)
+        self.count += np.bincount(g, minlength=self.n)
+        self.s1 += np.bincount(g, weights=e, minlength=self.n)
+        self.s2 += np.bincount(g, weights=e * e, minlength=self.n)
+        if out.any():
+            self.clipped += np.bincount(g[out], minlength=self.n)
+
+    def group(self, k: int) -> ErrorHistogram:
+        h = ErrorHistogram()
+        h.counts = self.counts[k * NBINS : (k + 1) * NBINS]
+        h.n, h.s1, h.s2, h.clipped = int(self.count[k]), float(self.s1[k]), float(self.s2[k]), int(self.clipped[k])
+        return h
+
+    def merged(self) -> ErrorHistogram:
+        h = ErrorHistogram()
+        h.counts = self.counts.reshape(self.n, NBINS).sum(axis=0)
+        h.n, h.s1, h.s2, h.clipped = int(self.count.sum()), float(self.s1.sum()), float(self.s2.sum()), int(
+            self.clipped.sum())  # fmt: skip
+        return h
+
+
 class ErrorHistogram:
     def __init__(self):
         self.counts = np.zeros(NBINS, np.int64)

@@ -181,7 +181,8 @@ def warped(info: RasterInfo, grid: ProductGrid, resampling: str = "bilinear"):
             if src.crs is None or CRS.from_wkt(info.crs) != src.crs:
                 kw["src_crs"] = CRS.from_wkt(info.crs)
             with WarpedVRT(src, crs=CRS.from_epsg(grid.epsg), transform=grid.transform, width=grid.width,
-                           height=grid.height, resampling=Resampling[resampling], **kw) as vrt:  # fmt: skip
+                           height=grid.height, resampling=Resampling[resampling],
+                           warp_extras={"NUM_THREADS": "ALL_CPUS"}, **kw) as vrt:  # fmt: skip
                 yield vrt
 
     return cm()

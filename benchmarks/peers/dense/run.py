@@ -172,6 +172,21 @@ def _sample(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return got.reshape(-1, 3)[:n]
 
 
+def _read_pair(path: Path, grid) -> tuple[np.ndarray, np.ndarray]:
+    """A pair's cells and heights from ``work/``, checked: both arrays, of one length, int64 cells
+    inside ``grid``, finite float32 heights."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            cl, zz = z["cells"], z["z"]
+    except (OSError, ValueError, KeyError) as e:
+        raise DatasetError(f"{path}: not a pair's cells ({e})") from None
+    if cl.dtype != np.int64 or zz.dtype != np.float32 or cl.shape != zz.shape or cl.ndim != 1:
+        raise DatasetError(f"{path}: cells and heights of other types or lengths")
+    if len(cl) and (cl.min() < 0 or cl.max() >= grid.width * grid.height or not np.isfinite(zz).all()):
+        raise DatasetError(f"{path}: a cell outside the grid or a non-finite height")
+    return cl, zz
+
+
 def _npz(**arrays) -> bytes:
     import io
 
@@ -267,9 +282,8 @@ def _write_products(d, out: Path, work: Path, grid, C, c, cam, anchor, crs, und)
     files = sorted(work.glob("*.npz"))
     ranges = []
     for f in files:
-        with np.load(f) as z:
-            cl = z["cells"]
-            ranges.append((int(cl.min()) if len(cl) else 0, int(cl.max()) if len(cl) else -1))
+        cl, _ = _read_pair(f, grid)
+        ranges.append((int(cl.min()) if len(cl) else 0, int(cl.max()) if len(cl) else -1))
     tags = {"PRODUCER": "uavbench peer sgm (a baseline)"}
     wd = CogWriter(out / "dsm.tif", grid, "float32", 1, NODATA, {**tags, "PRODUCT": "DSM"})
     wo = CogWriter(out / "ortho.tif", grid, "uint8", 4, None, {**tags, "PRODUCT": "orthophoto"}, alpha=True)
@@ -284,8 +298,7 @@ def _write_products(d, out: Path, work: Path, grid, C, c, cam, anchor, crs, und)
             for f, (a, b) in zip(files, ranges):
                 if b < k0 or a >= k1:
                     continue
-                with np.load(f) as z:
-                    cl, zz = z["cells"], z["z"]
+                cl, zz = _read_pair(f, grid)
                 sel = (cl >= k0) & (cl < k1) & (cl % grid.width >= c0) & (cl % grid.width < c0 + cols)
                 cells.append(cl[sel])
                 zs.append(zz[sel])
