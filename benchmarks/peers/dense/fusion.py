@@ -16,25 +16,24 @@ import numpy as np
 MIN_PAIRS = 2
 
 
-def cell_medians(cells: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct ``cells`` (int64 keys) and the (lower) median of ``z`` in each."""
-    if not len(cells):
-        return cells, z
+def _groups(cells: np.ndarray, z: np.ndarray):
+    """``cells`` and ``z`` sorted by cell then height, each cell's first index and count."""
     order = np.lexsort((z, cells))
     c, zz = cells[order], z[order]
     starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
-    counts = np.diff(np.r_[starts, len(c)])
-    return c[starts], zz[starts + (counts - 1) // 2]
+    return c, zz, starts, np.diff(np.r_[starts, len(c)])
+
+
+def cell_medians(cells: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct ``cells`` (int64 keys) and the (lower) median of ``z`` in each."""
+    return fuse(cells, z, min_pairs=1)
 
 
 def fuse(cells: np.ndarray, z: np.ndarray, min_pairs: int = MIN_PAIRS) -> tuple[np.ndarray, np.ndarray]:
-    """Cells seen by at least ``min_pairs`` pairs and their median height (``cells`` repeats once
-    per pair that gives the cell)."""
+    """Cells seen by at least ``min_pairs`` pairs and their (lower) median height (``cells`` repeats
+    once per pair that gives the cell)."""
     if not len(cells):
         return cells, z
-    order = np.lexsort((z, cells))
-    c, zz = cells[order], z[order]
-    starts = np.flatnonzero(np.r_[True, c[1:] != c[:-1]])
-    counts = np.diff(np.r_[starts, len(c)])
+    c, zz, starts, counts = _groups(cells, z)
     keep = counts >= min_pairs
     return c[starts][keep], zz[starts + (counts - 1) // 2][keep]
