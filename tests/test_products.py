@@ -48,7 +48,6 @@ def test_window_frame_matches_the_projection_exactly():
     through pyproj and the ellipsoid, land on the grid's cell centres to < 1 mm."""
     anchor = Anchor(np.radians(35.9), np.radians(127.1), 80.0)
     crs = map_crs(35.9, 127.1)
-    c = w_from_projected(anchor, crs, np.array([0.0]), np.array([0.0]), np.array([80.0]))  # noqa: F841
     e0, n0, _ = projected_from_w(anchor, crs, np.array([[600.0, 350.0, 0.0]]))
     g = ProductGrid(crs.epsg, float(np.floor(e0[0])), float(np.floor(n0[0])), 0.05, 2048, 2048)
     wf = window_frame(anchor, crs, g, 0, 0, 2048, 2048, anchor.h)

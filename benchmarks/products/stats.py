@@ -90,17 +90,6 @@ class ErrorHistogram:
         self.s2 = 0.0
         self.clipped = 0
 
-    def add(self, e: np.ndarray) -> None:
-        e = np.asarray(e, np.float64).ravel()
-        if not len(e):
-            return
-        self.n += len(e)
-        self.s1 += float(e.sum())
-        self.s2 += float(np.dot(e, e))
-        i = np.floor((e + RANGE_M) / BIN_M).astype(np.int64)
-        self.clipped += int(np.count_nonzero((i < 0) | (i >= NBINS)))
-        self.counts += np.bincount(np.clip(i, 0, NBINS - 1), minlength=NBINS)
-
     @staticmethod
     def _quantile(values: np.ndarray, counts: np.ndarray, q: float) -> float:
         order = np.argsort(values, kind="stable")

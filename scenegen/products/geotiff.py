@@ -113,7 +113,7 @@ def _unit_scale(path: Path, src, crs) -> float:
     if unit:
         raise DatasetError(f"{path}: band 1's unit is {unit!r}: expected metres or feet")
     lin = (crs.linear_units or "").lower()
-    if lin in METRE or lin in ("metre", "meter"):
+    if lin in METRE:
         return 1.0
     if lin in FOOT_M or "foot" in lin or "feet" in lin:
         return FOOT_M.get(lin, 1200.0 / 3937.0 if "us" in lin else 0.3048)

@@ -45,7 +45,6 @@ class WindowProducts:
     classes: np.ndarray  # (h, w) uint8 ASPRS codes (0 outside)
     land_cover: np.ndarray  # (h, w) uint8 terrain classes (255 outside)
     covered: np.ndarray  # (h, w) bool
-    max_offset_m: float  # the largest distance between a DSM point's (E, N) and its cell's centre
 
 
 @dataclass(frozen=True)
@@ -157,9 +156,7 @@ def window_products(ctx, row0: int, col0: int, rows: int, cols: int) -> WindowPr
     cls[labels == masks.TREE] = classes.HIGH_VEGETATION
     cls[labels == masks.MARKER] = classes.MARKER
     p = p + lift_canopy[..., None] * wf.up
-    e, n, h = projected_from_w(anchor, crs, p)
-    ec, nc = ctx.grid.centres(row0, col0, rows, cols)
-    off = float(np.max(np.hypot(e - ec[None, :], n - nc[:, None])))
+    _, _, h = projected_from_w(anchor, crs, p)
     _, _, h_dtm = projected_from_w(anchor, crs, ground)
     cov = covered(ctx.views, p)
     und = ctx.undulation_m
@@ -169,7 +166,7 @@ def window_products(ctx, row0: int, col0: int, rows: int, cols: int) -> WindowPr
     lc[~cov] = classes.LAND_COVER_NODATA
     cls[~cov] = classes.NEVER_CLASSIFIED
     rgb = np.where(cov[..., None], rgb, 0).astype(np.uint8)
-    return WindowProducts(row0, col0, dsm, dtm, rgb, cls, lc, cov, off)
+    return WindowProducts(row0, col0, dsm, dtm, rgb, cls, lc, cov)
 
 
 def grid_over_views(crs, anchor, v: Views, gsd_m: float, z_ref: float) -> ProductGrid:

@@ -44,7 +44,7 @@ from ..run import parallel
 from ..run.progress import Progress
 from . import classes as cls_mod
 from .geotiff import CogWriter
-from .grid import GRID_SCHEMA, ProductGrid, grid_from_dict, projected_from_w
+from .grid import GRID_SCHEMA, ProductGrid, grid_from_dict, projected_from_w, w_from_projected
 from .las import LasWriter
 
 FOLDER = "truth/products"
@@ -180,15 +180,15 @@ class TruthResult:
     bytes: dict  # file name -> bytes
 
 
-def _up_to_date(root: Path, gsd_m: float, spacing_m: float) -> bool:
-    rec = root / FOLDER / RECORD
-    if not rec.is_file():
-        return False
+def _up_to_date(root: Path, gsd_m: float, spacing_m: float) -> Products | None:
+    """The products of ``root`` when they are whole, of the dataset as it is and of these settings."""
+    if not (root / FOLDER / RECORD).is_file():
+        return None
     try:
         p = read_products(root)
     except DatasetError:
-        return False
-    return p.grid.gsd_m == gsd_m and p.cloud_spacing_m == spacing_m
+        return None
+    return p if p.grid.gsd_m == gsd_m and p.cloud_spacing_m == spacing_m else None
 
 
 def write_truth(root, gsd_m: float = 0.05, cloud_spacing_m: float | None = None, workers: int | None = None,
@@ -207,8 +207,8 @@ def write_truth(root, gsd_m: float = 0.05, cloud_spacing_m: float | None = None,
         raise ValueError(f"--cloud-spacing: expected a whole multiple of --gsd {gsd_m:g} m, got {spacing:g} m")
     d = ds.Dataset(root)  # verified: the products are made from the dataset as it is
     folder = root / FOLDER
-    if _up_to_date(root, gsd_m, spacing):
-        p = read_products(root)
+    p = _up_to_date(root, gsd_m, spacing)
+    if p is not None:
         sizes = {n: p.path(n).stat().st_size for n in (*RASTERS, CLOUD)}
         return TruthResult(folder, False, time.monotonic() - t0, p.grid, p.cells_covered, p.points, sizes)
     folder.mkdir(parents=True, exist_ok=True)
@@ -326,13 +326,12 @@ def wall_points_w(spec, exclusions, tiles, spacing_m: float) -> np.ndarray:
 def _walls(ctx: Context, las: LasWriter, grid: ProductGrid, dsm_path: Path, spacing: float) -> int:
     """The walls' points (class building) in covered cells, written to the cloud; their number."""
     import rasterio
+    from rasterio.windows import Window
 
     from .tiles import scene_tiles
 
     spec = ctx.scene.spec
     wb, sb, eb, nb = grid.bounds
-    from .grid import w_from_projected
-
     corners = w_from_projected(ctx.anchor, ctx.crs, np.array([wb, eb, wb, eb]), np.array([sb, sb, nb, nb]),
                                np.full(4, ctx.anchor.h))  # fmt: skip
     tiles = scene_tiles(spec, corners)
@@ -348,8 +347,6 @@ def _walls(ctx: Context, las: LasWriter, grid: ProductGrid, dsm_path: Path, spac
             e, nn, h, row, col = e[inside], nn[inside], h[inside], row[inside], col[inside]
             if not len(e):
                 continue
-            from rasterio.windows import Window
-
             r0, c0, r1, c1 = row.min(), col.min(), row.max() + 1, col.max() + 1
             win = dsm.read(1, window=Window(c0, r0, c1 - c0, r1 - r0))
             keep = win[row - r0, col - c0] != NODATA
