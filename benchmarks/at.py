@@ -23,12 +23,14 @@ import numpy as np
 
 from estimators.at.bundle import adjust
 from estimators.at.inputs import eo_prior, read_table, tiepoint_block
+from estimators.at.motion import LineModel, adjust_motion
 from estimators.at.problem import ATConfig, Block, thin
 from estimators.at.synthetic import injected_block
 from matching.pipeline import checked_outputs
 from scenegen.errors import DatasetError
 from scenegen.flight.gps_imu import eo_errors as draw_eo_errors
 from scenegen.flight.gps_imu import sensor_rng
+from scenegen.geometry.rolling import timing_of
 from scenegen.io import dataset as ds
 from scenegen.run import parallel
 from scenegen.scenario import of_dataset as scenario_of_dataset
@@ -59,6 +61,15 @@ def prior_draw(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarra
         se["eo_correlation_s"], draw,
     )  # fmt: skip
     return eo_true + np.column_stack([dpos, dang]), sig
+
+
+def line_model(d: ds.Dataset) -> LineModel:
+    """The dataset camera's line timing for the AT's rolling-shutter model; refused for a global
+    shutter (``at.rolling_shutter`` on a camera without a readout)."""
+    cam = d.camera()
+    if cam.readout_s == 0:
+        raise DatasetError(f"{d.root}/camera.json: a global shutter (no readout_s); at.rolling_shutter needs one")
+    return LineModel(timing_of(cam), cam.cx_px, cam.cy_px)
 
 
 def score(res, block: Block, eo_true: np.ndarray, X_true: np.ndarray) -> dict:
@@ -299,8 +310,22 @@ def _seed_task(root: str, mode: str, k: int, cfg: ATConfig, ikey: str) -> dict:
         block = replace(block, eo_prior=prior)
     else:
         block, X_true = _mode_b_block(d, eo_true, prior, sig, scenario_of_dataset(d).seed, k, cfg)
-    res = adjust(block, replace(cfg, thin_per_cell=0))
+    motion = None
+    if mode == "a" and (cfg.rolling_shutter or cfg.time_offset):  # the camera's motion (estimators.at.motion)
+        motion = adjust_motion(
+            block, replace(cfg, thin_per_cell=0), d.eo("eo/measured.csv")[1],
+            line_model(d) if cfg.rolling_shutter else None,
+            cfg.time_offset,
+        )  # fmt: skip
+        res = motion.at
+    else:
+        res = adjust(block, replace(cfg, thin_per_cell=0))
     r = score(res, block, eo_true, X_true)
+    if motion is not None:
+        r["motion"] = {
+            "time_offset_s": motion.time_offset_s, "time_offset_sigma_s": motion.time_offset_sigma_s,
+            "rolling_shutter_correction_rms_px": motion.correction_rms_px, "adjustments": motion.adjustments,
+        }  # fmt: skip
     if mode == "a":
         outl = tp_truth[:, 2] > 0
         r["true_outliers"] = {
@@ -383,6 +408,8 @@ def run_at(
     runs: dict[tuple[str, int], dict] = {}
     todo, ikeys = [], {}
     eo_prior(d), true_eo(d), d.camera()  # refused here, not in a worker
+    if cfg.rolling_shutter and "a" in modes:
+        line_model(d)
     for mode in modes:
         ikey = ikeys[mode] = _inputs_key(d, mode, cfg)
         for k in range(seeds):

@@ -110,6 +110,7 @@ def _cmd_at(args) -> int:
     from .at import run_at
 
     over = {k: v for k, v in (("sigma_image_px", args.sigma_px), ("thin_per_cell", args.per_cell)) if v is not None}
+    over |= {k: True for k in ("rolling_shutter", "time_offset") if getattr(args, k)}
     modes = ("a", "b") if args.mode == "both" else (args.mode,)
     s = run_at(
         args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr),
@@ -131,6 +132,12 @@ def _print_at(s: dict) -> None:
                 f"  {' '.join(ks):18s} RMSE before " + " ".join(f"{b[k]['rmse']:8.3f}" for k in ks)
                 + "  after " + " ".join(f"{a[k]['rmse']:7.3f}" for k in ks) + f" {unit}"
             )  # fmt: skip
+        mo = r["seed0"].get("motion")
+        if mo and mo["time_offset_s"] is not None:
+            dt, sd = 1e3 * mo["time_offset_s"], 1e3 * mo["time_offset_sigma_s"]
+            print(f"  time offset {dt:.2f} ms +- {sd:.2f} ms (1 sigma)")
+        if mo and mo["rolling_shutter_correction_rms_px"]:
+            print(f"  rolling shutter: observations corrected by {mo['rolling_shutter_correction_rms_px']:.2f} px RMS")
         ratio = r["monte_carlo"]["empirical_over_posterior_groups"]
         if ratio:
             n = r["monte_carlo"]["seeds"]
@@ -604,6 +611,14 @@ def main(argv=None) -> int:
     a.add_argument("--seeds", type=int, default=1, help="Monte-Carlo draws of the GPS/IMU errors (default 1)")
     a.add_argument("--sigma-px", type=float, dest="sigma_px", help="a-priori image sigma (px, default 1)")
     a.add_argument("--per-cell", type=int, dest="per_cell", help="tracks kept per 5 x 5 image cell (0: all)")
+    a.add_argument(
+        "--rolling-shutter", action="store_true", dest="rolling_shutter",
+        help="mode a: model the camera's rolling shutter (its readout from camera.json; docs/at.md)",
+    )  # fmt: skip
+    a.add_argument(
+        "--time-offset", action="store_true", dest="time_offset",
+        help="mode a: estimate one offset of the exposures after their stamps, with its sigma (docs/at.md)",
+    )  # fmt: skip
     a.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     a.set_defaults(func=_cmd_at)
     nv = sub.add_parser("nav", help="INS only and INS/vision (with and without DOP) on a dataset, scored")

@@ -69,6 +69,8 @@ class Block:
     # the cause masks (scenegen.world.masks): mask file per image (None: the dataset has none) and the codes that move
     masks: list[str] | None = None
     moving: tuple[int, ...] = ()
+    # a rolling shutter's true motion of every image (m, 6): vel_w (m/s), omega_c (rad/s); else None
+    rates_true: np.ndarray | None = None
 
 
 def load_block(d: ds.Dataset) -> Block:
@@ -91,6 +93,7 @@ def load_block(d: ds.Dataset) -> Block:
         dictionary,
         survey,
         *_masks_of(d, len(names)),
+        d.true_rates() if cam.readout_s > 0 else None,
     )
 
 
@@ -246,10 +249,15 @@ def _match_pair(root, i, j, cam, cfg):
 
 
 def _truth_task(args):
-    root, k, cam, C_wc, pos, uv = args
+    root, k, cam, C_wc, pos, uv, rates = args
     depth = ds.read_depth_exr(root / "depth" / f"{k:06d}.exr")
     z = depth_at(depth, uv)
-    return k, backproject(cam, C_wc, pos, uv, z)
+    return k, backproject(cam, C_wc, pos, uv, z, rates)
+
+
+def _rates_of(b: Block, k: int):
+    """Image k's true motion (vel_w, omega_c) for a rolling shutter's truth, else None."""
+    return None if b.rates_true is None else b.rates_true[k]
 
 
 # ----------------------------------------------------------------------------- pipeline
@@ -336,10 +344,10 @@ def match_dataset(
         for k in np.unique(best[:, 0]):
             sel = np.nonzero(best[:, 0] == k)[0]
             uv = feats[k].xy[best[sel, 1]].astype(float)
-            tasks.append((root, int(k), cam, b.C_wc_true[k], b.pos_true[k], uv, sel))
+            tasks.append((root, int(k), cam, b.C_wc_true[k], b.pos_true[k], uv, _rates_of(b, k), sel))
         prog = Progress("match: tracks' true points", len(tasks), progress_stream)
-        for (_, Xk), task in zip(pool.map(_truth_task, [t[:6] for t in tasks]), tasks):
-            X[task[6]] = Xk
+        for (_, Xk), task in zip(pool.map(_truth_task, [t[:7] for t in tasks]), tasks):
+            X[task[7]] = Xk
             prog.update()
         clock["tracks"] = time.perf_counter()
         summary, colmap_files = _write_outputs(
@@ -411,7 +419,7 @@ def _write_tables(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, m
     for k in np.unique(img_idx):
         sel = img_idx == k
         uv[sel] = feats[k].xy[im_ft[sel, 1]]
-        proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]])
+        proj[sel] = project_w(cam, b.C_wc_true[k], b.pos_true[k], X[tid[sel]], _rates_of(b, k))
     names = [b.names[k] for k in img_idx.tolist()]
     obs = np.column_stack([tid, uv, photo_mm_from_px(cam, uv)])
     err = obs[:, 1:3] - proj
@@ -464,7 +472,7 @@ def _write_tables(out: Path, b: Block, cfg, feats, tracks, best, X, pair_rows, m
     lens = np.array([len(t) for t in tracks])
     strips_of = [set(b.strip[t[:, 0]].tolist()) for t in tracks]
     per_image = np.bincount(img_idx, minlength=len(b.names))
-    tpr_all = true_pose_residuals(cam, b.C_wc_true, b.pos_true, img_idx, tid, obs[:, 1:3], len(tracks))
+    tpr_all = true_pose_residuals(cam, b.C_wc_true, b.pos_true, img_idx, tid, obs[:, 1:3], len(tracks), b.rates_true)
     tpr = tpr_all[np.isfinite(tpr_all)]
     tpr_in = tpr[tpr <= cfg.outlier_px]
     summary = {
@@ -570,7 +578,7 @@ def _write_landmarks(out: Path, b: Block, marks: dict) -> np.ndarray:
         for mid, c in sorted(marks[k].items()):
             if mid not in b.survey:
                 continue
-            pr = project_w(cam, b.C_wc_true[k], b.pos_true[k], b.survey[mid])
+            pr = project_w(cam, b.C_wc_true[k], b.pos_true[k], b.survey[mid], _rates_of(b, k))
             for corner in range(4):
                 lm_names.append(b.names[k])
                 lm_rows.append([mid, corner, *c[corner], *photo_mm_from_px(cam, c[corner])])

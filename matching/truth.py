@@ -3,12 +3,17 @@
 A track's true 3D point comes from the rendered depth and the true pose of the image
 where it is seen best (nearest to that image's principal point); every observation's
 true error is its measured pixel minus the true point projected with the true pose.
+
+With a rolling shutter (``cam.readout_s > 0``) every pixel was seen at its own line's time:
+the functions take the image's true motion ``rates = (vel_w, omega_c)`` (``eo/true_rates.csv``)
+and use the pose of each pixel's line (:mod:`scenegen.geometry.rolling`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from scenegen.geometry import rolling
 from scenegen.geometry.camera import Camera, project_c, rays_c
 
 
@@ -31,17 +36,30 @@ def depth_at(depth: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return out
 
 
-def backproject(cam: Camera, C_wc, pos_w, uv, z) -> np.ndarray:
-    """3D points in w (n, 3) of pixels with z-depth z (n,)."""
+def backproject(cam: Camera, C_wc, pos_w, uv, z, rates=None) -> np.ndarray:
+    """3D points in w (n, 3) of pixels with z-depth z (n,); a rolling shutter's through each
+    pixel's line's pose (``rates``: the image's ``(vel_w, omega_c)``)."""
+    if cam.readout_s > 0:
+        return rolling.points_w(cam, C_wc, pos_w, *_rates(rates), np.asarray(uv, float), z)
     return np.asarray(pos_w) + (np.asarray(z)[:, None] * rays_c(cam, uv)) @ np.asarray(C_wc).T
 
 
-def project_w(cam: Camera, C_wc, pos_w, X_w) -> np.ndarray:
-    """Pixels (n, 2) of world points (n, 3) through a true pose."""
+def project_w(cam: Camera, C_wc, pos_w, X_w, rates=None) -> np.ndarray:
+    """Pixels (n, 2) of world points (n, 3) through a true pose; a rolling shutter's where each
+    point's own line's pose puts it (``rates`` as in :func:`backproject`)."""
+    if cam.readout_s > 0:
+        return rolling.project_w(cam, C_wc, pos_w, *_rates(rates), np.asarray(X_w, float))
     return project_c(cam, (np.asarray(X_w) - pos_w) @ np.asarray(C_wc))
 
 
-def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: int) -> np.ndarray:
+def _rates(rates):
+    if rates is None:
+        raise ValueError("rates: a rolling-shutter camera needs the image's true motion (eo/true_rates.csv)")
+    r = np.asarray(rates, dtype=float).reshape(-1)
+    return r[:3], r[3:6]
+
+
+def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: int, rates=None) -> np.ndarray:
     """Reprojection residual (px) of every observation after triangulating its track from
     **all** its observations with the true poses: how far the matcher's pixels are from
     any consistent geometry (what a bundle adjustment at the true poses would leave).
@@ -49,15 +67,19 @@ def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: in
     Built with OpenCV alone, independent of this project's camera code: ``cv2.undistortPoints``
     for the rays, a linear least-squares ray intersection, ``cv2.projectPoints`` back.
     ``C_wc (m, 3, 3)``, ``pos_w (m, 3)`` per image; ``image``, ``track`` int per observation;
-    ``uv (n, 2)`` px. Tracks that do not intersect give NaN."""
+    ``uv (n, 2)`` px. Tracks that do not intersect give NaN. A rolling shutter's rays leave
+    from each observation's line's pose and its points are projected where their own line's
+    pose puts them (``rates (m, 6)``: every image's ``vel_w``, ``omega_c``)."""
     import cv2
 
     K, dist = cam.K, cam.dist
     xy = cv2.undistortPoints(np.asarray(uv, np.float64).reshape(-1, 1, 2), K, dist).reshape(-1, 2)
     d_c = np.column_stack([xy, np.ones(len(xy))])
-    d_w = np.einsum("nij,nj->ni", np.asarray(C_wc)[image], d_c)
+    C_obs, o = np.asarray(C_wc)[image], np.asarray(pos_w)[image]
+    if cam.readout_s > 0:
+        C_obs, o = _line_poses(cam, C_wc, pos_w, rates, image, np.asarray(uv, float))
+    d_w = np.einsum("nij,nj->ni", C_obs, d_c)
     d_w /= np.linalg.norm(d_w, axis=1, keepdims=True)
-    o = np.asarray(pos_w)[image]
     P = np.eye(3)[None] - d_w[:, :, None] * d_w[:, None, :]
     A = np.zeros((n_tracks, 3, 3))
     b = np.zeros((n_tracks, 3))
@@ -67,6 +89,8 @@ def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: in
     X = np.full((n_tracks, 3), np.nan)
     X[ok] = np.linalg.solve(A[ok], b[ok][:, :, None])[:, :, 0]
     res = np.full(len(uv), np.nan)
+    if cam.readout_s > 0:
+        return _rolling_residuals(cam, C_wc, pos_w, rates, image, track, np.asarray(uv, float), X)
     for k in np.unique(image):
         sel = image == k
         C_cw = np.asarray(C_wc[k]).T
@@ -79,4 +103,38 @@ def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: in
         pr, _ = cv2.projectPoints(Xk[good].reshape(-1, 1, 3), rvec, tvec, K, dist)
         idx = np.nonzero(sel)[0][good]
         res[idx] = np.linalg.norm(pr.reshape(-1, 2) - np.asarray(uv)[idx], axis=1)
+    return res
+
+
+def _line_poses(cam: Camera, C_wc, pos_w, rates, image, uv):
+    """Every observation's line's pose: attitudes (n, 3, 3) and centres (n, 3)."""
+    if rates is None:
+        raise ValueError("rates: a rolling-shutter camera needs the images' true motion (eo/true_rates.csv)")
+    rates = np.asarray(rates, dtype=float)
+    dt = rolling.timing_of(cam).dt_s(uv)
+    C = np.empty((len(image), 3, 3))
+    c = np.empty((len(image), 3))
+    for k in np.unique(image):
+        sel = image == k
+        C[sel], c[sel] = rolling.pose_at(C_wc[k], pos_w[k], rates[k, :3], rates[k, 3:], dt[sel])
+    return C, c
+
+
+def _rolling_residuals(cam: Camera, C_wc, pos_w, rates, image, track, uv, X) -> np.ndarray:
+    """:func:`true_pose_residuals`' reprojection through a rolling shutter: each point at its own
+    line's pose, found by iterating from the middle line's (``cv2.projectPoints`` for the lens)."""
+    import cv2
+
+    Xo = X[track]
+    good = np.all(np.isfinite(Xo), axis=1)
+    res = np.full(len(uv), np.nan)
+    if not good.any():
+        return res
+    Xo, img = Xo[good], image[good]
+    pr = uv[good].copy()  # any start converges: a line's pose differs from its neighbour's by microseconds
+    for _ in range(6):
+        C, c = _line_poses(cam, C_wc, pos_w, rates, img, pr)
+        Xc = np.einsum("nji,nj->ni", C, Xo - c)
+        pr = cv2.projectPoints(Xc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cam.K, cam.dist)[0].reshape(-1, 2)
+    res[np.nonzero(good)[0]] = np.linalg.norm(pr - uv[good], axis=1)
     return res

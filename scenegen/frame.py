@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from . import colour
-from .camera import cfa, exposure, motion_blur, optics
+from .camera import cfa, exposure, motion_blur, optics, shutter
 from .camera import sensor as image_sensor
 from .flight.gps_imu import sensor_rng
 from .geometry import camera as camera_mod
@@ -106,6 +106,9 @@ class FrameRenderer:
         far = 4.0 * (alt - zr[0]) + 100.0
         near = max(0.5, 0.25 * (alt - zr[1]))
         self.renderer = Renderer(scene, self.pinhole, znear_m=near, zfar_m=far, max_range_m=far)
+        # a rolling shutter: every pinhole pixel's line time (scenegen.camera.shutter)
+        self.times = shutter.pixel_times(cam, self.pinhole) if cam.readout_s > 0 else None
+        self.last_rolling = None  # the RollingFrame of the frame rendered last (bands drawn, bound)
         r = self.real
         if r.optics:
             self.kernels = [
@@ -164,11 +167,15 @@ class FrameRenderer:
         """The stored image of frame k (RGB uint8) and its z-depth (float32, m) in the sensor's pixels."""
         # the world as it is at mid-exposure (swaying crowns), the camera's pose then
         C_wc, pos_w, t = self.plan.C_wc[k], self.plan.pos_w[k], float(self.plan.flight.exposure_t[k])
-        rgb, depth = self.renderer.render(C_wc, pos_w, t)
+        self._water = self._labels = self._shadow = None
+        if self.times is None:
+            rgb, depth = self.renderer.render(C_wc, pos_w, t)
+        else:  # line by line, each band of lines at its own pose (the world as it is at t)
+            rf = self._rolling(t)
+            rgb, depth, self._labels, self.last_rolling = rf.rgb, rf.depth, rf.labels, rf
         if self.canopy is not None:
             rgb, depth, _ = canopy.relief(self.pinhole, C_wc, pos_w, rgb, depth, self.canopy)
         self._last = k
-        self._water = self._labels = self._shadow = None
         if self.car_shadows is not None:
             self._labels = self.renderer.labels()
             self._shadow = self.car_shadows.in_view(self.pinhole, C_wc, pos_w, depth, self._labels, t)
@@ -305,23 +312,22 @@ class FrameRenderer:
         return colour.srgb_from_linear(sig * cfa.white_balance_gains(spec.qe))
 
     def _poses(self, k: int, t_exp: float):
-        """``s -> (C_wc, pos_w)`` of the true camera at mid-exposure + ``s`` exposures. The
-        trajectory is defined over the flight only; the first and last frames' exposures reach
-        past its ends by half an exposure, where the motion continues at the end's velocity
-        and body rate (a frame at t = 0 or at the end would otherwise have no smear to draw)."""
-        p = self.plan
-        lever = np.asarray(p.scenario.camera.lever_arm_m, dtype=float)
-        t0 = float(p.flight.exposure_t[k])
-        traj = p.flight.trajectory
+        """``s -> (C_wc, pos_w)`` of the true camera at mid-exposure + ``s`` exposures."""
+        t0 = float(self.plan.flight.exposure_t[k])
+        return lambda s: self._motion(t0 + s * t_exp)[:2]
 
-        def at(s: float):
-            t = t0 + s * t_exp
-            tc = min(max(t, 0.0), traj.duration_s)
-            st = traj.at(tc)
-            C_wb, pos = st.C_wb[0], st.pos_w[0]
-            if t != tc:
-                C_wb = C_wb @ cv2.Rodrigues(st.omega_wb_b[0] * (t - tc))[0]
-                pos = pos + st.vel_w[0] * (t - tc)
-            return C_wb @ p.C_bc, pos + C_wb @ lever
+    def _motion(self, t: float):
+        """The true camera at time ``t`` (s): :meth:`scenegen.generate.Plan.camera_at`."""
+        return self.plan.camera_at(t)
 
-        return at
+    def _rolling(self, t: float) -> shutter.RollingFrame:
+        """The rolling-shutter pinhole view of the image at time ``t`` (scenegen.camera.shutter)."""
+        lo, hi = float(self.times.dt_s.min()), float(self.times.dt_s.max())
+        samples = [self._motion(t + d) for d in np.linspace(lo, hi, 9)]
+        vel_c = np.max([np.abs(C.T @ v) for C, _, v, _ in samples], axis=0)
+        omega_c = np.max([np.abs(om) for *_, om in samples], axis=0)
+        self.renderer.hold([(C, c) for C, c, _, _ in samples[::4]], t)
+        return shutter.render_rolling(
+            self.renderer, lambda tt: self._motion(tt)[:2], t, self.times, self.pinhole.f_px, (vel_c, omega_c),
+            labels=self.masks,
+        )  # fmt: skip

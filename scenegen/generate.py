@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .camera import shutter
 from .camera.optics import LENS_DISTORTION
 from .errors import DatasetError, ScenarioError
 from .flight import flights
@@ -140,6 +141,26 @@ class Plan:
             se.eo_position_sigma_m, se.eo_attitude_sigma_deg, se.eo_correlation_s,
         )  # fmt: skip
 
+    def camera_at(self, t: float):
+        """The true camera at time ``t`` (s): ``C_wc`` (3, 3), ``pos_w`` (3,) (m), its centre's
+        velocity ``vel_w`` (m/s) and its angular rate ``omega_c`` (rad/s, camera axes). The
+        trajectory is defined over the flight only; an exposure (or a rolling shutter's readout)
+        of the first and last frames reaches past its ends, where the motion continues at the
+        end's velocity and body rate (a frame at t = 0 or at the end would otherwise have no
+        smear to draw)."""
+        import cv2
+
+        lever = np.asarray(self.scenario.camera.lever_arm_m, dtype=float)
+        traj = self.flight.trajectory
+        tc = min(max(t, 0.0), traj.duration_s)
+        st = traj.at(tc)
+        C_wb, pos, omega_b = st.C_wb[0], st.pos_w[0], st.omega_wb_b[0]
+        if t != tc:
+            C_wb = C_wb @ cv2.Rodrigues(omega_b * (t - tc))[0]
+            pos = pos + st.vel_w[0] * (t - tc)
+        vel = st.vel_w[0] + C_wb @ np.cross(omega_b, lever)
+        return C_wb @ self.C_bc, pos + C_wb @ lever, vel, self.C_bc.T @ omega_b
+
     def scene(self) -> SceneModel:
         return SceneModel(
             self.terrain, self.survey, self.lighting, self.wind, self.traffic, self.scenario.foliage.enabled
@@ -153,6 +174,8 @@ def make_plan(s: Scenario) -> Plan:
     if s.realism.distortion and not any(k):  # the lens class's distortion (scenegen.camera.optics)
         k = LENS_DISTORTION[c.preset]
     cam = replace(cam, k1=k[0], k2=k[1], p1=k[2], p2=k[3])
+    if c.shutter == "rolling":  # scenegen.camera.shutter
+        cam = replace(cam, readout_s=shutter.readout_ms(c.readout_ms, c.readout_camera) * 1e-3, readout=c.readout)
     f = s.flight
     wob = Wobble(tuple(np.radians(f.wobble_deg)), f.wobble_hz)
     if f.kind == "strips":
@@ -295,6 +318,9 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     eo_head = ["image", "t_s", "X_m", "Y_m", "Z_m", "omega_deg", "phi_deg", "kappa_deg", "strip"]
     true_rows = np.column_stack([t, plan.pos_w, np.degrees(opk), fl.strip])
     files["eo/true.csv"] = ds.csv_text(eo_head, true_rows, names, int_cols=(7,))
+    if cam.readout_s > 0:  # a rolling shutter: each line's pose follows from the image's motion
+        rates = np.array([np.concatenate(plan.camera_at(float(tk))[2:]) for tk in t])
+        files[ds.TRUE_RATES] = ds.csv_text(["image", *ds.TRUE_RATES_COLUMNS], rates, names)
     sig = np.column_stack(
         [np.full((len(t), 3), se.eo_position_sigma_m), np.full((len(t), 3), se.eo_attitude_sigma_deg)]
     )

@@ -102,6 +102,7 @@ class Renderer:
         self.model = scene
         self.cam = cam
         self.max_range_m = max_range_m
+        self.near_m = znear_m  # no surface is drawn nearer (m)
         self._scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
         self._scene._mesh_nodes = _DrawOrder()
         # pyrender's cx, cy put the top-left pixel's corner at 0: OpenCV centre + 0.5
@@ -199,9 +200,67 @@ class Renderer:
         need = self.model.tiles_in_view(self.cam, C_wc, pos_w, self.max_range_m)
         self._hold(need, t_s)
         self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
+        self._r.viewport_width, self._r.viewport_height = self.cam.width_px, self.cam.height_px  # after window()
         color, depth = self._r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
         depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
         return np.ascontiguousarray(color[..., :3]), depth
+
+    def hold(self, poses, t_s: float | None) -> None:
+        """Put in the scene the tiles that the views from ``poses`` (``(C_wc, pos_w)`` pairs) need
+        (the views of :meth:`window` between them), the world as it is at ``t_s`` (None: at rest)."""
+        view = self.model.tiles_in_view
+        need = sorted({ij for C_wc, pos_w in poses for ij in view(self.cam, C_wc, pos_w, self.max_range_m)})
+        self._hold(need, t_s)
+
+    def window(self, C_wc, pos_w, x0: int, y0: int, w: int, h: int, labels: bool = False):
+        """RGB uint8 (h, w, 3), z-depth float32 (h, w) and, with ``labels``, the cause codes (uint8)
+        of the pixels ``[y0, y0 + h) x [x0, x0 + w)`` of the view from ``C_wc``, ``pos_w`` (the
+        scene as :meth:`hold` left it). Only the meshes whose bounds project within 4 pixels of
+        the window are drawn (a mesh with a corner behind the camera always is): the same pixels
+        as the whole view's, at a cost that falls with the window's size."""
+        cam, r = self._camera, self._r
+        cx, cy = cam.cx, cam.cy
+        nodes = list(self._scene.mesh_nodes)
+        hidden = [n for n, keep in zip(nodes, self._near_window(nodes, C_wc, pos_w, x0, y0, w, h, 4.0)) if not keep]
+        try:
+            for n in hidden:
+                n.mesh.is_visible = False
+            cam.cx, cam.cy = cx - x0, cy - y0
+            # OSMesa has no resizable framebuffers: pyrender makes a new context for a new size, so
+            # keep the windows of a frame one size (scenegen.camera.shutter)
+            r.viewport_width, r.viewport_height = int(w), int(h)
+            self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
+            color, depth = r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
+            lab = self.labels() if labels else None
+        finally:
+            for n in hidden:
+                n.mesh.is_visible = True
+            cam.cx, cam.cy = cx, cy
+        depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
+        return np.ascontiguousarray(color[..., :3]), depth, lab
+
+    def _near_window(self, nodes, C_wc, pos_w, x0, y0, w, h, margin_px: float) -> np.ndarray:
+        """Whether each node's axis-aligned bounds may project within ``margin_px`` of the window."""
+        if not nodes:
+            return np.zeros(0, bool)
+        for n in nodes:  # pyrender's Mesh.bounds uses np.infty (gone in NumPy 2): set its cache
+            if n.mesh._bounds is None:
+                pos = np.concatenate([p.positions for p in n.mesh.primitives])
+                n.mesh._bounds = np.stack([pos.min(axis=0), pos.max(axis=0)]).astype(float)
+        b = np.stack([n.mesh._bounds for n in nodes])  # (n, 2, 3), vertices in w
+        idx = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+        corners = np.stack([b[:, idx[:, 0], 0], b[:, idx[:, 1], 1], b[:, idx[:, 2], 2]], axis=-1)  # (n, 8, 3)
+        X = (corners - np.asarray(pos_w)) @ np.asarray(C_wc)
+        z = X[..., 2]
+        front = np.all(z > 1e-3, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.cam.f_px * X[..., 0] / z + self.cam.cx_px
+            v = self.cam.f_px * X[..., 1] / z + self.cam.cy_px
+        off = (
+            (u.max(1) < x0 - margin_px) | (u.min(1) > x0 + w - 1 + margin_px)
+            | (v.max(1) < y0 - margin_px) | (v.min(1) > y0 + h - 1 + margin_px)
+        )  # fmt: skip
+        return ~front | ~off
 
     def _hold(self, need, t_s: float | None) -> None:
         """Put exactly the tiles ``need`` in the scene, the moving parts where they are at ``t_s``

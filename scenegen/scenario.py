@@ -37,6 +37,10 @@ class CameraConfig:
     p2: float = 0.0
     mount: str = "nadir"  # nadir | forward (see scenegen.geometry.axes.MOUNTS)
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # camera centre in body FRD (m)
+    shutter: str = "global"  # global | rolling: lines exposed one after another (scenegen.camera.shutter)
+    readout_ms: float = 0.0  # rolling: first line to last (ms); 0: readout_camera's measured time
+    readout_camera: str = ""  # rolling: a camera of scenegen.camera.shutter.READOUT_MS (e.g. dji-fc6310)
+    readout: str = "top-down"  # rolling: which line is read first: top-down | bottom-up | left-right | right-left
     metadata: bool = True  # EXIF and XMP in every image, from the measured EO (scenegen.survey; docs/survey.md)
     make: str = "uavbench"  # EXIF Make
     model: str = ""  # EXIF Model; empty: the camera preset's name
@@ -183,6 +187,8 @@ class Scenario:
 CHOICES = {
     "camera.preset": ("gd155000c-17mm", "paper-b-vision"),
     "camera.mount": ("nadir", "forward"),
+    "camera.shutter": ("global", "rolling"),
+    "camera.readout": ("top-down", "bottom-up", "left-right", "right-left"),
     "flight.kind": ("strips", "figure8"),
     "markers.placement": ("grid", "path", "none"),
     "markers.checkpoints": ("alternate", "none", "all"),
@@ -256,6 +262,31 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _check_shutter(s: "Scenario") -> None:
+    """A rolling shutter's readout is given once (a time or a measured camera), a global shutter
+    has none, and the world's effects that place pixels through one pose per frame are off."""
+    from .camera.shutter import READOUT_MS
+
+    c = s.camera
+    _check_range("camera.readout_ms", c.readout_ms, 0.0, 500.0)
+    if c.shutter == "global":
+        if c.readout_ms or c.readout_camera or c.readout != "top-down":
+            raise ScenarioError("camera: readout_ms, readout_camera and readout need shutter = 'rolling'")
+        return
+    if bool(c.readout_ms) == bool(c.readout_camera):
+        raise ScenarioError("camera: a rolling shutter takes either readout_ms or readout_camera (one of them)")
+    if c.readout_camera and c.readout_camera not in READOUT_MS:
+        raise ScenarioError(
+            f"camera.readout_camera: expected one of {', '.join(sorted(READOUT_MS))}, got {c.readout_camera!r}"
+        )
+    on = [name for name, t in (("canopy", s.canopy), ("water", s.water), ("traffic", s.traffic)) if t.enabled]
+    if on:
+        raise ScenarioError(
+            f"camera.shutter = 'rolling': not modelled with {', '.join(on)} yet (they place pixels through one "
+            "pose per frame; issue 41); switch them off or use a global shutter"
+        )
+
+
 def _check_range(path, value, lo=None, hi=None, lo_open=False, hi_open=False):
     bad = (lo is not None and (value < lo or (lo_open and value == lo))) or (
         hi is not None and (value > hi or (hi_open and value == hi))
@@ -293,6 +324,7 @@ def validate(s: Scenario) -> Scenario:
     _check_range("camera.downscale", s.camera.downscale, 1.0, 64.0)
     for axis, v in zip("xyz", s.camera.lever_arm_m):
         _check_range(f"camera.lever_arm_m ({axis})", v, -LEVER_ARM_MAX_M, LEVER_ARM_MAX_M)
+    _check_shutter(s)
     f = s.flight
     _check_range("flight.altitude_m", f.altitude_m, 0.0, 10000.0, lo_open=True)
     _check_range("flight.speed_mps", f.speed_mps, 0.0, 300.0, lo_open=True)

@@ -138,6 +138,8 @@ class ATConfig:
     depth_band: float = 2.0  # defer points whose initial depth is outside this factor of their images' median depth
     solver: str = "auto"  # "auto", "band", "sparse" or "dense" for the reduced normal matrix
     covariance: str = "auto"  # "auto" (dense up to AUTO_COVARIANCE_MAX_IMAGES images, then the band's), "yes" or "no"
+    rolling_shutter: bool = False  # mode a: model the camera's rolling shutter (estimators.at.motion)
+    time_offset: bool = False  # mode a: estimate the block's exposure time after its stamps (estimators.at.motion)
 
     def __post_init__(self):
         check_positive("at.sigma_image_px", self.sigma_image_px)

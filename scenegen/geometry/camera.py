@@ -15,6 +15,8 @@ import numpy as np
 
 from ..errors import check_positive, check_shape
 
+READOUTS = ("top-down", "bottom-up", "left-right", "right-left")  # a rolling shutter's first line
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -29,10 +31,16 @@ class Camera:
     k2: float = 0.0
     p1: float = 0.0  # tangential distortion
     p2: float = 0.0
+    readout_s: float = 0.0  # rolling shutter: first line to last (s); 0: a global shutter (geometry.rolling)
+    readout: str = "top-down"  # which line is read first: top-down | bottom-up | left-right | right-left
 
     def __post_init__(self):
         for f in ("pixel_pitch_m", "focal_m"):
             check_positive(f"camera.{f}", getattr(self, f))
+        if not (np.isfinite(self.readout_s) and 0 <= self.readout_s < 1):
+            raise ValueError(f"camera.readout_s: expected a number in [0, 1) s, got {self.readout_s!r}")
+        if self.readout not in READOUTS:
+            raise ValueError(f"camera.readout: expected one of {', '.join(READOUTS)}, got {self.readout!r}")
         for f in ("width_px", "height_px"):
             v = getattr(self, f)
             if not (isinstance(v, int) and v >= 16):
@@ -188,7 +196,11 @@ def px_from_photo_mm(cam: Camera, xy_mm) -> np.ndarray:
 
 
 def camera_to_dict(cam: Camera) -> dict:
-    return {k: getattr(cam, k) for k in Camera.__dataclass_fields__}
+    """The camera's fields; a global shutter's readout fields are left out (camera.json as before)."""
+    d = {k: getattr(cam, k) for k in Camera.__dataclass_fields__}
+    if cam.readout_s == 0:
+        del d["readout_s"], d["readout"]
+    return d
 
 
 def camera_from_dict(d: dict) -> Camera:
@@ -204,9 +216,9 @@ def camera_from_dict(d: dict) -> Camera:
     if missing:
         raise ValueError(f"camera.{missing[0]}: missing")
     for k, v in d.items():
-        if k == "name":
+        if k in ("name", "readout"):
             if not isinstance(v, str):
-                raise ValueError(f"camera.name: expected a string, got {v!r}")
+                raise ValueError(f"camera.{k}: expected a string, got {v!r}")
         elif isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
             raise ValueError(f"camera.{k}: expected a finite number, got {v!r}")
     return Camera(**d)

@@ -316,8 +316,13 @@ MANIFEST_SCHEMA = {
 # the dataset's JSON files as their writers make them (scenegen.generate.metadata_files): a field
 # is a type (float: a finite number), a list [type, n] of n of them, or a nested table
 JSON_SCHEMAS: dict[str, dict] = {
-    "anchor.json": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM, "?geoid_undulation_m": NUM,
-                    "?crs": {"epsg": int, "name": str}},  # fmt: skip
+    "anchor.json": {
+        "lat_deg": NUM,
+        "lon_deg": NUM,
+        "h_m": NUM,
+        "?geoid_undulation_m": NUM,
+        "?crs": {"epsg": int, "name": str},
+    },  # fmt: skip
     "camera.json": {"model": dict, "C_bc": [[NUM, 3], 3], "lever_arm_b_m": [NUM, 3]},
     "imu/errors.json": {
         "rate_hz": NUM,
@@ -325,8 +330,13 @@ JSON_SCHEMAS: dict[str, dict] = {
         "gyro_bias_b_radps": [NUM, 3],
         "accel_noise_density_mps_rts": NUM,
         "gyro_noise_density_rad_rts": NUM,
-        "spec": {"accel_bias_mg": NUM, "accel_vrw_mps_rthr": NUM, "gyro_bias_dph": NUM, "gyro_arw_deg_rthr": NUM,
-                 "align_sigma_deg": [NUM, 3]},  # fmt: skip
+        "spec": {
+            "accel_bias_mg": NUM,
+            "accel_vrw_mps_rthr": NUM,
+            "gyro_bias_dph": NUM,
+            "gyro_arw_deg_rthr": NUM,
+            "align_sigma_deg": [NUM, 3],
+        },  # fmt: skip
         "initial_truth": {"lat_deg": NUM, "lon_deg": NUM, "h_m": NUM, "vel_n_mps": [NUM, 3], "rpy_n_deg": [NUM, 3]},
         "initial_ins_rpy_n_deg": [NUM, 3],
     },
@@ -345,6 +355,10 @@ def _read_verified(root: Path) -> dict:
         return read_json(root / VERIFIED, {"*": [(int, str), 3]}, missing={})
     except DatasetError:
         return {}
+
+
+TRUE_RATES = "eo/true_rates.csv"  # a rolling shutter's truth: every image's motion at its time
+TRUE_RATES_COLUMNS = ("vX_mps", "vY_mps", "vZ_mps", "omega_x_radps", "omega_y_radps", "omega_z_radps")
 
 
 class Dataset:
@@ -457,6 +471,17 @@ class Dataset:
                 raise DatasetError(f"{t.path}: sigma columns must be positive")
         return t.names, t.col("t_s"), eo, sig
 
+    def true_rates(self) -> np.ndarray:
+        """A rolling-shutter camera's true motion at every image's time (``eo/true_rates.csv``),
+        ``(n, 6)``: the centre's velocity ``vel_w`` (m/s) and the angular rate ``omega_c`` (rad/s,
+        camera axes), frame k's row at index k (joined by name)."""
+        t = self.csv(TRUE_RATES, per_image=True)
+        row = join_by_name(t, self.image_names())
+        cols = t.cols(*TRUE_RATES_COLUMNS)[row]
+        if np.any(np.abs(cols[:, :3]) > 1000.0) or np.any(np.abs(cols[:, 3:]) > 100.0):
+            raise DatasetError(f"{t.path}: a velocity beyond 1000 m/s or a rate beyond 100 rad/s")
+        return cols
+
     @property
     def frames(self) -> int:
         return self.manifest["frames"]
@@ -503,9 +528,7 @@ class Dataset:
     def _check_size(self, rel: str, shape) -> None:
         w, h = self.image_size()
         if tuple(shape[:2]) != (h, w):
-            raise DatasetError(
-                f"{self.root / rel}: {shape[1]} x {shape[0]} px, but camera.json says {w} x {h} px"
-            )
+            raise DatasetError(f"{self.root / rel}: {shape[1]} x {shape[0]} px, but camera.json says {w} x {h} px")
 
     def image(self, k: int) -> np.ndarray:
         """Frame k's image, RGB uint8 (PNG or JPEG), of the camera's size."""
@@ -562,9 +585,7 @@ def read_survey(d: Dataset) -> dict[int, np.ndarray]:
         except ValueError:
             raise DatasetError(f"{t.path}:{r + 2}: marker id {mid!r} is not an integer") from None
         if (key, int(c)) in line:
-            raise DatasetError(
-                f"{t.path}:{r + 2}: marker {key} corner {c} again (first at line {line[(key, int(c))]})"
-            )
+            raise DatasetError(f"{t.path}:{r + 2}: marker {key} corner {c} again (first at line {line[(key, int(c))]})")
         line[(key, int(c))] = r + 2
         survey.setdefault(key, np.full((4, 3), np.nan))[c] = X
     for key, C in survey.items():
