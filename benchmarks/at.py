@@ -56,11 +56,18 @@ def prior_draw(d: ds.Dataset, eo_true: np.ndarray, draw: int) -> tuple[np.ndarra
     sc = d.json("scenario.json")
     se = sc["sensors"]
     t_s = d.eo("eo/true.csv")[1]
-    dpos, dang = draw_eo_errors(
-        int(sc["seed"]), t_s, se["eo_position_sigma_m"], np.radians(se["eo_attitude_sigma_deg"]),
-        se["eo_correlation_s"], draw,
-    )  # fmt: skip
-    return eo_true + np.column_stack([dpos, dang]), sig
+    def errors(k):
+        dpos, dang = draw_eo_errors(
+            int(sc["seed"]), t_s, se["eo_position_sigma_m"], np.radians(se["eo_attitude_sigma_deg"]),
+            se["eo_correlation_s"], k,
+        )  # fmt: skip
+        return np.column_stack([dpos, dang])
+
+    if se.get("trigger_latency_ms", 0.0) or se.get("trigger_jitter_ms", 0.0):
+        # the rig recorded its poses at the stamps (docs/clocks.md): a draw's errors are added to
+        # those, the dataset's own (draw 0's) less its errors
+        return eo - errors(0) + errors(draw), sig
+    return eo_true + errors(draw), sig
 
 
 def line_model(d: ds.Dataset) -> LineModel:

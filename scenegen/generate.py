@@ -133,11 +133,29 @@ class Plan:
         return traffic(self.terrain, tr.flow_veh_h, tr.speed_mps, sensor_rng(self.scenario.seed, "traffic"))
 
     @property
+    def stamps(self) -> np.ndarray:
+        """The autopilot's stamp of every exposure (s, GNSS time; docs/clocks.md): the true
+        mid-exposure less the trigger's latency, its jitter drawn per exposure (the generator
+        ``sensor_rng(seed, "trigger")``); the true times when the scenario has no latency."""
+        se, t = self.scenario.sensors, self.flight.exposure_t
+        lag = np.full(len(t), se.trigger_latency_ms * 1e-3)
+        if se.trigger_jitter_ms > 0:
+            lag = lag + sensor_rng(self.scenario.seed, "trigger").standard_normal(len(t)) * se.trigger_jitter_ms * 1e-3
+        return t - lag if np.any(lag) else t
+
+    @property
     def measured_eo(self) -> MeasuredEO:
-        """The GPS/IMU EO of the exposures (the dataset's draw 0): eo/measured.csv and the EXIF."""
+        """The GPS/IMU EO of the exposures (the dataset's draw 0): eo/measured.csv and the EXIF. The
+        rig records the pose at its stamp (:attr:`stamps`), not at the exposure; the errors are
+        drawn at the exposures' times (the same draws with or without a latency)."""
         se = self.scenario.sensors
+        pos_w, opk = self.pos_w, opk_from_C_wc(self.C_wc)
+        stamps = self.stamps
+        if stamps is not self.flight.exposure_t:  # a trigger latency: the poses at the stamps
+            at = [self.camera_at(float(ts)) for ts in stamps]
+            pos_w, opk = np.array([a[1] for a in at]), opk_from_C_wc(np.array([a[0] for a in at]))
         return measured_eo(
-            self.scenario.seed, self.flight.exposure_t, self.pos_w, opk_from_C_wc(self.C_wc),
+            self.scenario.seed, self.flight.exposure_t, pos_w, opk,
             se.eo_position_sigma_m, se.eo_attitude_sigma_deg, se.eo_correlation_s,
         )  # fmt: skip
 
@@ -324,7 +342,7 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     sig = np.column_stack(
         [np.full((len(t), 3), se.eo_position_sigma_m), np.full((len(t), 3), se.eo_attitude_sigma_deg)]
     )
-    meas_rows = np.column_stack([t, meas.pos_w, np.degrees(meas.opk), fl.strip, sig])
+    meas_rows = np.column_stack([plan.stamps, meas.pos_w, np.degrees(meas.opk), fl.strip, sig])
     files["eo/measured.csv"] = ds.csv_text(
         eo_head + ["sigma_X_m", "sigma_Y_m", "sigma_Z_m", "sigma_omega_deg", "sigma_phi_deg", "sigma_kappa_deg"],
         meas_rows,

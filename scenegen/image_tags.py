@@ -39,10 +39,17 @@ class FlightTags:
         fl = plan.flight
         start = local_datetime(s.light) - timedelta(seconds=0.5 * fl.trajectory.duration_s)
         self.t0_utc = start.astimezone(timezone.utc)
-        self.t = np.asarray(fl.exposure_t, float)
+        # the camera's clock at mid-exposure (DateTimeOriginal) and the geotag's GNSS time (the stamp)
+        self.t = np.asarray(fl.exposure_t, float) + s.sensors.camera_clock_offset_ms * 1e-3
+        self.t_gps = np.asarray(plan.stamps, float)
 
     def time_utc(self, k: int):
         return self.t0_utc + timedelta(microseconds=int(round(self.t[k] * 1e6)))
+
+    def gps_time_utc(self, k: int):
+        """The geotag's GNSS time, when it is not the camera's :meth:`time_utc` (else None)."""
+        g = self.t0_utc + timedelta(microseconds=int(round(self.t_gps[k] * 1e6)))
+        return None if g == self.time_utc(k) else g
 
     def tags(self, k: int, exposure_s: float, gain_db: float) -> ImageTags:
         s, cam = self.scenario, self.camera
@@ -73,6 +80,7 @@ class FlightTags:
             sigma_pitch_deg=self.sigma_att,
             sigma_roll_deg=self.sigma_att,
             unique_id=uid,
+            gps_time_utc=self.gps_time_utc(k),
         )
 
     def embed(self, data: bytes, k: int, exposure_s: float, gain_db: float) -> bytes:

@@ -102,6 +102,9 @@ class SensorConfig:
     gyro_bias_dph: float = 100.0  # gyro bias, per axis (deg/h, 1 sigma random constant)
     gyro_arw_deg_rthr: float = 0.5  # angle random walk (deg/sqrt(h))
     align_sigma_deg: tuple[float, float, float] = (0.1, 0.1, 5.0)  # initial roll, pitch, yaw error (deg)
+    trigger_latency_ms: float = 0.0  # mid-exposure after the autopilot's stamp, mean (ms; docs/clocks.md)
+    trigger_jitter_ms: float = 0.0  # its standard deviation, drawn per exposure (ms)
+    camera_clock_offset_ms: float = 0.0  # the camera's clock minus GNSS time (ms): the EXIF DateTimeOriginal's
 
 
 @dataclass(frozen=True)
@@ -325,6 +328,9 @@ def validate(s: Scenario) -> Scenario:
     for axis, v in zip("xyz", s.camera.lever_arm_m):
         _check_range(f"camera.lever_arm_m ({axis})", v, -LEVER_ARM_MAX_M, LEVER_ARM_MAX_M)
     _check_shutter(s)
+    _check_range("sensors.trigger_latency_ms", s.sensors.trigger_latency_ms, -1000.0, 1000.0)
+    _check_range("sensors.trigger_jitter_ms", s.sensors.trigger_jitter_ms, 0.0, 100.0)
+    _check_range("sensors.camera_clock_offset_ms", s.sensors.camera_clock_offset_ms, -86_400_000.0, 86_400_000.0)
     f = s.flight
     _check_range("flight.altitude_m", f.altitude_m, 0.0, 10000.0, lo_open=True)
     _check_range("flight.speed_mps", f.speed_mps, 0.0, 300.0, lo_open=True)

@@ -28,6 +28,7 @@ SENSOR_KEYS = {
     "sensor-fpn": 9,
     "traffic": 10,  # not a sensor: the cars on the roads (scenegen.world.traffic), from the same seed
     "water": 11,  # not a sensor: the waves on the ponds (scenegen.world.water)
+    "trigger": 12,  # the camera trigger's jitter (docs/clocks.md)
 }
 
 

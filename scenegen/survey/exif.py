@@ -40,6 +40,7 @@ def dms(deg: float) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int]]:
 def exif_block(t: ImageTags) -> bytes:
     """The EXIF block (``Exif\\0\\0`` then the TIFF structure), deterministic for a record."""
     tm = t.time_utc
+    gt = t.gps_time_utc or tm  # the geotag's GNSS time (the trigger's stamp)
     stamp = tm.strftime("%Y:%m:%d %H:%M:%S").encode()
     subsec = f"{tm.microsecond:06d}".encode()
     zeroth = {
@@ -76,8 +77,8 @@ def exif_block(t: ImageTags) -> bytes:
         piexif.GPSIFD.GPSLongitude: dms(t.lon_deg),
         piexif.GPSIFD.GPSAltitudeRef: 0 if t.altitude_msl_m >= 0 else 1,
         piexif.GPSIFD.GPSAltitude: (round(abs(t.altitude_msl_m) * 1000), 1000),
-        piexif.GPSIFD.GPSTimeStamp: ((tm.hour, 1), (tm.minute, 1), (tm.second * 1_000_000 + tm.microsecond, 1_000_000)),
-        piexif.GPSIFD.GPSDateStamp: tm.strftime("%Y:%m:%d").encode(),
+        piexif.GPSIFD.GPSTimeStamp: ((gt.hour, 1), (gt.minute, 1), (gt.second * 1_000_000 + gt.microsecond, 1_000_000)),
+        piexif.GPSIFD.GPSDateStamp: gt.strftime("%Y:%m:%d").encode(),
         piexif.GPSIFD.GPSMeasureMode: b"3",
         piexif.GPSIFD.GPSMapDatum: b"WGS-84",
         piexif.GPSIFD.GPSHPositioningError: _rational(t.sigma_horizontal_m, 1000),

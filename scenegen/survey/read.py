@@ -4,7 +4,7 @@ field checked, one line naming the file and the tag when one is missing or malfo
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from datetime import datetime, timezone
+from datetime import datetime, timedelta, timezone
 
 import piexif
 
@@ -77,6 +77,9 @@ def read_tags(data: bytes, where: str) -> ImageTags:
         t = datetime.strptime(f"{stamp}.{sub}", "%Y:%m:%d %H:%M:%S.%f").replace(tzinfo=timezone.utc)
     except ValueError:
         raise DatasetError(f"{where}: EXIF DateTimeOriginal/SubSecTimeOriginal: bad time {stamp!r}.{sub!r}") from None
+    gt = _gps_time(
+        need(g, piexif.GPSIFD.GPSDateStamp, "GPSDateStamp"), need(g, piexif.GPSIFD.GPSTimeStamp, "GPSTimeStamp"), where
+    )
     alt = _ratio(need(g, piexif.GPSIFD.GPSAltitude, "GPSAltitude"), f"{where}: GPSAltitude")
     if need(g, piexif.GPSIFD.GPSAltitudeRef, "GPSAltitudeRef") == 1:
         alt = -alt
@@ -108,4 +111,16 @@ def read_tags(data: bytes, where: str) -> ImageTags:
         sigma_pitch_deg=float("nan"),
         sigma_roll_deg=float("nan"),
         unique_id=text(e, piexif.ExifIFD.ImageUniqueID, "ImageUniqueID"),
+        gps_time_utc=None if gt == t else gt,
     )
+
+
+def _gps_time(date, hms, where: str) -> datetime:
+    """EXIF's GPSDateStamp (``YYYY:MM:DD``) and GPSTimeStamp (three rationals: h, min, s) in UTC."""
+    d = date.decode("ascii", "replace").rstrip("\x00") if isinstance(date, bytes) else str(date)
+    try:
+        day = datetime.strptime(d, "%Y:%m:%d").replace(tzinfo=timezone.utc)
+        h, m, sec = (_ratio(v, f"{where}: GPSTimeStamp") for v in hms)
+    except (ValueError, TypeError):
+        raise DatasetError(f"{where}: EXIF GPSDateStamp/GPSTimeStamp: bad time {d!r} {hms!r}") from None
+    return day + timedelta(microseconds=round(((h * 60 + m) * 60 + sec) * 1e6))

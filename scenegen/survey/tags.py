@@ -34,10 +34,14 @@ class ImageTags:
     sigma_pitch_deg: float
     sigma_roll_deg: float
     unique_id: str  # 32 hex digits, one per image of a dataset
+    gps_time_utc: datetime | None = None  # the geotag's GNSS time (the trigger's stamp); None: time_utc
 
     def __post_init__(self):
         if self.time_utc.tzinfo is None or self.time_utc.utcoffset().total_seconds() != 0:
             raise ValueError(f"time_utc: expected an aware UTC datetime, got {self.time_utc!r}")
+        g = self.gps_time_utc
+        if g is not None and (g.tzinfo is None or g.utcoffset().total_seconds() != 0):
+            raise ValueError(f"gps_time_utc: expected an aware UTC datetime, got {g!r}")
         if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
             raise ValueError(f"position: expected lat in [-90, 90], lon in [-180, 180]: {self.lat_deg}, {self.lon_deg}")
 
