@@ -110,6 +110,10 @@ def at_metrics(at: dict) -> dict:
             _metric(out, f"at.{mode}.{c}", [x["counts"][c] for x in runs], "count")
         _metric(out, f"at.{mode}.sigma0", [x["sigma0"] for x in runs], "1")
         _metric(out, f"at.{mode}.sigma_image_estimated_px", [x["sigma_image_estimated_px"] for x in runs], "px")
+        if runs[0].get("motion", {}).get("time_offset_s") is not None:  # estimators.at.motion
+            _metric(out, f"at.{mode}.time_offset_ms", [1e3 * x["motion"]["time_offset_s"] for x in runs], "ms")
+            sd = [1e3 * x["motion"]["time_offset_sigma_s"] for x in runs]
+            _metric(out, f"at.{mode}.time_offset_sigma_ms", sd, "ms")
         if "true_outliers" in runs[0]:
             frac = [x["true_outliers"]["rejected"] / max(1, x["true_outliers"]["in_block"]) for x in runs]
             _metric(out, f"at.{mode}.true_outliers_rejected_fraction", frac, "1")

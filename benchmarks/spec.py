@@ -43,6 +43,7 @@ class RunSpec:
     seeds: int = 1  # Monte-Carlo draws of the sensor errors
     estimator: str = "auto"  # auto | at | nav
     at_modes: tuple[str, ...] = ("a", "b")  # a: rendered tie points, b: injected noise
+    at_motion: tuple[str, ...] = ()  # the AT's motion models: rolling_shutter, time_offset (estimators.at.motion)
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ def parse_run(table: dict | None) -> RunSpec:
     table = table or {}
     if not isinstance(table, dict):
         raise ScenarioError(f"run: expected a table, got {table!r}")
-    allowed = ("seeds", "estimator", "at_modes")
+    allowed = ("seeds", "estimator", "at_modes", "at_motion")
     for k in table:
         if k not in allowed:
             raise ScenarioError(f"run.{k}: unknown key; allowed: {', '.join(allowed)}")
@@ -82,7 +83,11 @@ def parse_run(table: dict | None) -> RunSpec:
         or len(set(modes)) < len(modes)
     ):
         raise ScenarioError(f"run.at_modes: expected a non-empty list of distinct 'a', 'b', got {modes!r}")
-    return RunSpec(seeds, est, tuple(modes))
+    motion = table.get("at_motion", [])
+    kinds = ("rolling_shutter", "time_offset")
+    if not isinstance(motion, list) or any(m not in kinds for m in motion) or len(set(motion)) < len(motion):
+        raise ScenarioError(f"run.at_motion: expected a list of distinct {', '.join(kinds)}, got {motion!r}")
+    return RunSpec(seeds, est, tuple(modes), tuple(motion))
 
 
 def parse_gates(table: dict | None) -> list[Gate]:

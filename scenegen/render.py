@@ -103,6 +103,7 @@ class Renderer:
         self.cam = cam
         self.max_range_m = max_range_m
         self.near_m = znear_m  # no surface is drawn nearer (m)
+        self._window_size, self._window_synced = None, False  # window(): the context's size; scene uploaded
         self._scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
         self._scene._mesh_nodes = _DrawOrder()
         # pyrender's cx, cy put the top-left pixel's corner at 0: OpenCV centre + 0.5
@@ -220,22 +221,31 @@ class Renderer:
         as the whole view's, at a cost that falls with the window's size."""
         cam, r = self._camera, self._r
         cx, cy = cam.cx, cam.cy
-        nodes = list(self._scene.mesh_nodes)
-        hidden = [n for n, keep in zip(nodes, self._near_window(nodes, C_wc, pos_w, x0, y0, w, h, 4.0)) if not keep]
+        nodes = list(self._scene.mesh_nodes)  # in draw order (_DrawOrder)
+        near = self._near_window(nodes, C_wc, pos_w, x0, y0, w, h, 4.0)
+        # the nodes pyrender would draw, in its order (a stable sort of ours by distance, every pose
+        # the identity; opaque before transparent), the others not even visited
+        drawn = [n for n, keep in zip(nodes, near) if keep and not n.mesh.is_transparent]
+        drawn += [n for n, keep in zip(nodes, near) if keep and n.mesh.is_transparent]
+        # OSMesa has no resizable framebuffers: pyrender makes a new context for a new size, so
+        # keep the windows of a frame one size (scenegen.camera.shutter)
+        r.viewport_width, r.viewport_height = int(w), int(h)
+        inner = r._renderer if (r.viewport_width, r.viewport_height) == self._window_size else None
         try:
-            for n in hidden:
-                n.mesh.is_visible = False
             cam.cx, cam.cy = cx - x0, cy - y0
-            # OSMesa has no resizable framebuffers: pyrender makes a new context for a new size, so
-            # keep the windows of a frame one size (scenegen.camera.shutter)
-            r.viewport_width, r.viewport_height = int(w), int(h)
+            if inner is not None:
+                inner._sorted_mesh_nodes = lambda scene: drawn
+                if self._window_synced:  # the scene as the last window left it: nothing to upload
+                    inner._update_context = lambda scene, flags: None
             self._scene.set_pose(self._cam_node, gl_pose_from_cv(C_wc, pos_w))
             color, depth = r.render(self._scene, flags=self._pr.RenderFlags.FLAT)
-            lab = self.labels() if labels else None
+            lab = self.labels(drawn) if labels else None
         finally:
-            for n in hidden:
-                n.mesh.is_visible = True
+            if inner is not None:
+                inner.__dict__.pop("_sorted_mesh_nodes", None)
+                inner.__dict__.pop("_update_context", None)
             cam.cx, cam.cy = cx, cy
+        self._window_size, self._window_synced = (r.viewport_width, r.viewport_height), inner is not None
         depth = np.where(depth > 0, depth, np.inf).astype(np.float32)
         return np.ascontiguousarray(color[..., :3]), depth, lab
 
@@ -265,6 +275,7 @@ class Renderer:
     def _hold(self, need, t_s: float | None) -> None:
         """Put exactly the tiles ``need`` in the scene, the moving parts where they are at ``t_s``
         (None: at rest, no cars)."""
+        self._window_synced = False  # the scene changes: the next window() uploads what is new
         for ij in list(self._in_scene):
             if ij not in need:
                 for node in self._in_scene.pop(ij):
@@ -283,10 +294,11 @@ class Renderer:
             for part in self.model.moving_parts(float(t_s), need):
                 self._dynamic.append(self._scene.add(self._mesh(part, self.model.textures[part.texture])))
 
-    def labels(self) -> np.ndarray:
+    def labels(self, nodes=None) -> np.ndarray:
         """The cause code (:mod:`scenegen.world.masks`) of every pixel of the view :meth:`render`
-        drew last, uint8 (h, w): the same scene in flat colours, one per cause."""
-        seg = {n: np.full(3, code_of(n.mesh.name or "")) for n in self._scene.mesh_nodes}
+        drew last, uint8 (h, w): the same scene in flat colours, one per cause (``nodes``: only
+        those, as :meth:`window` draws them)."""
+        seg = {n: np.full(3, code_of(n.mesh.name or "")) for n in (self._scene.mesh_nodes if nodes is None else nodes)}
         color, _ = self._r.render(self._scene, flags=self._pr.RenderFlags.SEG, seg_node_map=seg)
         return np.ascontiguousarray(color[..., 0])
 

@@ -164,6 +164,11 @@ def true_points(d: ds.Dataset, m: ColmapModel, outlier_px: float = 3.0) -> np.nd
     names, eo_true = _truth(d)
     at = {n: k for k, n in enumerate(names)}
     C_true = C_wc_from_opk(eo_true[:, 3:])
+    rates = d.true_rates() if cam.readout_s > 0 else None  # a rolling shutter's truth is per line
+
+    def rate(k):
+        return None if rates is None else rates[k]
+
     row = {int(i): k for k, i in enumerate(m.image_ids)}
     best_img = np.full(len(m.point_ids), -1)
     best_uv = np.zeros((len(m.point_ids), 2))
@@ -184,7 +189,7 @@ def true_points(d: ds.Dataset, m: ColmapModel, outlier_px: float = 3.0) -> np.nd
         if k is None or f"depth/{k:06d}.exr" not in d.manifest["files"]:
             continue
         z = depth_at(d.depth(k), best_uv[sel])
-        X[sel] = backproject(cam, C_true[k], eo_true[k, :3], best_uv[sel], z)
+        X[sel] = backproject(cam, C_true[k], eo_true[k, :3], best_uv[sel], z, rate(k))
     obs = [(p, row[int(i)], k2) for p, tr in enumerate(m.tracks) for i, k2 in tr if int(i) in row]
     if not obs:
         return X
@@ -196,7 +201,8 @@ def true_points(d: ds.Dataset, m: ColmapModel, outlier_px: float = 3.0) -> np.nd
         if k is None or not len(sel):
             continue
         uv = np.array([m.xy_px[r][j] for j in k2_of[sel]]) - 0.5
-        outlier[sel] = np.linalg.norm(project_w(cam, C_true[k], eo_true[k, :3], X[pt[sel]]) - uv, axis=1) > outlier_px
+        pr = project_w(cam, C_true[k], eo_true[k, :3], X[pt[sel]], rate(k))
+        outlier[sel] = np.linalg.norm(pr - uv, axis=1) > outlier_px
     X[~true_point_seen(pt, outlier, np.arange(len(X)))] = np.nan
     return X
 

@@ -4,10 +4,12 @@
 
 Renders the same frames of a rolling-shutter scenario through :class:`scenegen.frame.FrameRenderer`
 twice, once with its shutter and once with a global one (the same world, camera and chain),
-alternating frame by frame so that the machine's load falls on both alike; prints per frame the
-two times (s), the bands kept and drawn and the largest remaining error bound (px), then the
-medians, their ratio and the load average. The first frame of each (tile textures, context) is
-left out of the medians.
+alternating frame by frame so that the machine's load falls on both alike, and writes each frame
+as the render stage does (image, depth, record; :func:`scenegen.generate.write_frame`, into a
+temporary folder); prints per frame the view's time (the renderer and the camera chain) and the
+whole frame's (with the writing) of each (s), the bands kept and drawn and the largest remaining
+error bound (px), then the medians, their ratios and the load average. The first frame of each
+(tile textures, context) is left out of the medians.
 """
 
 from __future__ import annotations
@@ -16,12 +18,14 @@ import argparse
 import dataclasses
 import os
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 
 def main(argv=None) -> int:
     from scenegen.frame import FrameRenderer
-    from scenegen.generate import make_plan
+    from scenegen.generate import make_plan, write_frame
     from scenegen.scenario import load
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -40,25 +44,40 @@ def main(argv=None) -> int:
         f"{a.scenario}: {cam.width_px} x {cam.height_px}, readout {1e3 * cam.readout_s:g} ms {cam.readout}, "
         f"{s.flight.speed_mps:g} m/s; load average before: {os.getloadavg()}"
     )
-    print("frame  global (s)  rolling (s)  bands  draws  bound (px)")
-    t_g, t_r = [], []
+    print("frame  global view  whole (s)  rolling view  whole (s)  bands  draws  bound (px)")
+    times = {"gv": [], "gw": [], "rv": [], "rw": []}
+    tmp = tempfile.TemporaryDirectory()
+    root = Path(tmp.name)
+    for sub in ("images", "depth", "frames"):
+        (root / sub).mkdir()
     try:
         for i, k in enumerate(range(a.first, a.first + a.frames + 1)):
-            t0 = time.perf_counter()
-            gs.render(k)
-            t1 = time.perf_counter()
-            rs.render(k)
-            t2 = time.perf_counter()
+            row = {}
+            for tag, fr, sc in (("g", gs, g), ("r", rs, s)):
+                t0 = time.perf_counter()
+                rgb, depth = fr.render(k)
+                t1 = time.perf_counter()
+                write_frame(root, sc, k, rgb, depth)
+                t2 = time.perf_counter()
+                row[tag + "v"], row[tag + "w"] = t1 - t0, t2 - t0
             rf = rs.last_rolling
-            print(f"{k:5d}  {t1 - t0:10.3f}  {t2 - t1:11.3f}  {rf.bands:5d}  {rf.draws:5d}  {rf.bound_px:10.4f}")
+            print(
+                f"{k:5d}  {row['gv']:11.3f}  {row['gw']:9.3f}  {row['rv']:12.3f}  {row['rw']:9.3f}  "
+                f"{rf.bands:5d}  {rf.draws:5d}  {rf.bound_px:10.4f}"
+            )
             if i:
-                t_g.append(t1 - t0)
-                t_r.append(t2 - t1)
+                for key, v in row.items():
+                    times[key].append(v)
     finally:
         rs.close()
         gs.close()
-    mg, mr = statistics.median(t_g), statistics.median(t_r)
-    print(f"median per frame: global {mg:.3f} s, rolling {mr:.3f} s, ratio {mr / mg:.2f}")
+        tmp.cleanup()
+    med = {key: statistics.median(v) for key, v in times.items()}
+    print(
+        f"median per frame: view global {med['gv']:.3f} s, rolling {med['rv']:.3f} s "
+        f"(ratio {med['rv'] / med['gv']:.2f}); "
+        f"whole frame global {med['gw']:.3f} s, rolling {med['rw']:.3f} s (ratio {med['rw'] / med['gw']:.2f})"
+    )
     print(f"load average after: {os.getloadavg()}")
     return 0
 

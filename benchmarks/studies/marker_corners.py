@@ -193,13 +193,15 @@ def coverage(run: Path, margin_px: float = 40.0) -> tuple[dict[int, int], dict[i
     for name, marker in zip(lm.names, lm.col("marker").astype(int), strict=True):
         seen[name].add(int(marker))
     C = C_wc_from_opk(true[:, 3:])
+    rates = d.true_rates() if cam.readout_s > 0 else None  # a rolling shutter's truth is per line
     views, found = defaultdict(int), defaultdict(int)
     for k, name in enumerate(names):
         ok = in_field_of_view(cam, (corners - true[k, :3]) @ C[k], tangents).reshape(-1, 4).all(axis=1)
         if not ok.any():
             continue
         idx = np.flatnonzero(ok)
-        uv = project_w(cam, C[k], true[k, :3], corners.reshape(-1, 4, 3)[idx].reshape(-1, 3)).reshape(-1, 4, 2)
+        pts = corners.reshape(-1, 4, 3)[idx].reshape(-1, 3)
+        uv = project_w(cam, C[k], true[k, :3], pts, None if rates is None else rates[k]).reshape(-1, 4, 2)
         for i in idx[np.all((uv >= lo) & (uv <= hi), axis=(1, 2))]:
             views[ids[i]] += 1
             found[ids[i]] += ids[i] in seen[name]

@@ -52,8 +52,10 @@ def consistency(root, a: int, b: int, depth_of=None, raised_over=None, n: int = 
         keep &= ds.Dataset(raised_over).depth(a)[vi, ui] - d.depth(a)[vi, ui] > 0.05
     ui, vi = ui[keep], vi[keep]
     uv = np.column_stack([ui, vi]).astype(float)
-    X = backproject(blk.camera, blk.C_wc_true[a], blk.pos_true[a], uv, dep[vi, ui])
-    q = project_w(blk.camera, blk.C_wc_true[b], blk.pos_true[b], X)
+    ra = None if blk.rates_true is None else blk.rates_true[a]  # a rolling shutter's truth is per line
+    rb = None if blk.rates_true is None else blk.rates_true[b]
+    X = backproject(blk.camera, blk.C_wc_true[a], blk.pos_true[a], uv, dep[vi, ui], ra)
+    q = project_w(blk.camera, blk.C_wc_true[b], blk.pos_true[b], X, rb)
     ok = (q[:, 0] > 1) & (q[:, 0] < w - 2) & (q[:, 1] > 1) & (q[:, 1] < h - 2)
     diff = np.abs(grey[0][vi[ok], ui[ok]] - sample_at(grey[1], q[ok, 0], q[ok, 1]))
     if not len(diff):
