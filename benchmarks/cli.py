@@ -150,7 +150,12 @@ def _print_at(s: dict) -> None:
 def _cmd_nav(args) -> int:
     from .nav import run_nav
 
-    over = {"r_model": args.r_model} if args.r_model else None
+    over = {"r_model": args.r_model} if args.r_model else {}
+    if args.time_offset:
+        over["time_offset"] = True
+    if args.time_jitter_ms is not None:
+        over["time_jitter_ms"] = args.time_jitter_ms
+    over = over or None
     s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr), verify=not args.no_verify)
     _print_nav(s)
     print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
@@ -158,7 +163,7 @@ def _cmd_nav(args) -> int:
 
 
 def _print_nav(s: dict) -> None:
-    from .nav import AXES
+    from .nav import AXES, time_offset_lines
 
     print(f"navigation: {s['scenario']}, {s['epochs']['images']} images ({s['epochs']['with_fix']} with a vision fix)")
     print(f"  {'run':12s} {'':9s} " + " ".join(f"{a:>9s}" for a in AXES))
@@ -171,6 +176,8 @@ def _print_nav(s: dict) -> None:
         f"  position RMSE over {b['of']} seed(s): with DOP {b['mean_rmse_with_m']:.3f} m, "
         f"without {b['mean_rmse_without_m']:.3f} m"
     )
+    for line in time_offset_lines(s):
+        print("  " + line)
 
 
 def _cmd_run(args) -> int:
@@ -627,6 +634,14 @@ def main(argv=None) -> int:
     nv.add_argument(
         "--r-model", choices=["dop", "covariance"], dest="r_model",
         help="with-DOP R: the fix's full covariance (default) or paper B's (sigma PDOP)^2/3 per axis (its Table 3)",
+    )  # fmt: skip
+    nv.add_argument(
+        "--time-offset", action="store_true", dest="time_offset",
+        help="the camera-IMU time offset as a filter state, estimated online (docs/nav.md)",
+    )  # fmt: skip
+    nv.add_argument(
+        "--time-jitter-ms", type=float, dest="time_jitter_ms",
+        help="the images' timing noise (ms per image, a trigger's jitter), in every fix's R (default 0)",
     )  # fmt: skip
     nv.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     nv.set_defaults(func=_cmd_nav)

@@ -171,6 +171,9 @@ def _seed_task(root: str, k: int, cfg_over: dict | None, imgs: inputs.Images) ->
             "wall_s": log.wall_s,
             "imu_samples": len(t),
         }
+        if log.time_offset_s is not None:  # the camera-IMU time offset's estimate at the last image
+            res[name]["time_offset_ms"] = float(log.time_offset_s[-1] * 1e3)
+            res[name]["time_offset_sigma_ms"] = float(log.time_offset_sigma_s[-1] * 1e3)
         if k == 0:
             _write_seed0(d, name, log, e)
     return res
@@ -187,7 +190,7 @@ def _write_seed0(d: ds.Dataset, name: str, log, e) -> None:
     ds.atomic_write_text(d.root / OUT / f"{name}_epochs.csv", _epochs_csv(log, e))
 
 
-CACHE_FORMAT = 7  # version of the per-draw cache; part of its key
+CACHE_FORMAT = 8  # version of the per-draw cache; part of its key
 
 
 def _inputs_key(d: ds.Dataset, cfg_over: dict | None) -> str:
@@ -358,7 +361,12 @@ def _summary(d, runs, seeds) -> dict:
         }
         if name != "ins_only":
             entry["nees_mean_over_seeds"] = [p["nees_mean"] for p in per]
+        if "time_offset_ms" in s0:
+            entry["time_offset_ms_over_seeds"] = [p["time_offset_ms"] for p in per]
+            entry["time_offset_sigma_ms_over_seeds"] = [p["time_offset_sigma_ms"] for p in per]
         out["modes"][name] = entry
+    if any("time_offset_ms" in e["seed0"] for e in out["modes"].values()):
+        out["time_offset_truth_ms"] = _true_time_offset_ms(d)
     wd = np.array(out["modes"]["with_dop"]["position_rmse_m_over_seeds"])
     wo = np.array(out["modes"]["without_dop"]["position_rmse_m_over_seeds"])
     out["with_dop_better_in_position"] = {
@@ -376,6 +384,33 @@ def _summary(d, runs, seeds) -> dict:
         "with_fix": s0["epochs_with_fix"],
         "without_fix": s0["epochs"] - s0["epochs_with_fix"],
     }
+    return out
+
+
+def _true_time_offset_ms(d: ds.Dataset) -> float:
+    """The images' mean time from their stamps (eo/measured.csv) to their exposures (eo/true.csv), ms."""
+    _, t_true, _, _ = d.eo("eo/true.csv")
+    _, t_stamp, _, _ = d.eo("eo/measured.csv")
+    return float(np.mean(t_true - t_stamp) * 1e3)
+
+
+def time_offset_lines(s: dict) -> list[str]:
+    """One line per filter run that estimated the camera-IMU time offset: its estimate at the last
+    image, sigma and error (seed 0; mean and spread over the seeds)."""
+    if "time_offset_truth_ms" not in s:
+        return []
+    truth = s["time_offset_truth_ms"]
+    out = []
+    for name, m in s["modes"].items():
+        if "time_offset_ms_over_seeds" not in m:
+            continue
+        v, sd = m["time_offset_ms_over_seeds"], m["time_offset_sigma_ms_over_seeds"]
+        err = np.array(v) - truth
+        out.append(
+            f"Camera-IMU time offset ({name.replace('_', ' ')}): {v[0]:.2f} +- {sd[0]:.2f} ms against the true "
+            f"{truth:.2f} ms (the stamps to the exposures); error over {len(v)} seed(s): mean {err.mean():+.2f} ms, "
+            f"RMS {np.sqrt(np.mean(err**2)):.2f} ms."
+        )
     return out
 
 
@@ -418,6 +453,7 @@ def _report(s: dict) -> str:
         f"Images: {s['epochs']['images']}, with a vision fix {s['epochs']['with_fix']}, "
         f"without {s['epochs']['without_fix']}.",
         _sigma_line(s.get("landmark_sigma")),
+        *time_offset_lines(s),
         "Cost per IMU sample (us): " + ", ".join(f"{k} {v:.1f}" for k, v in s["cost_per_imu_sample_us"].items()),
         "Speed over real time: " + ", ".join(f"{k} {v:.0f}x" for k, v in s["speed_over_real_time"].items()),
         "",

@@ -147,6 +147,11 @@ def nav_metrics(nav: dict) -> dict:
                 out[f"nav.{name}.{c}"] = {"value": float(s0[c]), "unit": "count"}
         if "nees_mean_over_seeds" in m:
             _metric(out, f"nav.{name}.nees_mean", m["nees_mean_over_seeds"], "1")
+        if "time_offset_ms_over_seeds" in m:  # the filter's camera-IMU time offset, and its error
+            _metric(out, f"nav.{name}.time_offset_ms", m["time_offset_ms_over_seeds"], "ms")
+            _metric(out, f"nav.{name}.time_offset_sigma_ms", m["time_offset_sigma_ms_over_seeds"], "ms")
+            err = [v - nav["time_offset_truth_ms"] for v in m["time_offset_ms_over_seeds"]]
+            _metric(out, f"nav.{name}.time_offset_error_ms", err, "ms")
     b = nav["with_dop_better_in_position"]
     out["nav.with_dop_better_fraction"] = {"value": b["seeds"] / b["of"], "unit": "1"}
     out["nav.epochs_with_fix"] = {"value": float(nav["epochs"]["with_fix"]), "unit": "count"}

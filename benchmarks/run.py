@@ -157,7 +157,8 @@ def run(
             else:
                 from .nav import run_nav
 
-                summary = run_nav(root, n_seeds, None, progress=say, executor=ex)
+                over = dict(rs.nav) or None  # [run.nav]: the filter's settings
+                summary = run_nav(root, n_seeds, over, progress=say, executor=ex)
                 metrics = report.nav_metrics(summary)
                 rec["reused"] = summary["draws_run"] == 0
 

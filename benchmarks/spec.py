@@ -7,6 +7,10 @@ changing a gate never invalidates a rendered dataset)::
     seeds = 3                  # Monte-Carlo draws of the sensor errors (>= 1)
     estimator = "auto"         # auto | at | nav  (auto: strips -> at, figure8 -> nav)
     at_modes = ["a", "b"]      # AT inputs: a = rendered tie points, b = injected noise
+    at_motion = []             # the AT's motion models: rolling_shutter, time_offset
+
+    [run.nav]                  # the navigation filter's settings (estimators.nav.filter.NavConfig)
+    time_offset = true
 
     [gates]                    # two-sided accuracy bands on report.json metrics
     "at.a.after.GP_Z.rmse" = { min = 0.0, max = 0.05, unit = "m" }
@@ -44,6 +48,7 @@ class RunSpec:
     estimator: str = "auto"  # auto | at | nav
     at_modes: tuple[str, ...] = ("a", "b")  # a: rendered tie points, b: injected noise
     at_motion: tuple[str, ...] = ()  # the AT's motion models: rolling_shutter, time_offset (estimators.at.motion)
+    nav: tuple[tuple[str, object], ...] = ()  # [run.nav]: the filter's settings (estimators.nav.filter.NavConfig)
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,7 @@ def parse_run(table: dict | None) -> RunSpec:
     table = table or {}
     if not isinstance(table, dict):
         raise ScenarioError(f"run: expected a table, got {table!r}")
-    allowed = ("seeds", "estimator", "at_modes", "at_motion")
+    allowed = ("seeds", "estimator", "at_modes", "at_motion", "nav")
     for k in table:
         if k not in allowed:
             raise ScenarioError(f"run.{k}: unknown key; allowed: {', '.join(allowed)}")
@@ -87,7 +92,32 @@ def parse_run(table: dict | None) -> RunSpec:
     kinds = ("rolling_shutter", "time_offset")
     if not isinstance(motion, list) or any(m not in kinds for m in motion) or len(set(motion)) < len(motion):
         raise ScenarioError(f"run.at_motion: expected a list of distinct {', '.join(kinds)}, got {motion!r}")
-    return RunSpec(seeds, est, tuple(modes), tuple(motion))
+    return RunSpec(seeds, est, tuple(modes), tuple(motion), _nav_settings(table.get("nav", {})))
+
+
+def _nav_settings(table) -> tuple[tuple[str, object], ...]:
+    """``[run.nav]``: settings of the navigation filter (``NavConfig``'s fields, its checks)."""
+    from dataclasses import fields, replace
+
+    from estimators.nav.filter import NavConfig
+
+    if not isinstance(table, dict):
+        raise ScenarioError(f"run.nav: expected a table of the filter's settings, got {table!r}")
+    kinds = {f.name: type(getattr(NavConfig(), f.name)) for f in fields(NavConfig)}
+    for k, v in table.items():
+        if k not in kinds:
+            raise ScenarioError(f"run.nav.{k}: unknown key; allowed: {', '.join(kinds)}")
+        want = kinds[k]
+        ok = isinstance(v, want) and not (want is not bool and isinstance(v, bool))
+        if want is float and isinstance(v, int) and not isinstance(v, bool):
+            ok, table = True, {**table, k: float(v)}
+        if not ok:
+            raise ScenarioError(f"run.nav.{k}: expected a {want.__name__}, got {v!r}")
+    try:
+        replace(NavConfig(), **table)
+    except ValueError as e:
+        raise ScenarioError(f"run.nav: {e}") from None
+    return tuple(sorted(table.items()))
 
 
 def parse_gates(table: dict | None) -> list[Gate]:

@@ -314,20 +314,16 @@ class FrameRenderer:
     def _poses(self, k: int, t_exp: float):
         """``s -> (C_wc, pos_w)`` of the true camera at mid-exposure + ``s`` exposures."""
         t0 = float(self.plan.flight.exposure_t[k])
-        return lambda s: self._motion(t0 + s * t_exp)[:2]
-
-    def _motion(self, t: float):
-        """The true camera at time ``t`` (s): :meth:`scenegen.generate.Plan.camera_at`."""
-        return self.plan.camera_at(t)
+        return lambda s: self.plan.camera_at(t0 + s * t_exp)[:2]
 
     def _rolling(self, t: float) -> shutter.RollingFrame:
         """The rolling-shutter pinhole view of the image at time ``t`` (scenegen.camera.shutter)."""
         lo, hi = float(self.times.dt_s.min()), float(self.times.dt_s.max())
-        samples = [self._motion(t + d) for d in np.linspace(lo, hi, 9)]
+        samples = [self.plan.camera_at(t + d) for d in np.linspace(lo, hi, 9)]
         vel_c = np.max([np.abs(C.T @ v) for C, _, v, _ in samples], axis=0)
         omega_c = np.max([np.abs(om) for *_, om in samples], axis=0)
         self.renderer.hold([(C, c) for C, c, _, _ in samples[::4]], t)
         return shutter.render_rolling(
-            self.renderer, lambda tt: self._motion(tt)[:2], t, self.times, self.pinhole.f_px, (vel_c, omega_c),
+            self.renderer, lambda tt: self.plan.camera_at(tt)[:2], t, self.times, self.pinhole.f_px, (vel_c, omega_c),
             labels=self.masks,
         )  # fmt: skip

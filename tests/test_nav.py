@@ -272,7 +272,8 @@ def test_the_filter_drops_a_misshapen_marker_and_counts_it():
         cfg = NavConfig(marker_shape_px=limit)
         rec = {}
         sig_n = cfg.sigma_landmark_px / f
-        _vision_update(st, P, np.zeros(3), np.zeros(3), imgs, 0, setup, "dop", cfg, sig_n, None, rec)
+        z3 = np.zeros(3)
+        _vision_update(st, P, z3, z3, 0.0, 0.0, z3, imgs, 0, setup, "dop", cfg, sig_n, None, rec)
         assert rec["landmarks"] == want and rec["landmarks_misshapen"] == 4 - want
         assert rec["updated"]
 
@@ -354,8 +355,10 @@ def test_diagonal_intersection_is_projective():
     np.testing.assert_allclose(diagonal_intersection(quad)[0], c[:2] / c[2], atol=1e-12)
 
 
-def test_filter_is_consistent_on_a_seeded_simulation():
-    """Simulated IMU errors and landmark images from the truth: normalised errors near 1."""
+def _simulated_flight(stamp_lag_s: float = 0.0):
+    """ci-nav-clean at 2 Hz: its IMU data, landmark images from the true camera (noise of the
+    filter's sigma, 0.25 px) stamped ``stamp_lag_s`` before their exposure, the setup, the
+    filter's settings and the truth."""
     s = scenario.with_overrides("ci-nav-clean", {"flight": {"frame_rate_hz": 2.0}})
     plan = make_plan(s)
     files = metadata_files(plan)
@@ -371,15 +374,14 @@ def test_filter_is_consistent_on_a_seeded_simulation():
     cam = plan.camera
     X_all = np.column_stack([rng.uniform(-80, 80, (60, 2)), np.zeros(60)])
     xy_n, X_w = [], []
-    cfg = NavConfig(sigma_landmark_px=0.25)
     for k in range(len(plan.C_wc)):
         Xc = (X_all - plan.pos_w[k]) @ plan.C_wc[k]
         xy = Xc[:, :2] / Xc[:, 2:3]
         uv = xy * cam.f_px + [cam.cx_px, cam.cy_px]
         vis = (Xc[:, 2] > 0) & (uv[:, 0] > 0) & (uv[:, 0] < cam.width_px) & (uv[:, 1] > 0) & (uv[:, 1] < cam.height_px)
-        xy_n.append(xy[vis] + rng.normal(0, cfg.sigma_landmark_px / cam.f_px, (vis.sum(), 2)))
+        xy_n.append(xy[vis] + rng.normal(0, 0.25 / cam.f_px, (vis.sum(), 2)))
         X_w.append(X_all[vis])
-    images = Images(plan.flight.exposure_t, xy_n, X_w, cam.f_px)
+    images = Images(plan.flight.exposure_t - stamp_lag_s, xy_n, X_w, cam.f_px)
     setup = Setup(plan.anchor, plan.C_bc, np.zeros(3), init, np.radians(errs["spec"]["align_sigma_deg"]))
     sp = errs["spec"]
     cfg = NavConfig(
@@ -387,12 +389,16 @@ def test_filter_is_consistent_on_a_seeded_simulation():
         gyro_bias_sigma_radps=math.radians(sp["gyro_bias_dph"]) / 3600, accel_vrw=sp["accel_vrw_mps_rthr"] / 60,
         gyro_arw=math.radians(sp["gyro_arw_deg_rthr"]) / 60,
     )  # fmt: skip
-    log = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", cfg)
     lines = files["truth/trajectory.csv"].decode().splitlines()
     col = {h: i for i, h in enumerate(lines[0].split(","))}
     tr = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    return imu, images, setup, cfg, files, tr, col
+
+
+def _nav_errors(log, images, tr, col):
+    """The filter's 9 state errors at the images' stamps against the truth."""
     idx = np.searchsorted(tr[:, 0], images.t_s - 1e-9)
-    e = np.array(
+    return np.array(
         [
             em.state_error(
                 NavState(log.lat[j], log.lon[j], log.h[j], log.vel_n[j], C_nb_from_rpy(log.rpy[j])), _state(tr, col, i)
@@ -400,6 +406,13 @@ def test_filter_is_consistent_on_a_seeded_simulation():
             for j, i in enumerate(idx)
         ]
     )
+
+
+def test_filter_is_consistent_on_a_seeded_simulation():
+    """Simulated IMU errors and landmark images from the truth: normalised errors near 1."""
+    imu, images, setup, cfg, files, tr, col = _simulated_flight()
+    log = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", cfg)
+    e = _nav_errors(log, images, tr, col)
     upd = np.array([r["updated"] for r in log.epochs])
     assert upd.mean() > 0.8
     z = e[10:] / log.sigma[10:, :9]
@@ -416,17 +429,41 @@ def test_filter_is_consistent_on_a_seeded_simulation():
     assert NavConfig().r_model == "covariance"
 
     log2 = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", replace(cfg, r_model="covariance"))
-    e2 = np.array(
-        [
-            em.state_error(
-                NavState(log2.lat[j], log2.lon[j], log2.h[j], log2.vel_n[j], C_nb_from_rpy(log2.rpy[j])),
-                _state(tr, col, i),
-            )
-            for j, i in enumerate(idx)
-        ]
-    )
+    e2 = _nav_errors(log2, images, tr, col)
     rms2 = np.sqrt(np.mean((e2[10:] / log2.sigma[10:, :9]) ** 2, axis=0))
     assert np.all((rms2 > 0.6) & (rms2 < 1.5)), rms2
+    # the time-offset state off is the 15-state filter; on, with no offset, it finds none
+    assert log2.time_offset_s is None
+    log3 = run(imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop", replace(cfg, time_offset=True))
+    assert abs(log3.time_offset_s[-1]) < 3 * log3.time_offset_sigma_s[-1] < 3e-3
+
+
+def test_the_filter_recovers_a_planted_camera_imu_time_offset_within_its_sigma():
+    """Images stamped 32.5 ms before their exposure (a trigger latency): the 15-state filter loses
+    fixes to its gates and is off by the along-track lag (0.24 m at 8 m/s); with the time offset in the
+    state (.time_offset) the estimate converges to 32.5 ms within 3 sigma and the position error
+    of the converged half equals the one of a run without the lag."""
+    from dataclasses import replace
+
+    lag = 0.0325  # off the IMU's 10 ms grid: the state is carried on to the stamp first
+    imu, images, setup, cfg, _, tr, col = _simulated_flight(lag)
+    args = (imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop")
+    off = run(*args, cfg)
+    on = run(*args, replace(cfg, time_offset=True))
+    half = len(images.t_s) // 2
+
+    def pos_rmse(log, imgs):
+        e = _nav_errors(log, imgs, tr, col)[half:, :3]
+        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+    td, sd = on.time_offset_s[-1], on.time_offset_sigma_s[-1]
+    assert abs(td - lag) < 3 * sd and sd < 1e-3, (td, sd)
+    fixes = [np.mean([r["updated"] for r in log.epochs]) for log in (off, on)]
+    assert fixes[1] > fixes[0] + 0.2, fixes
+    imu0, images0, *_ = _simulated_flight(0.0)
+    base = run(imu0[:, 0] * 1e-9, imu0[:, 4:7], imu0[:, 1:4], images0, setup, "dop", cfg)
+    r_off, r_on, r_base = pos_rmse(off, images), pos_rmse(on, images), pos_rmse(base, images0)
+    assert r_on < 1.5 * r_base + 0.01 and r_off > 2 * r_on, (r_off, r_on, r_base)
 
 
 def test_uavbench_nav_on_a_rendered_flight(tiny_nav_dataset):

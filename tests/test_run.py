@@ -196,12 +196,22 @@ def test_gate_unit_mismatch_and_missing_metric_fail():
         ({"run": {"seed": 3}}, r"run.seed: unknown key"),
         ({"run": {"seeds": 0}}, r"run.seeds: expected an integer"),
         ({"run": {"at_modes": ["c"]}}, r"run.at_modes"),
+        ({"run": {"nav": {"time_ofset": True}}}, r"run.nav.time_ofset: unknown key"),
+        ({"run": {"nav": {"time_offset": 1}}}, r"run.nav.time_offset: expected a bool"),
+        ({"run": {"nav": {"time_jitter_ms": -1.0}}}, r"nav.time_jitter_ms: expected 0 to 100 ms"),
+        ({"run": {"nav": 3}}, r"run.nav: expected a table"),
     ],
 )
 def test_bad_benchmark_tables_are_rejected(table, match):
     with pytest.raises(ScenarioError, match=match):
         spec.parse_run(table.get("run"))
         spec.parse_gates(table.get("gates"))
+
+
+def test_run_nav_table_sets_the_filter():
+    rs = spec.parse_run({"nav": {"time_offset": True, "time_jitter_ms": 1}})
+    assert dict(rs.nav) == {"time_offset": True, "time_jitter_ms": 1.0}
+    assert spec.parse_run({}).nav == ()
 
 
 def test_gate_without_report_is_one_line_error(tmp_path):

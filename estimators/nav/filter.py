@@ -23,7 +23,7 @@ from scenegen.geometry.earth import ecef_from_lla
 from scenegen.geometry.rotations import rpy_from_C_nb
 
 from . import errormodel as em
-from . import kalman
+from . import kalman, time_offset
 from .strapdown import NavState, _radii, step
 from .vision import VisionError, dop, observation_matrix, robust_resect
 
@@ -83,9 +83,20 @@ class NavConfig:
     gyro_bias_sigma_radps: float = 100.0 * math.pi / 180 / 3600  # 100 deg/h
     accel_vrw: float = 0.1 / 60  # m/s/sqrt(s)
     gyro_arw: float = 0.5 * math.pi / 180 / 60  # rad/sqrt(s)
+    # the camera-IMU time offset as a 16th state (.time_offset; off: the 15-state filter, its
+    # numbers bit for bit): the image stamped t was exposed at t + td, td a random constant
+    time_offset: bool = False
+    # its initial sigma (ms): a trigger latency of a few to some tens of ms (docs/clocks.md)
+    init_sigma_time_offset_ms: float = 50.0
+    # the images' timing noise (ms, per image: a trigger's jitter), in each fix's R as
+    # c c^T sigma^2 (c: the fix's rate, .time_offset.rates); 0: none
+    time_jitter_ms: float = 0.0
 
     def __post_init__(self):
-        for k in ("sigma_landmark_px", "marker_shape_px", "visible_range_m", "init_sigma_pos_m", "init_sigma_vel_mps"):
+        for k in (
+            "sigma_landmark_px", "marker_shape_px", "visible_range_m", "init_sigma_pos_m", "init_sigma_vel_mps",
+            "init_sigma_time_offset_ms",
+        ):  # fmt: skip
             if not getattr(self, k) > 0:
                 raise ValueError(f"nav.{k}: expected a positive number, got {getattr(self, k)!r}")
         if self.min_landmarks < 3:
@@ -104,6 +115,8 @@ class NavConfig:
             raise ValueError(f"nav.outlier_px: expected a positive number, got {self.outlier_px!r}")
         if self.nis_max_rejections < 1:
             raise ValueError(f"nav.nis_max_rejections: expected >= 1, got {self.nis_max_rejections}")
+        if not 0 <= self.time_jitter_ms <= 100:
+            raise ValueError(f"nav.time_jitter_ms: expected 0 to 100 ms, got {self.time_jitter_ms!r}")
         if self.cov_every < 1:
             raise ValueError(f"nav.cov_every: expected >= 1, got {self.cov_every}")
 
@@ -146,6 +159,8 @@ class NavLog:
     P_nav: np.ndarray  # (n, 9, 9) covariance of (dr, dv, psi)
     epochs: list = field(default_factory=list)  # one dict per image
     wall_s: float = 0.0
+    time_offset_s: np.ndarray | None = None  # (n,) the camera-IMU time offset's estimate (s); None: not estimated
+    time_offset_sigma_s: np.ndarray | None = None  # (n,) its standard deviation (s)
 
 
 def H23(rpy) -> np.ndarray:
@@ -176,22 +191,34 @@ def _camera_pose_w(st: NavState, setup: Setup):
     return C_wb @ setup.C_bc, p_w, C_wn
 
 
-def prediction_gate(st: NavState, P, setup: Setup, X_w, xy_n, sig_n: float, limit: float) -> np.ndarray:
+def prediction_gate(
+    st: NavState, P, setup: Setup, X_w, xy_n, sig_n: float, limit: float, w_b=None, shift_s: float = 0.0
+) -> np.ndarray:
     """Landmarks ``X_w (k, 3)`` whose detections ``xy_n (k, 2)`` (normalised, OpenCV axes) lie
     within ``limit`` (a chi-square(2) value) of their projection from the INS state: the
     innovation covariance is ``J P J^T + sig_n^2 I`` with ``P`` over (dr, psi) and ``J`` the
     projection's derivative by central differences of :func:`errormodel.perturb` (m: 1 cm,
-    rad: 1e-5). Returns the mask ``(k,)``."""
-    idx = np.r_[np.arange(15)[em.DR], np.arange(15)[em.PSI]]
+    rad: 1e-5). The state is carried ``shift_s`` on at body rate ``w_b`` first
+    (:func:`.time_offset.shifted`: to the image's time); with a 16-state ``P`` ``J`` has the
+    time offset's column too (1 ms).
+    Returns the mask ``(k,)``."""
+    with_td = P.shape[0] > em.N_STATES
+    idx = np.r_[np.arange(15)[em.DR], np.arange(15)[em.PSI]] if not with_td else np.r_[0:3, 6:9, 15]
 
-    def proj(dx):
-        C_wc, p_w, _ = _camera_pose_w(em.perturb(st, dx), setup)
+    def proj(dx, dt=0.0):
+        s_ = em.perturb(st, dx)
+        if shift_s or dt:
+            s_ = time_offset.shifted(s_, w_b, shift_s + dt)
+        C_wc, p_w, _ = _camera_pose_w(s_, setup)
         Xc = (X_w - p_w) @ C_wc
         return Xc[:, :2] / Xc[:, 2:3]
 
     pred = proj(np.zeros(9))
-    J = np.zeros((len(X_w), 2, 6))
+    J = np.zeros((len(X_w), 2, len(idx)))
     for c, i in enumerate(idx):
+        if i == 15:
+            J[:, :, c] = (proj(np.zeros(9), 1e-3) - proj(np.zeros(9), -1e-3)) / 2e-3
+            continue
         h = 1e-2 if c < 3 else 1e-5
         dx = np.zeros(9)
         dx[i] = h
@@ -219,29 +246,40 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
         + [cfg.accel_bias_sigma_mps2**2] * 3
         + [cfg.gyro_bias_sigma_radps**2] * 3
     )
+    td = 0.0  # the time offset's estimate (s), a state when cfg.time_offset
+    if cfg.time_offset and mode != "ins":
+        P = np.pad(P, ((0, 1), (0, 1)))
+        P[15, 15] = (cfg.init_sigma_time_offset_ms * 1e-3) ** 2
     ba = np.zeros(3)
     bg = np.zeros(3)
     sig_n = cfg.sigma_landmark_px / images.f_px  # rad
     img_t = images.t_s
     m = len(img_t)
-    # image k is processed after the IMU step that reaches its time
+    # image k is processed after the IMU step that reaches its time, the state carried on to it
     img_at = np.searchsorted(imu_t, img_t - 1e-9)
     log = NavLog(
         img_t.copy(), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros((m, 3)), np.zeros((m, 3)),
         np.zeros((m, 15)), np.zeros((m, 6)), np.zeros((m, 9, 9)),
     )  # fmt: skip
+    if P.shape[0] > em.N_STATES:
+        log.time_offset_s, log.time_offset_sigma_s = np.zeros(m), np.zeros(m)
     since = 0
     f_sum = np.zeros(3)
     j = 0
     gated_in_row = 0  # consecutive fixes taken by a gate (the landmark gate or the NIS gate)
 
     def images_at(k_done: int, st, P, ba, bg, j):
-        nonlocal gated_in_row
+        nonlocal gated_in_row, td
         while j < m and img_at[j] == k_done:
             rec = {"t_s": float(img_t[j]), "landmarks": 0, "updated": False}
             if mode != "ins":
                 gate = gated_in_row < cfg.nis_max_rejections
-                st, P, ba, bg = _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec, gate)
+                w = w_b[k_done] - bg  # the body rate at the image
+                # the image's time less the sample's (<= 0, under one IMU interval), then the offset
+                shift = float(img_t[j] - imu_t[k_done]) if abs(img_t[j] - imu_t[k_done]) > 1e-9 else 0.0
+                st, P, ba, bg, td = _vision_update(
+                    st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig_n, R_const, rec, gate
+                )
                 if rec.get("nis_rejected") or rec.get("fix_gated"):
                     gated_in_row += 1
                 elif rec["updated"]:
@@ -250,9 +288,11 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
             log.lat[j], log.lon[j], log.h[j] = st.lat, st.lon, st.h
             log.vel_n[j] = st.vel_n
             log.rpy[j] = rpy_from_C_nb(st.C_nb)
-            log.sigma[j] = np.sqrt(np.diag(P))
+            log.sigma[j] = np.sqrt(np.diag(P))[:15]
             log.bias[j] = np.r_[ba, bg]
             log.P_nav[j] = P[:9, :9]
+            if log.time_offset_s is not None:
+                log.time_offset_s[j], log.time_offset_sigma_s[j] = td, math.sqrt(P[15, 15])
             log.epochs.append(rec)
             j += 1
         return st, P, ba, bg, j
@@ -272,6 +312,9 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
             F = em.F_matrix(st_block, f_sum / (2 * since))
             G, Qc = em.noise_matrices(st_block, cfg.accel_vrw, cfg.gyro_arw)
             Phi, Qd = em.discretise(F, G, Qc, T)
+            if P.shape[0] > em.N_STATES:  # the time offset: a random constant
+                Phi, Qd = np.pad(Phi, ((0, 1), (0, 1))), np.pad(Qd, ((0, 1), (0, 1)))
+                Phi[15, 15] = 1.0
             P = kalman.predict(P, Phi, Qd)
             since, f_sum = 0, np.zeros(3)
         elif mode == "ins":
@@ -282,7 +325,16 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
     return log
 
 
-def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, rec, gate=True):
+def _vision_update(st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig_n, R_const, rec, gate=True):
+    """One image's fix (see the module's docstring); returns ``st, P, ba, bg, td``. The fix
+    is compared with the state carried ``shift`` (the image's stamp less the IMU sample's time)
+    plus, with the time offset (a 16-state ``P``), ``td`` on at body rate ``w``
+    (:mod:`.time_offset`); the corrections apply to the state at the sample."""
+    st_ins = st
+    with_td = P.shape[0] > em.N_STATES
+    shift = shift + td if with_td else shift
+    if shift:
+        st = time_offset.shifted(st, w, shift)
     C_wc, p_w, C_wn = _camera_pose_w(st, setup)
     X = images.X_w[j]
     xy = images.xy_n[j]
@@ -295,19 +347,19 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
         X, xy = X[good], xy[good]
     rec["landmarks"] = int(len(X))
     if gate and cfg.landmark_gate < 1 and len(X) >= cfg.min_landmarks:
-        ok = prediction_gate(st, P, setup, X, xy, sig_n, chi2.ppf(cfg.landmark_gate, 2))
+        ok = prediction_gate(st_ins, P, setup, X, xy, sig_n, chi2.ppf(cfg.landmark_gate, 2), w, shift)
         rec["landmarks_gated"] = int((~ok).sum())
         if ok.sum() < cfg.min_landmarks:  # the gate took the fix: it counts as a gated fix
             rec["fix_gated"] = True
-            return st, P, ba, bg
+            return st_ins, P, ba, bg, td
         X, xy = X[ok], xy[ok]
     if len(X) < cfg.min_landmarks:
-        return st, P, ba, bg
+        return st_ins, P, ba, bg, td
     try:
         sol, inl = robust_resect(xy, X, C_wc, p_w, cfg.outlier_px * sig_n / cfg.sigma_landmark_px)
     except VisionError as e:
         rec["vision_error"] = str(e)
-        return st, P, ba, bg
+        return st_ins, P, ba, bg, td
     rec["landmarks_rejected"] = int((~inl).sum())
     X, xy = X[inl], xy[inl]
     # vision solution as a navigation state of the body
@@ -340,23 +392,32 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
     else:
         R = R_const
     H = measurement_matrix(rpy_i)
+    if with_td or cfg.time_jitter_ms > 0:
+        c = time_offset.rates(st, w)
+        if cfg.time_jitter_ms > 0:  # the image's own timing noise
+            R = R + (cfg.time_jitter_ms * 1e-3) ** 2 * np.outer(c, c)
+        if with_td:  # z = dx - c (td_true - td): the column -c
+            H = np.column_stack([H, -c])
     nu0 = z
     S0 = H @ P @ H.T + R
     nis = float(nu0 @ np.linalg.solve(S0, nu0))
     limit = chi2.ppf(cfg.nis_gate, 6) if cfg.nis_gate < 1 else np.inf
     if gate and nis > limit:
         rec.update({"nis_rejected": True, "nis": nis, "DOP": DOP, "PDOP": PDOP, "ADOP": ADOP})
-        return st, P, ba, bg
+        return st_ins, P, ba, bg, td
     if nis > limit:  # a forced fix: R inflated so that its innovation sits at the gate (S -> a S)
         a = nis / limit
         R = a * R + (a - 1.0) * (H @ P @ H.T)
         rec["R_inflation"] = a
-    x, P, nu, S = kalman.update(np.zeros(15), P, z, H, R)
+    x, P, nu, S = kalman.update(np.zeros(len(P)), P, z, H, R)
     # feedback, then reset the error state
-    st = em.perturb(st, -x[:9])
+    st = em.perturb(st_ins, -x[:9])
     st = NavState(st.lat, st.lon, st.h, st.vel_n, st.C_nb)
     ba = ba + x[em.BA]
     bg = bg + x[em.BG]
+    if with_td:
+        td = td + float(x[15])
+        rec["time_offset_s"] = td
     rec.update(
         {
             "updated": True,
@@ -372,4 +433,4 @@ def _vision_update(st, P, ba, bg, images, j, setup, mode, cfg, sig_n, R_const, r
             "R": R.tolist(),  # the fix's covariance as used (m^2, rad^2; NED position, roll pitch yaw)
         }
     )
-    return st, P, ba, bg
+    return st, P, ba, bg, td
