@@ -164,8 +164,14 @@ def render_rolling(renderer, pose_at, t_s: float, times: PixelTimes, f_px: float
             continue
         x0, y0, ww, hh = win
         ww, hh = min(ww, w - x0), min(hh, h - y0)  # the image's own pixels of the window
-        c, d = c[:hh, :ww], d[:hh, :ww]
-        la = la[:hh, :ww] if labels else None
+        # only the band's own lines can keep a pixel (every other line's times are outside it)
+        k0, k1 = int(lines[0]) - l0, int(lines[-1]) + 1 - l0
+        if times.by_rows:
+            c, d, la = c[k0:k1, :ww], d[k0:k1, :ww], (la[k0:k1, :ww] if labels else None)
+            y0, hh = y0 + k0, k1 - k0
+        else:
+            c, d, la = c[:hh, k0:k1], d[:hh, k0:k1], (la[:hh, k0:k1] if labels else None)
+            x0, ww = x0 + k0, k1 - k0
         sub = dt[y0 : y0 + hh, x0 : x0 + ww]
         keep = (sub >= a) & ((sub <= b) if last else (sub < b))
         rgb[y0 : y0 + hh, x0 : x0 + ww][keep] = c[keep]
