@@ -155,6 +155,8 @@ def _cmd_nav(args) -> int:
         over["time_offset"] = True
     if args.time_jitter_ms is not None:
         over["time_jitter_ms"] = args.time_jitter_ms
+    if args.rolling_shutter:
+        over["rolling_shutter"] = True
     over = over or None
     s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr), verify=not args.no_verify)
     _print_nav(s)
@@ -642,6 +644,10 @@ def main(argv=None) -> int:
     nv.add_argument(
         "--time-jitter-ms", type=float, dest="time_jitter_ms",
         help="the images' timing noise (ms per image, a trigger's jitter), in every fix's R (default 0)",
+    )  # fmt: skip
+    nv.add_argument(
+        "--rolling-shutter", action="store_true", dest="rolling_shutter",
+        help="a rolling-shutter camera: each landmark taken at its row's time (docs/nav.md)",
     )  # fmt: skip
     nv.add_argument("--no-verify", action="store_true", dest="no_verify", help=no_verify)
     nv.set_defaults(func=_cmd_nav)

@@ -3,6 +3,7 @@ linearisation of the mechanisation, resection and DOP Jacobians, DOP by hand, fi
 
 import io
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,6 +22,8 @@ from estimators.nav.vision import (
 )
 from scenegen import scenario
 from scenegen.generate import make_plan, metadata_files
+from scenegen.geometry import rolling
+from scenegen.geometry.camera import rays_c
 from scenegen.geometry.earth import RATE, normal_gravity, radii
 from scenegen.geometry.planar import diagonal_intersection
 from scenegen.geometry.rotations import C_nb_from_rpy, rot_x, rot_z, rpy_from_C_nb
@@ -355,10 +358,12 @@ def test_diagonal_intersection_is_projective():
     np.testing.assert_allclose(diagonal_intersection(quad)[0], c[:2] / c[2], atol=1e-12)
 
 
-def _simulated_flight(stamp_lag_s: float = 0.0):
+def _simulated_flight(stamp_lag_s: float = 0.0, readout_s: float = 0.0):
     """ci-nav-clean at 2 Hz: its IMU data, landmark images from the true camera (noise of the
     filter's sigma, 0.25 px) stamped ``stamp_lag_s`` before their exposure, the setup, the
-    filter's settings and the truth."""
+    filter's settings and the truth. With ``readout_s`` the camera is a top-down rolling
+    shutter: each landmark where its own row's pose projects it (scenegen.geometry.rolling, the
+    true motion), its row time in the images' ``dt_s``."""
     s = scenario.with_overrides("ci-nav-clean", {"flight": {"frame_rate_hz": 2.0}})
     plan = make_plan(s)
     files = metadata_files(plan)
@@ -373,15 +378,22 @@ def _simulated_flight(stamp_lag_s: float = 0.0):
     # landmarks on the ground around the path, seen by the true camera, noise of the filter's sigma
     cam = plan.camera
     X_all = np.column_stack([rng.uniform(-80, 80, (60, 2)), np.zeros(60)])
-    xy_n, X_w = [], []
+    xy_n, X_w, dts = [], [], []
+    rs = replace(cam, readout_s=readout_s, readout="top-down") if readout_s else None
     for k in range(len(plan.C_wc)):
         Xc = (X_all - plan.pos_w[k]) @ plan.C_wc[k]
         xy = Xc[:, :2] / Xc[:, 2:3]
+        if rs is not None:  # the pixel of each landmark's own row, back to an undistorted ray
+            _, _, vel, om = plan.camera_at(float(plan.flight.exposure_t[k]))
+            uv_rs = rolling.project_w(rs, plan.C_wc[k], plan.pos_w[k], vel, om, X_all)
+            xy = rays_c(rs, np.nan_to_num(uv_rs))[:, :2]
         uv = xy * cam.f_px + [cam.cx_px, cam.cy_px]
         vis = (Xc[:, 2] > 0) & (uv[:, 0] > 0) & (uv[:, 0] < cam.width_px) & (uv[:, 1] > 0) & (uv[:, 1] < cam.height_px)
         xy_n.append(xy[vis] + rng.normal(0, 0.25 / cam.f_px, (vis.sum(), 2)))
         X_w.append(X_all[vis])
-    images = Images(plan.flight.exposure_t - stamp_lag_s, xy_n, X_w, cam.f_px)
+        if rs is not None:
+            dts.append(rolling.timing_of(rs).dt_s(uv_rs[vis]))
+    images = Images(plan.flight.exposure_t - stamp_lag_s, xy_n, X_w, cam.f_px, dt_s=dts if rs is not None else None)
     setup = Setup(plan.anchor, plan.C_bc, np.zeros(3), init, np.radians(errs["spec"]["align_sigma_deg"]))
     sp = errs["spec"]
     cfg = NavConfig(
@@ -424,7 +436,6 @@ def test_filter_is_consistent_on_a_seeded_simulation():
     nis = np.array([r["nis"] for r in log.epochs if r["updated"]])
     assert 1.0 < nis.mean() < 12.0 and np.percentile(nis, 99) < 60
     # with the fix's full covariance as R (the default) every state is consistent, the down axis too
-    from dataclasses import replace
 
     assert NavConfig().r_model == "covariance"
 
@@ -441,9 +452,8 @@ def test_filter_is_consistent_on_a_seeded_simulation():
 def test_the_filter_recovers_a_planted_camera_imu_time_offset_within_its_sigma():
     """Images stamped 32.5 ms before their exposure (a trigger latency): the 15-state filter loses
     fixes to its gates and is off by the along-track lag (0.24 m at 8 m/s); with the time offset in the
-    state (.time_offset) the estimate converges to 32.5 ms within 3 sigma and the position error
+    state (nav.time_offset) the estimate converges to 32.5 ms within 3 sigma and the position error
     of the converged half equals the one of a run without the lag."""
-    from dataclasses import replace
 
     lag = 0.0325  # off the IMU's 10 ms grid: the state is carried on to the stamp first
     imu, images, setup, cfg, _, tr, col = _simulated_flight(lag)
@@ -528,3 +538,28 @@ def test_the_landmark_gate_matches_a_monte_carlo_of_the_predicted_pose(rng):
     xy[3] = xy[5]
     ok = prediction_gate(st, P, setup, X, xy, sig_n, chi2.ppf(0.9999, 2))
     assert not ok[3] and ok[[0, 1, 2, 4, 6, 7]].all()
+
+
+def test_a_rolling_shutter_camera_is_navigated_with_each_landmark_at_its_row_time():
+    """Landmark images of a 33 ms top-down rolling shutter (each landmark where its own row's
+    pose, the true motion, projects it; +-16.5 ms at 8 m/s is +-13 cm): taken at the image's time
+    the filter's gates drop most fixes and its position is off by metres; with each landmark moved
+    back from its row's time by the INS's own motion (nav.rolling_shutter) the converged half's
+    position RMSE is the global-shutter flight's."""
+    imu, images, setup, cfg, _, tr, col = _simulated_flight(readout_s=0.033)
+    args = (imu[:, 0] * 1e-9, imu[:, 4:7], imu[:, 1:4], images, setup, "dop")
+    off = run(*args, cfg)
+    on = run(*args, replace(cfg, rolling_shutter=True))
+    imu0, images0, *_ = _simulated_flight()
+    base = run(imu0[:, 0] * 1e-9, imu0[:, 4:7], imu0[:, 1:4], images0, setup, "dop", cfg)
+    half = len(images.t_s) // 2
+
+    def pos_rmse(log, imgs):
+        e = _nav_errors(log, imgs, tr, col)[half:, :3]
+        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+    r_off, r_on, r_base = pos_rmse(off, images), pos_rmse(on, images), pos_rmse(base, images0)
+    assert r_on < 1.5 * r_base + 0.01 and r_off > 3 * r_on, (r_off, r_on, r_base)
+    fixes = [np.mean([r["updated"] for r in log.epochs]) for log in (off, on)]
+    assert fixes[1] > fixes[0] + 0.3, fixes
+    assert max(np.abs(d).max() for d in images.dt_s if len(d)) > 0.015  # the rows span the readout

@@ -8,7 +8,10 @@ attitude; ``z = INS - vision`` (NED position in m, Euler angles in rad, eq. 20) 
 the filter with ``H = [[I 0 0 0 0], [0 0 H23 0 0]]`` (eqs. 21-22); ``R`` comes from the
 landmarks' PDOP and ADOP at the corrected INS state (``mode == "dop"``) or is constant
 (``mode == "const"``); the estimated errors are fed back and the error state reset.
-Images with fewer landmarks only propagate.
+Images with fewer landmarks only propagate. Each fix is compared with the state carried from
+the IMU sample to the image's stamp; the rig's timing (:mod:`.timing`) optionally adds the
+camera-IMU time offset as a 16th state (``nav.time_offset``), the trigger's jitter to ``R``
+(``nav.time_jitter_ms``) and a rolling shutter's row times (``nav.rolling_shutter``).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from scenegen.geometry.earth import ecef_from_lla
 from scenegen.geometry.rotations import rpy_from_C_nb
 
 from . import errormodel as em
-from . import kalman, time_offset
+from . import kalman, timing
 from .strapdown import NavState, _radii, step
 from .vision import VisionError, dop, observation_matrix, robust_resect
 
@@ -83,14 +86,18 @@ class NavConfig:
     gyro_bias_sigma_radps: float = 100.0 * math.pi / 180 / 3600  # 100 deg/h
     accel_vrw: float = 0.1 / 60  # m/s/sqrt(s)
     gyro_arw: float = 0.5 * math.pi / 180 / 60  # rad/sqrt(s)
-    # the camera-IMU time offset as a 16th state (.time_offset; off: the 15-state filter, its
+    # the camera-IMU time offset as a 16th state (.timing; off: the 15-state filter, its
     # numbers bit for bit): the image stamped t was exposed at t + td, td a random constant
     time_offset: bool = False
     # its initial sigma (ms): a trigger latency of a few to some tens of ms (docs/clocks.md)
     init_sigma_time_offset_ms: float = 50.0
     # the images' timing noise (ms, per image: a trigger's jitter), in each fix's R as
-    # c c^T sigma^2 (c: the fix's rate, .time_offset.rates); 0: none
+    # c c^T sigma^2 (c: the fix's rate, .timing.rates); 0: none
     time_jitter_ms: float = 0.0
+    # a rolling-shutter camera (Images.dt_s): each landmark moved from its row's time to the
+    # image's by the INS's own motion before the resection (.timing.row_shift); off:
+    # every landmark taken at the image's time
+    rolling_shutter: bool = False
 
     def __post_init__(self):
         for k in (
@@ -131,6 +138,9 @@ class Images:
     f_px: float  # focal length (px), to express the sigma in rad
     # per image: (k,) the marker's shape residual (rad, vision.marker_shape_residual); None: unchecked
     shape_rad: list | None = None
+    # per image: (k,) each detection's row time after the image's (s, a rolling shutter's line
+    # timing at the detected centre); None: a global shutter
+    dt_s: list | None = None
 
 
 @dataclass(frozen=True)
@@ -199,7 +209,7 @@ def prediction_gate(
     innovation covariance is ``J P J^T + sig_n^2 I`` with ``P`` over (dr, psi) and ``J`` the
     projection's derivative by central differences of :func:`errormodel.perturb` (m: 1 cm,
     rad: 1e-5). The state is carried ``shift_s`` on at body rate ``w_b`` first
-    (:func:`.time_offset.shifted`: to the image's time); with a 16-state ``P`` ``J`` has the
+    (:func:`.timing.shifted`: to the image's time); with a 16-state ``P`` ``J`` has the
     time offset's column too (1 ms).
     Returns the mask ``(k,)``."""
     with_td = P.shape[0] > em.N_STATES
@@ -208,7 +218,7 @@ def prediction_gate(
     def proj(dx, dt=0.0):
         s_ = em.perturb(st, dx)
         if shift_s or dt:
-            s_ = time_offset.shifted(s_, w_b, shift_s + dt)
+            s_ = timing.shifted(s_, w_b, shift_s + dt)
         C_wc, p_w, _ = _camera_pose_w(s_, setup)
         Xc = (X_w - p_w) @ C_wc
         return Xc[:, :2] / Xc[:, 2:3]
@@ -329,15 +339,17 @@ def _vision_update(st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig
     """One image's fix (see the module's docstring); returns ``st, P, ba, bg, td``. The fix
     is compared with the state carried ``shift`` (the image's stamp less the IMU sample's time)
     plus, with the time offset (a 16-state ``P``), ``td`` on at body rate ``w``
-    (:mod:`.time_offset`); the corrections apply to the state at the sample."""
+    (:mod:`.timing`); the corrections apply to the state at the sample."""
     st_ins = st
     with_td = P.shape[0] > em.N_STATES
     shift = shift + td if with_td else shift
     if shift:
-        st = time_offset.shifted(st, w, shift)
+        st = timing.shifted(st, w, shift)
     C_wc, p_w, C_wn = _camera_pose_w(st, setup)
     X = images.X_w[j]
     xy = images.xy_n[j]
+    if len(X) and cfg.rolling_shutter and images.dt_s is not None:  # each row's time to the image's
+        xy = xy - timing.row_shift(st, w, lambda s: _camera_pose_w(s, setup)[:2], X, images.dt_s[j])
     if len(X):
         near = np.linalg.norm(X - p_w, axis=1) <= cfg.visible_range_m
         X, xy = X[near], xy[near]
@@ -393,7 +405,7 @@ def _vision_update(st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig
         R = R_const
     H = measurement_matrix(rpy_i)
     if with_td or cfg.time_jitter_ms > 0:
-        c = time_offset.rates(st, w)
+        c = timing.rates(st, w)
         if cfg.time_jitter_ms > 0:  # the image's own timing noise
             R = R + (cfg.time_jitter_ms * 1e-3) ** 2 * np.outer(c, c)
         if with_td:  # z = dx - c (td_true - td): the column -c

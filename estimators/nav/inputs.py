@@ -11,6 +11,7 @@ from scenegen.errors import DatasetError
 from scenegen.geometry.camera import rays_c
 from scenegen.geometry.earth import Anchor
 from scenegen.geometry.planar import diagonal_intersection
+from scenegen.geometry.rolling import timing_of as line_timing
 from scenegen.geometry.rotations import C_nb_from_rpy
 from scenegen.io import dataset as ds
 from scenegen.io.interchange import read_euroc_imu
@@ -78,13 +79,16 @@ def images(d: ds.Dataset) -> Images:
     per: dict[str, dict[int, np.ndarray]] = {}
     for name, row in zip(tab.names, rows):
         per.setdefault(str(name), {}).setdefault(int(row[0]), np.full((4, 2), np.nan))[int(row[1])] = row[2:4]
-    xy_n, X_w, shape = [], [], []
+    timing = line_timing(camera)
+    xy_n, X_w, shape, dts = [], [], [], []
     for name in names:
         marks = {m: c for m, c in per.get(name, {}).items() if np.isfinite(c).all() and m in survey}
         if marks:
             ids = sorted(marks)
             uv = np.stack([marks[m] for m in ids])  # (k, 4, 2) px
-            xy_n.append(rays_c(camera, diagonal_intersection(uv))[:, :2])
+            centre = diagonal_intersection(uv)
+            xy_n.append(rays_c(camera, centre)[:, :2])
+            dts.append(timing.dt_s(centre))
             X_w.append(np.stack([survey[m].mean(axis=0) for m in ids]))
             corners_n = rays_c(camera, uv.reshape(-1, 2))[:, :2].reshape(-1, 4, 2)
             shape.append(marker_shape_residual(corners_n, np.stack([survey[m] for m in ids])))
@@ -92,4 +96,5 @@ def images(d: ds.Dataset) -> Images:
             xy_n.append(np.zeros((0, 2)))
             X_w.append(np.zeros((0, 3)))
             shape.append(np.zeros(0))
-    return Images(t, xy_n, X_w, camera.f_px, shape)
+            dts.append(np.zeros(0))
+    return Images(t, xy_n, X_w, camera.f_px, shape, dts if camera.readout_s > 0 else None)

@@ -1,4 +1,6 @@
-"""The camera-IMU time offset as a filter state (docs/nav.md, "The camera's clock").
+"""The rig's timing in the navigation filter: the camera-IMU time offset as a filter state
+(docs/nav.md, "The camera's clock") and a rolling shutter's row times ("A rolling-shutter
+camera", :func:`row_shift`).
 
 The rig stamps an image at ``t`` (the autopilot's trigger time, on the IMU's and GNSS's clock);
 the image was exposed at ``t + td``: a trigger latency, or a camera clock that is off. The
@@ -38,6 +40,23 @@ def shifted(st: NavState, w_b, dt: float) -> NavState:
         st.vel_n,
         st.C_nb @ exp_so3(np.asarray(w_b, float) * dt),
     )
+
+
+def row_shift(st: NavState, w_b, camera_pose, X_w, dt_s) -> np.ndarray:
+    """``(k, 2)``: how far each landmark ``X_w (k, 3)`` moves in the image (normalised, OpenCV
+    axes) between the image's time and its row's, ``dt_s (k,)`` later, with the state carried on
+    at its velocity and body rate ``w_b``: subtracted from a rolling-shutter detection, it leaves
+    where the camera at the image's time would have seen the landmark (first order in the
+    motion, as the AT's line model, estimators.at.motion). ``camera_pose(state) -> (C_wc, pos_w)``."""
+    C0, p0 = camera_pose(st)
+    X = np.asarray(X_w, float)
+    Xc0 = (X - p0) @ C0
+    out = np.zeros((len(X), 2))
+    for i, (Xi, d) in enumerate(zip(X, np.asarray(dt_s, float))):
+        C, p = camera_pose(shifted(st, w_b, float(d)))
+        Xc = (Xi - p) @ C
+        out[i] = Xc[:2] / Xc[2] - Xc0[i, :2] / Xc0[i, 2]
+    return out
 
 
 def rates(st: NavState, w_b) -> np.ndarray:
