@@ -216,7 +216,7 @@ def landmark_sigma(d: ds.Dataset, cfg_over: dict | None, imgs: inputs.Images) ->
     cfg = replace(inputs.setup(d)[1], **over)
     if cfg.sigma_landmark == "fixed":
         return over, {"source": "fixed", "sigma_px": cfg.sigma_landmark_px}
-    est = sigma_from_resections(imgs, cfg.marker_shape_px, cfg.outlier_px)
+    est = sigma_from_resections(imgs, cfg.marker_shape_px, cfg.outlier_px, cfg.rolling_shutter)
     rec = {
         "estimate_px": est.sigma_px if est.dof else None,
         "dof": est.dof,

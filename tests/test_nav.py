@@ -563,3 +563,14 @@ def test_a_rolling_shutter_camera_is_navigated_with_each_landmark_at_its_row_tim
     fixes = [np.mean([r["updated"] for r in log.epochs]) for log in (off, on)]
     assert fixes[1] > fixes[0] + 0.3, fixes
     assert max(np.abs(d).max() for d in images.dt_s if len(d)) > 0.015  # the rows span the readout
+
+
+def test_the_landmark_sigma_of_a_rolling_shutter_flight_takes_the_rows_times():
+    """The resections' sigma0 of the 33 ms rolling-shutter flight (detection noise 0.25 px): the
+    rows' motion pooled as noise without their times (2.3x), the detection noise within 15 % with
+    them (each image's motion from its neighbours' resections, no INS; 2 Hz puts them 0.5 s
+    apart, in the figure-eight's turns; the rendered 5 Hz ci-nav-rs: 6 % over ci-nav-clean's)."""
+    _, images, *_ = _simulated_flight(readout_s=0.033)
+    plain = sigma_from_resections(images, 1.0, 3.0)
+    rows = sigma_from_resections(images, 1.0, 3.0, rolling=True)
+    assert abs(rows.sigma_px / 0.25 - 1) < 0.15 and plain.sigma_px > 1.5 * rows.sigma_px, (plain, rows)

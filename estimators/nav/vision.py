@@ -24,6 +24,8 @@ import numpy as np
 
 from scenegen.errors import UavBenchError
 from scenegen.geometry.axes import C_cv
+from scenegen.geometry.rolling import pose_at
+from scenegen.geometry.rotations import rotvec_log
 
 from .strapdown import _skew, exp_so3
 
@@ -188,7 +190,7 @@ class SigmaEstimate:
 SIGMA_GATE = 4.29  # sqrt of chi-square(2) at 0.9999: a landmark residual beyond this many sigmas is an outlier
 
 
-def sigma_from_resections(images, shape_px_max: float, outlier_px: float) -> SigmaEstimate:
+def sigma_from_resections(images, shape_px_max: float, outlier_px: float, rolling: bool = False) -> SigmaEstimate:
     """Per-axis sigma of the landmark centres from the flight's own detections, as an
     adjustment's sigma0: every image with >= 4 landmarks that pass the shape check is resected
     from its detections alone (SQPnP start, :func:`robust_resect`), and the squared residuals
@@ -197,15 +199,21 @@ def sigma_from_resections(images, shape_px_max: float, outlier_px: float) -> Sig
     estimate, until it settles: four landmarks with one wrong detection fit within a few px
     (the pose absorbs most of it) and would otherwise inflate the estimate. No truth and no INS
     enter it, so it is the same for every Monte-Carlo draw of a dataset. ``images`` is an
-    :class:`estimators.nav.filter.Images`."""
+    :class:`estimators.nav.filter.Images`. With ``rolling`` (and the images' row times) each
+    detection is first moved to its image's time by the camera's motion between the resections
+    of its neighbours in time (:func:`_rows_to_image_time`): a rolling shutter's rows are
+    otherwise pooled as noise."""
     f = images.f_px
-    views = []
+    views, idx = [], []
     for j, (xy, X) in enumerate(zip(images.xy_n, images.X_w)):
         keep = np.ones(len(X), dtype=bool)
         if images.shape_rad is not None:
             keep = images.shape_rad[j] * f <= shape_px_max
         if keep.sum() >= 4:
             views.append((xy[keep], X[keep]))
+            idx.append((j, keep))
+    if rolling and images.dt_s is not None:
+        views = _rows_to_image_time(views, [images.t_s[j] for j, _ in idx], [images.dt_s[j][k] for j, k in idx], outlier_px / f)
 
     def pooled(threshold_px: float) -> SigmaEstimate:
         ssr, dof, used, dropped = 0.0, 0, 0, 0
@@ -234,6 +242,39 @@ def sigma_from_resections(images, shape_px_max: float, outlier_px: float) -> Sig
         threshold = nxt
         est = pooled(threshold)
     return est
+
+
+def _rows_to_image_time(views, t_s, dt_s, threshold_rad: float, max_gap_s: float = 1.0):
+    """``views`` ((xy_n, X_w) per image, image times ``t_s``, row times ``dt_s``) with every
+    detection moved from its row's time to its image's: each image's velocity and angular rate
+    from the resections of its neighbours in time (central, or one-sided at the ends; none
+    farther than ``max_gap_s``: left as they are), the shift where that motion over ``dt`` moves
+    the landmark in the image (first order, as estimators.at.motion)."""
+    poses = []
+    for xy, X in views:
+        try:
+            sol, _ = robust_resect(xy, X, None, None, threshold_rad)
+            poses.append((sol.C_wc, sol.pos_w))
+        except VisionError:
+            poses.append(None)
+    t = np.asarray(t_s, dtype=float)
+    out = []
+    for i, (xy, X) in enumerate(views):
+        a = next((k for k in range(i - 1, -1, -1) if poses[k] is not None), None)
+        b = next((k for k in range(i + 1, len(views)) if poses[k] is not None), None)
+        lo, hi = (a if a is not None else i), (b if b is not None else i)
+        if poses[i] is None or lo == hi or t[hi] - t[lo] > 2 * max_gap_s or poses[lo] is None or poses[hi] is None:
+            out.append((xy, X))
+            continue
+        (C0, p0), (C1, p1) = poses[lo], poses[hi]
+        span = t[hi] - t[lo]
+        vel, om = (p1 - p0) / span, rotvec_log(C0.T @ C1) / span
+        C, p = poses[i]
+        Cr, pr = pose_at(C, p, vel, om, dt_s[i])
+        Xr = np.einsum("nji,nj->ni", Cr, X - pr)
+        X0 = (X - p) @ C
+        out.append((xy - (Xr[:, :2] / Xr[:, 2:3] - X0[:, :2] / X0[:, 2:3]), X))
+    return out
 
 
 def observation_matrix(C_nb, C_bc, delta_n, f_m: float) -> np.ndarray:
