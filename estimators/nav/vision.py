@@ -213,7 +213,8 @@ def sigma_from_resections(images, shape_px_max: float, outlier_px: float, rollin
             views.append((xy[keep], X[keep]))
             idx.append((j, keep))
     if rolling and images.dt_s is not None:
-        views = _rows_to_image_time(views, [images.t_s[j] for j, _ in idx], [images.dt_s[j][k] for j, k in idx], outlier_px / f)
+        t_s = [images.t_s[j] for j, _ in idx]
+        views = _rows_to_image_time(views, t_s, [images.dt_s[j][k] for j, k in idx], outlier_px / f)
 
     def pooled(threshold_px: float) -> SigmaEstimate:
         ssr, dof, used, dropped = 0.0, 0, 0, 0
