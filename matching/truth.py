@@ -52,10 +52,14 @@ def project_w(cam: Camera, C_wc, pos_w, X_w, rates=None) -> np.ndarray:
     return project_c(cam, (np.asarray(X_w) - pos_w) @ np.asarray(C_wc))
 
 
-def _rates(rates):
+def _checked(rates):
     if rates is None:
         raise ValueError("rates: a rolling-shutter camera needs the image's true motion (eo/true_rates.csv)")
-    r = np.asarray(rates, dtype=float).reshape(-1)
+    return rates
+
+
+def _rates(rates):
+    r = np.asarray(_checked(rates), dtype=float).reshape(-1)
     return r[:3], r[3:6]
 
 
@@ -88,9 +92,9 @@ def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: in
     ok = np.linalg.cond(A) < 1e12
     X = np.full((n_tracks, 3), np.nan)
     X[ok] = np.linalg.solve(A[ok], b[ok][:, :, None])[:, :, 0]
-    res = np.full(len(uv), np.nan)
     if cam.readout_s > 0:
         return _rolling_residuals(cam, C_wc, pos_w, rates, image, track, np.asarray(uv, float), X)
+    res = np.full(len(uv), np.nan)
     for k in np.unique(image):
         sel = image == k
         C_cw = np.asarray(C_wc[k]).T
@@ -108,9 +112,7 @@ def true_pose_residuals(cam: Camera, C_wc, pos_w, image, track, uv, n_tracks: in
 
 def _line_poses(cam: Camera, C_wc, pos_w, rates, image, uv):
     """Every observation's line's pose: attitudes (n, 3, 3) and centres (n, 3)."""
-    if rates is None:
-        raise ValueError("rates: a rolling-shutter camera needs the images' true motion (eo/true_rates.csv)")
-    rates = np.asarray(rates, dtype=float)
+    rates = np.asarray(_checked(rates), dtype=float)
     dt = rolling.timing_of(cam).dt_s(uv)
     C = np.empty((len(image), 3, 3))
     c = np.empty((len(image), 3))

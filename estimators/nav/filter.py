@@ -213,7 +213,7 @@ def prediction_gate(
     time offset's column too (1 ms).
     Returns the mask ``(k,)``."""
     with_td = P.shape[0] > em.N_STATES
-    idx = np.r_[np.arange(15)[em.DR], np.arange(15)[em.PSI]] if not with_td else np.r_[0:3, 6:9, 15]
+    idx = np.array([*range(15)[em.DR], *range(15)[em.PSI]] + [15] * with_td)  # (dr, psi[, td])
 
     def proj(dx, dt=0.0):
         s_ = em.perturb(st, dx)
@@ -286,7 +286,8 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
                 gate = gated_in_row < cfg.nis_max_rejections
                 w = w_b[k_done] - bg  # the body rate at the image
                 # the image's time less the sample's (<= 0, under one IMU interval), then the offset
-                shift = float(img_t[j] - imu_t[k_done]) if abs(img_t[j] - imu_t[k_done]) > 1e-9 else 0.0
+                gap = float(img_t[j] - imu_t[k_done])
+                shift = gap if abs(gap) > 1e-9 else 0.0
                 st, P, ba, bg, td = _vision_update(
                     st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig_n, R_const, rec, gate
                 )
