@@ -8,6 +8,7 @@ uint8 for the binary ORB and AKAZE).
 from __future__ import annotations
 
 import io
+from pathlib import Path
 from dataclasses import dataclass
 
 import cv2
@@ -15,6 +16,7 @@ import numpy as np
 
 from scenegen.io.npz import read_npz
 
+from .block import MatchingError
 from .config import MatchConfig
 
 # OpenCV's SIFT builds its first octave on the image doubled by a half-pixel-centred resize
@@ -131,12 +133,16 @@ def _checked(z: dict | None) -> Features | None:
     return f
 
 
-def from_bytes(data: bytes) -> Features:
-    """The features of an archive the stage has just made or checked (:func:`cached`); a damaged
-    one is an error, not a silent read."""
+def read_checked(path) -> Features:
+    """The features of an archive the stage has just made or checked (:func:`cached`). One damaged
+    since (another process, a disk fault) is a one-line error naming the file, not a silent read."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as e:
+        raise MatchingError(f"{path}: cannot read ({e.strerror or e})") from None
     f = _checked(read_npz(data, _ARRAYS))
     if f is None:
-        raise ValueError("a features archive that does not read whole (damaged since it was checked)")
+        raise MatchingError(f"{path}: the features archive changed after it was checked; run matching again")
     return f
 
 

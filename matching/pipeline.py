@@ -85,8 +85,8 @@ def _match_task(args):
 
 
 def _match_pair(root, i, j, cam, cfg):
-    fa = feat.from_bytes(feature_path(root, i).read_bytes())
-    fb = feat.from_bytes(feature_path(root, j).read_bytes())
+    fa = feat.read_checked(feature_path(root, i))
+    fb = feat.read_checked(feature_path(root, j))
     m = putative(fa, fb, cfg)
     if len(m) == 0:
         return i, j, 0, np.zeros((0, 2), int)
@@ -175,7 +175,7 @@ def match_dataset(
                 matches[(i, j)] = good
             prog.update()
         clock["pairs"] = time.perf_counter()
-        feats = [feat.from_bytes(feature_path(root, k).read_bytes()) for k in range(n)]
+        feats = [feat.read_checked(feature_path(root, k)) for k in range(n)]
         tracks, conflicts = build_tracks([len(f) for f in feats], matches, cfg.min_track)
         tracks = cap_per_image(
             tracks, lambda im: feats[im].xy, cam.width_px, cam.height_px, cfg.cap_per_image, cfg.cap_grid, cfg.min_track

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from matching.block import load_block
+from matching.block import MatchingError, load_block
 from matching.config import MatchConfig
-from matching.features import Features, extract
+from matching.features import Features, extract, read_checked, to_bytes
 from matching.match import _pose_model, _putative_bf, _refine, _two_nearest, putative, relative_pose, verify
 from matching.pipeline import match_dataset
 from scenegen.geometry.rotations import angle_between
@@ -239,6 +239,20 @@ def test_features_are_cached_and_outputs_consistent(matched):
         a, c = lines[0].split()
         idx = np.array([[int(x) for x in ln.split()] for ln in lines[1:]])
         assert idx[:, 0].max() < counts[a] and idx[:, 1].max() < counts[c]
+
+
+def test_a_features_archive_damaged_after_its_check_is_one_line_naming_it(tmp_path, rng):
+    f = Features(rng.uniform(0, 100, (5, 2)), np.ones(5), np.zeros(5), np.ones(5), rng.uniform(0, 1, (5, 128)).astype(np.float32))
+    path = tmp_path / "000000.npz"
+    path.write_bytes(to_bytes(f, "k"))
+    assert np.array_equal(read_checked(path).xy, f.xy)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(MatchingError, match=r"000000\.npz: the features archive changed after it was checked"):
+        read_checked(path)
+    with pytest.raises(MatchingError, match=r"missing\.npz: cannot read"):
+        read_checked(tmp_path / "missing.npz")
 
 
 def test_bad_config_is_refused():
