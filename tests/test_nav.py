@@ -258,7 +258,7 @@ def test_marker_shape_residual_has_two_degrees_of_freedom_and_sees_a_moved_corne
 def test_the_filter_drops_a_misshapen_marker_and_counts_it():
     """One of four landmarks with a shape residual over ``marker_shape_px`` leaves three, and the
     record says why; with the check off all four enter."""
-    from estimators.nav.filter import _camera_pose_w, _vision_update
+    from estimators.nav.filter import FixContext, _camera_pose_w, _vision_update
     from scenegen.geometry.earth import Anchor
 
     anchor = Anchor(math.radians(30.0), math.radians(114.0), 0.0)
@@ -277,7 +277,7 @@ def test_the_filter_drops_a_misshapen_marker_and_counts_it():
         rec = {}
         sig_n = cfg.sigma_landmark_px / f
         z3 = np.zeros(3)
-        _vision_update(st, P, z3, z3, 0.0, 0.0, z3, imgs, 0, setup, "dop", cfg, sig_n, None, rec)
+        _vision_update(st, P, z3, z3, 0.0, 0.0, z3, 0, FixContext(imgs, setup, "dop", cfg, sig_n, None), rec)
         assert rec["landmarks"] == want and rec["landmarks_misshapen"] == 4 - want
         assert rec["updated"]
 

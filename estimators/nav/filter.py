@@ -263,6 +263,7 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
     ba = np.zeros(3)
     bg = np.zeros(3)
     sig_n = cfg.sigma_landmark_px / images.f_px  # rad
+    ctx = FixContext(images, setup, mode, cfg, sig_n, R_const)
     img_t = images.t_s
     m = len(img_t)
     # image k is processed after the IMU step that reaches its time, the state carried on to it
@@ -288,9 +289,7 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
                 # the image's time less the sample's (<= 0, under one IMU interval), then the offset
                 gap = float(img_t[j] - imu_t[k_done])
                 shift = gap if abs(gap) > 1e-9 else 0.0
-                st, P, ba, bg, td = _vision_update(
-                    st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig_n, R_const, rec, gate
-                )
+                st, P, ba, bg, td = _vision_update(st, P, ba, bg, td, shift, w, j, ctx, rec, gate)
                 if rec.get("nis_rejected") or rec.get("fix_gated"):
                     gated_in_row += 1
                 elif rec["updated"]:
@@ -336,17 +335,110 @@ def run(imu_t, f_b, w_b, images: Images, setup: Setup, mode: str, cfg: NavConfig
     return log
 
 
-def _vision_update(st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig_n, R_const, rec, gate=True):
-    """One image's fix (see the module's docstring); returns ``st, P, ba, bg, td``. The fix
-    is compared with the state carried ``shift`` (the image's stamp less the IMU sample's time)
-    plus, with the time offset (a 16-state ``P``), ``td`` on at body rate ``w``
+@dataclass(frozen=True)
+class FixContext:
+    """What every image's fix of one run shares."""
+
+    images: Images
+    setup: Setup
+    mode: str  # "dop" or "const"
+    cfg: NavConfig
+    sig_n: float  # the landmarks' detection sigma (rad, normalised image units)
+    R_const: np.ndarray | None  # the fix's covariance with mode "const"
+
+
+@dataclass(frozen=True)
+class VisionFix:
+    """One image's landmark resection as a measurement of the error state (eqs. 20-22), as
+    pyins's ``Measurement``: :meth:`compute_matrices` gives ``(z, H, R)``."""
+
+    lla: np.ndarray  # the body's latitude, longitude (rad) and height (m) from the resection
+    rpy: np.ndarray  # its roll, pitch and yaw (rad)
+    rms_rad: float  # the resection's residual RMS
+    Hl: np.ndarray  # the landmarks' observation matrix at the corrected INS state, eqs. (7)-(15)
+    DOP: float
+    PDOP: float
+    ADOP: float
+    R_dop: np.ndarray  # (6, 6) paper B's covariance from PDOP and ADOP
+
+    def compute_matrices(self, st: NavState, w, with_td: bool, ctx: FixContext):
+        """``z = INS - vision`` (NED position in m, Euler angles in rad), ``H`` (6 x 15, or 16
+        with the time offset's column) and ``R`` for the INS state ``st`` at the image's time."""
+        cfg = ctx.cfg
+        rpy_i = rpy_from_C_nb(st.C_nb)
+        R_M, R_N = _radii(st.lat)
+        z = np.r_[
+            (st.lat - self.lla[0]) * (R_M + st.h),
+            (st.lon - self.lla[1]) * (R_N + st.h) * math.cos(st.lat),
+            -(st.h - self.lla[2]),
+            _wrap(rpy_i - self.rpy),
+        ]
+        if ctx.mode == "dop" and cfg.r_model == "dop":
+            R = self.R_dop
+        elif ctx.mode == "dop":  # the full covariance of the fix, attitude mapped to Euler angles by H23
+            T = np.zeros((6, 6))
+            T[:3, :3] = np.eye(3)
+            T[3:, 3:] = H23(rpy_i)
+            R = T @ (ctx.sig_n**2 * np.linalg.inv(self.Hl.T @ self.Hl)) @ T.T
+        else:
+            R = ctx.R_const
+        H = measurement_matrix(rpy_i)
+        if with_td or cfg.time_jitter_ms > 0:
+            c = timing.rates(st, w)
+            if cfg.time_jitter_ms > 0:  # the image's own timing noise
+                R = R + (cfg.time_jitter_ms * 1e-3) ** 2 * np.outer(c, c)
+            if with_td:  # z = dx - c (td_true - td): the column -c
+                H = np.column_stack([H, -c])
+        return z, H, R
+
+    def record(self, nu, S, R) -> dict:
+        """The image's record of an update made with this fix."""
+        return {
+            "updated": True,
+            "vision_lat_lon_h": [float(self.lla[0]), float(self.lla[1]), float(self.lla[2])],
+            "vision_rpy_rad": self.rpy.tolist(),
+            "vision_rms_rad": self.rms_rad,
+            "DOP": self.DOP,
+            "PDOP": self.PDOP,
+            "ADOP": self.ADOP,
+            "innovation": nu.tolist(),
+            "nis": float(nu @ np.linalg.solve(S, nu)),
+            "R_diag": np.diag(R).tolist(),
+            "R": R.tolist(),  # the fix's covariance as used (m^2, rad^2; NED position, roll pitch yaw)
+        }
+
+
+def _vision_update(st, P, ba, bg, td, shift, w, j, ctx: FixContext, rec, gate=True):
+    """One image's fix (see the module's docstring): the landmarks it may use, their
+    resection, the innovation gate, the update and the feedback; returns ``st, P, ba, bg, td``.
+    The fix is compared with the state carried ``shift`` (the image's stamp less the IMU
+    sample's time) plus, with the time offset (a 16-state ``P``), ``td`` on at body rate ``w``
     (:mod:`.timing`); the corrections apply to the state at the sample."""
     st_ins = st
     with_td = P.shape[0] > em.N_STATES
     shift = shift + td if with_td else shift
     if shift:
         st = timing.shifted(st, w, shift)
-    C_wc, p_w, C_wn = _camera_pose_w(st, setup)
+    seen = _landmarks(st, st_ins, P, w, shift, j, ctx, rec, gate)
+    fix = None if seen is None else _resect(st, *seen, ctx, rec)
+    if fix is None:
+        return st_ins, P, ba, bg, td
+    z, H, R = fix.compute_matrices(st, w, with_td, ctx)
+    R = _innovation_gate(z, H, R, P, fix, ctx.cfg, gate, rec)
+    if R is None:
+        return st_ins, P, ba, bg, td
+    x, P, nu, S = kalman.update(np.zeros(len(P)), P, z, H, R)
+    st, ba, bg, td = _feedback(st_ins, x, ba, bg, td, with_td, rec)
+    rec.update(fix.record(nu, S, R))
+    return st, P, ba, bg, td
+
+
+def _landmarks(st, st_ins, P, w, shift, j, ctx: FixContext, rec, gate):
+    """The landmarks ``X (k, 3)`` and detections ``xy (k, 2)`` of image ``j`` that its fix may
+    use, or None when fewer than ``min_landmarks`` remain: within the visible range, the
+    shape check passed and, with ``gate``, inside the prediction gate (at the INS state)."""
+    images, setup, cfg = ctx.images, ctx.setup, ctx.cfg
+    _, p_w, _ = _camera_pose_w(st, setup)
     X = images.X_w[j]
     xy = images.xy_n[j]
     if len(X) and cfg.rolling_shutter and images.dt_s is not None:  # each row's time to the image's
@@ -360,70 +452,63 @@ def _vision_update(st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig
         X, xy = X[good], xy[good]
     rec["landmarks"] = int(len(X))
     if gate and cfg.landmark_gate < 1 and len(X) >= cfg.min_landmarks:
-        ok = prediction_gate(st_ins, P, setup, X, xy, sig_n, chi2.ppf(cfg.landmark_gate, 2), w, shift)
+        ok = prediction_gate(st_ins, P, setup, X, xy, ctx.sig_n, chi2.ppf(cfg.landmark_gate, 2), w, shift)
         rec["landmarks_gated"] = int((~ok).sum())
         if ok.sum() < cfg.min_landmarks:  # the gate took the fix: it counts as a gated fix
             rec["fix_gated"] = True
-            return st_ins, P, ba, bg, td
+            return None
         X, xy = X[ok], xy[ok]
     if len(X) < cfg.min_landmarks:
-        return st_ins, P, ba, bg, td
+        return None
+    return X, xy
+
+
+def _resect(st, X, xy, ctx: FixContext, rec) -> VisionFix | None:
+    """The robust resection of the landmarks as a :class:`VisionFix` of the body, or None
+    when it fails (the reason recorded)."""
+    setup, cfg, sig_n = ctx.setup, ctx.cfg, ctx.sig_n
+    C_wc, p_w, C_wn = _camera_pose_w(st, setup)
     try:
         sol, inl = robust_resect(xy, X, C_wc, p_w, cfg.outlier_px * sig_n / cfg.sigma_landmark_px)
     except VisionError as e:
         rec["vision_error"] = str(e)
-        return st_ins, P, ba, bg, td
+        return None
     rec["landmarks_rejected"] = int((~inl).sum())
-    X, xy = X[inl], xy[inl]
+    X = X[inl]
     # vision solution as a navigation state of the body
     C_wb_v = sol.C_wc @ setup.C_bc.T
     pb_w = sol.pos_w - C_wb_v @ setup.lever_b_m
     lla_v = setup.anchor.lla_from_w(pb_w)
     C_nb_v = setup.anchor.C_wn(lla_v).T @ C_wb_v
-    rpy_v = rpy_from_C_nb(C_nb_v)
-    rpy_i = rpy_from_C_nb(st.C_nb)
-    R_M, R_N = _radii(st.lat)
-    z = np.r_[
-        (st.lat - lla_v[0]) * (R_M + st.h),
-        (st.lon - lla_v[1]) * (R_N + st.h) * math.cos(st.lat),
-        -(st.h - lla_v[2]),
-        _wrap(rpy_i - rpy_v),
-    ]
     # DOP at the corrected (current) INS state, eqs. (7)-(15); normalised image units (f = 1)
     delta_n = (X - p_w) @ C_wn  # landmark minus camera, NED at the vehicle
     Hl = observation_matrix(st.C_nb, setup.C_bc, delta_n, 1.0)
     DOP, PDOP, ADOP = dop(Hl)
     R_dop = np.diag([(sig_n * PDOP) ** 2 / 3] * 3 + [(sig_n * ADOP) ** 2 / 3] * 3)  # paper B's split
     rec["R_dop_diag"] = np.diag(R_dop).tolist()
-    if mode == "dop" and cfg.r_model == "dop":
-        R = R_dop
-    elif mode == "dop":  # the full covariance of the fix, attitude mapped to Euler angles by H23
-        T = np.zeros((6, 6))
-        T[:3, :3] = np.eye(3)
-        T[3:, 3:] = H23(rpy_i)
-        R = T @ (sig_n**2 * np.linalg.inv(Hl.T @ Hl)) @ T.T
-    else:
-        R = R_const
-    H = measurement_matrix(rpy_i)
-    if with_td or cfg.time_jitter_ms > 0:
-        c = timing.rates(st, w)
-        if cfg.time_jitter_ms > 0:  # the image's own timing noise
-            R = R + (cfg.time_jitter_ms * 1e-3) ** 2 * np.outer(c, c)
-        if with_td:  # z = dx - c (td_true - td): the column -c
-            H = np.column_stack([H, -c])
-    nu0 = z
+    return VisionFix(lla_v, rpy_from_C_nb(C_nb_v), sol.rms_rad, Hl, DOP, PDOP, ADOP, R_dop)
+
+
+def _innovation_gate(z, H, R, P, fix: VisionFix, cfg: NavConfig, gate: bool, rec):
+    """``R`` when the fix's NIS passes the chi-square(6) gate, None when the gate rejects it;
+    a forced fix (``gate`` False: the gates opened after rejections in a row) gets ``R``
+    inflated so that its innovation sits at the gate (S -> a S)."""
     S0 = H @ P @ H.T + R
-    nis = float(nu0 @ np.linalg.solve(S0, nu0))
+    nis = float(z @ np.linalg.solve(S0, z))
     limit = chi2.ppf(cfg.nis_gate, 6) if cfg.nis_gate < 1 else np.inf
     if gate and nis > limit:
-        rec.update({"nis_rejected": True, "nis": nis, "DOP": DOP, "PDOP": PDOP, "ADOP": ADOP})
-        return st_ins, P, ba, bg, td
-    if nis > limit:  # a forced fix: R inflated so that its innovation sits at the gate (S -> a S)
+        rec.update({"nis_rejected": True, "nis": nis, "DOP": fix.DOP, "PDOP": fix.PDOP, "ADOP": fix.ADOP})
+        return None
+    if nis > limit:
         a = nis / limit
         R = a * R + (a - 1.0) * (H @ P @ H.T)
         rec["R_inflation"] = a
-    x, P, nu, S = kalman.update(np.zeros(len(P)), P, z, H, R)
-    # feedback, then reset the error state
+    return R
+
+
+def _feedback(st_ins, x, ba, bg, td, with_td, rec):
+    """The estimated errors fed back into the state at the IMU sample, the biases and the time
+    offset (the error state is then reset)."""
     st = em.perturb(st_ins, -x[:9])
     st = NavState(st.lat, st.lon, st.h, st.vel_n, st.C_nb)
     ba = ba + x[em.BA]
@@ -431,19 +516,4 @@ def _vision_update(st, P, ba, bg, td, shift, w, images, j, setup, mode, cfg, sig
     if with_td:
         td = td + float(x[15])
         rec["time_offset_s"] = td
-    rec.update(
-        {
-            "updated": True,
-            "vision_lat_lon_h": [float(lla_v[0]), float(lla_v[1]), float(lla_v[2])],
-            "vision_rpy_rad": rpy_v.tolist(),
-            "vision_rms_rad": sol.rms_rad,
-            "DOP": DOP,
-            "PDOP": PDOP,
-            "ADOP": ADOP,
-            "innovation": nu.tolist(),
-            "nis": float(nu @ np.linalg.solve(S, nu)),
-            "R_diag": np.diag(R).tolist(),
-            "R": R.tolist(),  # the fix's covariance as used (m^2, rad^2; NED position, roll pitch yaw)
-        }
-    )
-    return st, P, ba, bg, td
+    return st, ba, bg, td
