@@ -241,8 +241,8 @@ def test_a_point_that_leaves_every_time_it_is_readmitted_does_not_hold_the_stop_
     real = bundle._iterate
 
     def iterate(pb, *a, **k):
-        eo, X, it, converged, bad = real(pb, *a, **k)
-        return eo, X, it, converged, bad | (pb.points == cursed)
+        r = real(pb, *a, **k)
+        return replace(r, bad=r.bad | (pb.points == cursed))
 
     monkeypatch.setattr(bundle, "_iterate", iterate)
     res = adjust(block)

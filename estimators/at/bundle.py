@@ -30,7 +30,7 @@ own GPS/IMU observations) and the number of parts is reported.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -200,7 +200,34 @@ def _line_search(pb: Problem, eo, X, dE, dX, cost: float, sig, cfg, extrapolate:
     return None
 
 
-def _iterate(pb: Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, solver_state: dict):
+@dataclass(frozen=True)
+class SolverChoice:
+    """How one round solves its reduced normal equations (:func:`.normal.choose_solver`)."""
+
+    solver: str
+    order: np.ndarray | None
+    band: int
+    how: str
+
+
+@dataclass(frozen=True)
+class Iterated:
+    """The Gauss-Newton iterations of one trial of a round (:func:`_iterate`)."""
+
+    eo: np.ndarray
+    X: np.ndarray
+    iterations: int
+    converged: bool
+    bad: np.ndarray  # points that ran away along their rays (the round restarts without them)
+    steps: tuple[dict, ...]  # one record per iteration: cost, damping, largest EO step
+    solver: SolverChoice | None
+
+
+def _iterate(pb: Problem, eo, X, sig, cfg: ATConfig, rnd: int, solver: SolverChoice | None) -> Iterated:
+    """Damped Gauss-Newton iterations from ``eo, X`` until the step or the cost's change is
+    below the tolerances, a point diverges, or ``max_iterations``; ``solver``: the round's
+    choice (None: chosen at the first reduction, for the rest of the round)."""
+    steps = []
     cost = pb.cost(eo, X, sig, cfg)
     lam = 0.0
     it = 0
@@ -209,14 +236,9 @@ def _iterate(pb: Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, so
         while True:
             nd = normal.damped(ne, lam)
             red = normal.reduce(nd, pb.pattern)
-            if solver_state.get("round") != rnd:
-                solver_state["round"] = rnd
-                solver_state["solver"], solver_state["order"], solver_state["band"], solver_state["how"] = (
-                    normal.choose_solver(cfg.solver, red, pb.m, pb.block.eo_prior[:, :2])
-                )
-            dx = normal.solve_reduced(
-                solver_state["solver"], red, red.b_red, solver_state["order"], solver_state["band"]
-            )
+            if solver is None:
+                solver = SolverChoice(*normal.choose_solver(cfg.solver, red, pb.m, pb.block.eo_prior[:, :2]))
+            dx = normal.solve_reduced(solver.solver, red, red.b_red, solver.order, solver.band)
             dX = normal.back_substitute(nd, red, dx)
             step = _line_search(pb, eo, X, dx.reshape(-1, 6), dX, cost, sig, cfg, extrapolate=lam == 0.0)
             if step is not None:
@@ -229,17 +251,17 @@ def _iterate(pb: Problem, eo, X, sig, cfg: ATConfig, history: list, rnd: int, so
         d = dx.reshape(-1, 6)
         dpos, dang = float(np.max(np.abs(d[:, :3]))), float(np.max(np.abs(d[:, 3:])))
         rel = (cost - cost_new) / max(cost, 1e-300)
-        history.append(
+        steps.append(
             {"round": rnd, "iteration": it, "cost": cost_new, "lambda": lam, "max_dpos_m": dpos, "max_dang_rad": dang}
         )
         eo, X, cost = eo_new, X_new, cost_new
         lam = 0.0 if lam <= 1e-4 else lam / 10.0
         bad = pb.degenerate_points(eo, X, cfg)
         if bad.any():  # a point ran away along its rays (wrong matches): it leaves, the round restarts
-            return eo, X, it, False, bad
+            return Iterated(eo, X, it, False, bad, tuple(steps), solver)
         if (dpos < cfg.tol_position_m and dang < cfg.tol_angle_rad) or rel < cfg.tol_cost:
-            return eo, X, it, True, bad
-    return eo, X, it, False, np.zeros(pb.p, bool)
+            return Iterated(eo, X, it, True, bad, tuple(steps), solver)
+    return Iterated(eo, X, it, False, np.zeros(pb.p, bool), tuple(steps), solver)
 
 
 def _cofactor_method(cfg: ATConfig, m: int, solver: str) -> tuple[str, str]:
@@ -381,7 +403,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
     rejected = np.zeros(len(block.image), bool)
     readmitted = np.zeros(block.n_points, bool)  # deferred points brought back (once each)
     history: list = []
-    solver_state: dict = {}
+    solver: SolverChoice | None = None
     iterations = 0
     cov_skipped = ""
     l2 = replace(cfg, robust="none")
@@ -394,17 +416,20 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         )  # the first round is least squares: far from the solution every residual is large
         t0 = time.perf_counter()
         it_last = 0
+        solver = None  # chosen again in each round
         while True:
             pb = Problem(block, in_adj[block.point] & ~rejected)
             _check_enough(block, in_adj, in_adj[block.point] & ~rejected, cfg, "after dropping diverging points")
-            eo, Xc, it, converged, bad = _iterate(pb, eo, X[pb.points], sig, rcfg, history, rnd, solver_state)
-            X[pb.points] = Xc
-            it_last += it
-            if bad.any():
-                in_adj[pb.points[bad]] = False
-                dropped["points_diverged"] += int(bad.sum())
+            r = _iterate(pb, eo, X[pb.points], sig, rcfg, rnd, solver)
+            eo, solver = r.eo, r.solver
+            history += r.steps
+            X[pb.points] = r.X
+            it_last += r.iterations
+            if r.bad.any():
+                in_adj[pb.points[r.bad]] = False
+                dropped["points_diverged"] += int(r.bad.sum())
                 continue
-            if not converged or it_last > 3 * cfg.max_iterations:
+            if not r.converged or it_last > 3 * cfg.max_iterations:
                 raise ATError(f"adjustment did not converge in {cfg.max_iterations} iterations (round {rnd})")
             # the stop criterion watches the EO; each trial refines the points by two steps only,
             # which with Huber's weights leaves them short of the optimum (measured on ci-at: up
@@ -423,13 +448,11 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         r_i = float(r_total)
         red = normal.reduce(ne, pb.pattern)
         Qd = Qp = None
-        method, cov_skipped = _cofactor_method(cfg, block.images, solver_state["solver"])
+        method, cov_skipped = _cofactor_method(cfg, block.images, solver.solver)
         if method:
             pat = pb.pattern
             t1 = time.perf_counter()
-            Qd, Qp = cofactor.eo_cofactor_blocks(
-                red, pat.block_row, pat.block_col, method, solver_state["order"], solver_state["band"]
-            )
+            Qd, Qp = cofactor.eo_cofactor_blocks(red, pat.block_row, pat.block_col, method, solver.order, solver.band)
             timings["cofactors"] = timings.get("cofactors", 0.0) + time.perf_counter() - t1
             r_i = r_total - float(np.sum(6.0 - np.einsum("mii,mi->m", Qd, pb.prior_w)))
         sig_est = sig * np.sqrt(omega_i / max(r_i, 1.0))
@@ -525,7 +548,7 @@ def _adjust(block: Block, cfg: ATConfig, progress) -> ATResult:
         history=history,
         dropped=dropped,
         components=components,
-        solver=f"{solver_state['solver']} (band {solver_state['band']} images after {solver_state['how']} ordering)",
+        solver=f"{solver.solver} (band {solver.band} images after {solver.how} ordering)",
         timings_s=timings,
         covariance_skipped=cov_skipped,
     )
