@@ -10,7 +10,14 @@ import argparse
 import errno
 import sys
 
+from . import results as typed
 from .summaries import read_summary
+
+
+def _say(lines) -> None:
+    """Print a result's rows."""
+    for line in lines:
+        print(line)
 
 
 def _positive_int(text: str) -> int:
@@ -71,11 +78,7 @@ def _cmd_match(args) -> int:
 
     if args.landmarks_only:
         s = detect_landmarks(args.dir, workers=args.workers, verify=not args.no_verify)
-        print(
-            f"landmarks: {args.dir}/matching/landmarks.csv  ({s['landmark_detections']} detections in "
-            f"{s['images']} images, markers per image median {s['markers_per_image']['median']:.0f}, "
-            f"corner error median {s['landmark_corner_error_px']['median']} px)"
-        )
+        _say(typed.LandmarksRun.of(s).lines(f"{args.dir}/matching/landmarks.csv"))
         return 0
 
     over = {
@@ -84,23 +87,7 @@ def _cmd_match(args) -> int:
         if v is not None
     }
     s = match_dataset(args.dir, MatchConfig(**over), workers=args.workers, verify=not args.no_verify)
-    e = s["true_error_px"]
-    print(
-        f"matching: {args.dir}/matching  ({s['images']} images, {s['pairs_verified']}/{s['pairs']} pairs verified, "
-        f"{s['cross_strip_pairs']} across strips)"
-    )
-    print(
-        f"  tracks {s['tracks']}, observations {s['observations']}, tie points per image "
-        f"{s['tiepoints_per_image']['median']:.0f} (median), cross-strip tracks {s['cross_strip_tracks']}"
-    )
-    print(
-        f"  true image error: median {e['median']:.3f} px, RMS {e['rms']:.3f} px; true outliers "
-        f"{100 * s['true_outlier_fraction']:.2f} % (> {s['true_outlier_threshold_px']} px)"
-    )
-    print(
-        f"  landmark detections {s['landmark_detections']}, corner error median "
-        f"{s['landmark_corner_error_px']['median']} px"
-    )
+    _say(typed.MatchingRun.of(s).lines(f"{args.dir}/matching"))
     return 0
 
 
@@ -129,45 +116,9 @@ def _cmd_at(args) -> int:
         args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr),
         verify=not args.no_verify,
     )  # fmt: skip
-    _print_at(s)
+    _say(typed.ATRun.of(s).lines())
     print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
     return 0
-
-
-def _print_at(s: dict) -> None:
-    for mode, r in s["modes"].items():
-        a, b = r["seed0"]["after"], r["seed0"]["before"]
-        print(
-            f"AT mode {mode}: {r['seed0']['counts']['images']} images, {r['seed0']['counts']['ground_points']} points"
-        )
-        for ks, unit in ((("X", "Y", "Z"), "m"), (("omega", "phi", "kappa"), "deg"), (("GP_X", "GP_Y", "GP_Z"), "m")):
-            print(
-                f"  {' '.join(ks):18s} RMSE before " + " ".join(f"{b[k]['rmse']:8.3f}" for k in ks)
-                + "  after " + " ".join(f"{a[k]['rmse']:7.3f}" for k in ks) + f" {unit}"
-            )  # fmt: skip
-        dm = r["seed0"].get("dome_m", {})
-        if dm.get("after") is not None:
-            print(f"  ground heights' dome (centre less edges) before {dm['before']:+.3f} after {dm['after']:+.3f} m")
-        mo = r["seed0"].get("motion")
-        if mo and mo["time_offset_s"] is not None:
-            dt, sd = 1e3 * mo["time_offset_s"], 1e3 * mo["time_offset_sigma_s"]
-            print(f"  time offset {dt:.2f} ms +- {sd:.2f} ms (1 sigma)")
-        if mo and mo["rolling_shutter_correction_rms_px"]:
-            print(f"  rolling shutter: observations corrected by {mo['rolling_shutter_correction_rms_px']:.2f} px RMS")
-        for n, u in r["seed0"].get("calibration", {}).get("unknowns", {}).items():
-            print(
-                f"  {n:4s} {u['estimate']:+10.4g} +- {u['sigma']:.3g} {u['unit']:3s} (truth {u['truth']:+.4g}, "
-                f"error {u['error'] / u['sigma']:+.1f} sigma)"
-            )
-        for w in r["seed0"].get("calibration", {}).get("warnings", []):
-            print(f"  warning: {w}")
-        ratio = r["monte_carlo"]["empirical_over_posterior_groups"]
-        if ratio:
-            n = r["monte_carlo"]["seeds"]
-            print(
-                f"  empirical / posterior sigma over {n} seed(s): "
-                + ", ".join(f"{g} {v:.2f}" for g, v in ratio.items())
-            )
 
 
 def _cmd_nav(args) -> int:
@@ -182,27 +133,9 @@ def _cmd_nav(args) -> int:
         over["rolling_shutter"] = True
     over = over or None
     s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr), verify=not args.no_verify)
-    _print_nav(s)
+    _say(typed.NavRun.of(s).lines())
     print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
     return 0
-
-
-def _print_nav(s: dict) -> None:
-    from .nav import AXES, time_offset_lines
-
-    print(f"navigation: {s['scenario']}, {s['epochs']['images']} images ({s['epochs']['with_fix']} with a vision fix)")
-    print(f"  {'run':12s} {'':9s} " + " ".join(f"{a:>9s}" for a in AXES))
-    for name, m in s["modes"].items():
-        st = m["seed0"]["stats"]
-        for stat in ("mean", "variance"):
-            print(f"  {name:12s} {stat:9s} " + " ".join(f"{st[a][stat]:9.3g}" for a in AXES))
-    b = s["with_dop_better_in_position"]
-    print(
-        f"  position RMSE over {b['of']} seed(s): with DOP {b['mean_rmse_with_m']:.3f} m, "
-        f"without {b['mean_rmse_without_m']:.3f} m"
-    )
-    for line in time_offset_lines(s):
-        print("  " + line)
 
 
 def _cmd_run(args) -> int:
@@ -215,15 +148,8 @@ def _cmd_run(args) -> int:
         progress=lambda m: print(m, file=sys.stderr),
     )  # fmt: skip
     summary = read_summary(Path(args.out) / rep["estimator"] / "summary.json", rep["estimator"])
-    (_print_at if rep["estimator"] == "at" else _print_nav)(summary)
-    print("  stage      wall (s)  peak memory (MB)")
-    for st, t in rep["timing"].items():
-        print(f"  {st:9s} {t['wall_s']:9.1f} {t['peak_rss_mb']:12.0f}{'  (kept)' if t['reused'] else ''}")
-    if rep["gates"]:
-        bad = [g for g in rep["gates"] if not g["passed"]]
-        print(f"gates: {len(rep['gates']) - len(bad)} of {len(rep['gates'])} inside their bands"
-              + (f"; outside: {', '.join(g['metric'] for g in bad)}" if bad else ""))  # fmt: skip
-    print(f"report: {args.out}/report.md, report.json, plots/ ({len(rep['plots'])} PNG)")
+    _say((typed.ATRun if rep["estimator"] == "at" else typed.NavRun).of(summary).lines())
+    _say(typed.RunReport.of(rep).lines(args.out))
     return 0
 
 
@@ -258,27 +184,21 @@ def _cmd_peer(args) -> int:
     return rc
 
 
-def _print_rmse_rows(rows, width: int, first: tuple[str, dict], second: tuple[str, dict | None]) -> None:
-    """One line per ``(label, keys, part)`` of ``rows``: the RMSE of ``keys`` in ``first``'s
-    scores, then in ``second``'s where it has scores."""
-    for label, keys, part in rows:
-        line = f"  {label:{width}s} {first[0]} " + " ".join(f"{first[1][part][k]['rmse']:8.3f}" for k in keys)
-        if second[1]:
-            line += f"   {second[0]} " + " ".join(f"{second[1][part][k]['rmse']:8.3f}" for k in keys)
-        print(line)
-
-
 def _peer_colmap_images(args) -> int:
     from .peers.colmap_images import HELD_OUT, OUT, run_colmap_images
 
     if args.pipeline != "colmap":
         raise ValueError("peer: --images-only goes with colmap")
     s = run_colmap_images(args.dir, progress=lambda m: print(m, file=sys.stderr), hold_camera=args.hold_camera)
-    a, side = s["scores"]["none"], (s["side_channel"] or {}).get("none")
-    print(f"COLMAP {s['colmap']} from the images alone: {a['images_registered']} of {a['images_total']} images "
-          f"registered, {s['wall_s']['total']:.1f} s")  # fmt: skip
-    rows = (("EO X Y Z (m)", ("X", "Y", "Z"), "eo"), ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"))
-    _print_rmse_rows(rows, 14, ("images only", a), ("side channel", side))
+    run, side = typed.ColmapRun.of(s), (s["side_channel"] or {}).get("none")
+    print(run.head(" from the images alone"))
+    _say(
+        typed.rmse_rows(
+            [("images only", run.scores), ("side channel", side and typed.Scores.of(side))],
+            (typed.ROWS[0], typed.ROWS[2]),
+            14,
+        )
+    )
     print(f"results: {args.dir}/{HELD_OUT if args.hold_camera else OUT}/report.md, summary.json")
     return 0
 
@@ -325,37 +245,17 @@ def _run_peer(args) -> int:
         return _peer_colmap_images(args)
     gravity = args.pipeline == "colmap-gravity"
     s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr), gravity=gravity)
-    a = s["scores"]["none"]
-    print(f"COLMAP {s['colmap']}: {a['images_registered']} of {a['images_total']} images registered, "
-          f"{a['points']} points, {s['wall_s']['total']:.1f} s")  # fmt: skip
-    o = s["ours"]
-    rows = (
-        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
-        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
-        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
-    )
-    _print_rmse_rows(rows, 26, ("COLMAP", a), ("ours", o))
+    run = typed.ColmapRun.of(s)
+    print(run.head())
+    _say(typed.rmse_rows([("COLMAP", run.scores), ("ours", typed.Scores.of(s["ours"]))]))
     print(f"results: {args.dir}/{GRAVITY_OUT if gravity else OUT}/report.md, summary.json")
     return 0
-
-
-def _at_peer_lines(s: dict, label: str) -> None:
-    for name, keys, part in (
-        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
-        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
-        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
-    ):
-        print(f"  {name:26s} {label} " + " ".join(f"{s['peer'][part][k]['rmse']:8.3f}" for k in keys)
-              + "   ours " + " ".join(f"{s['ours'][part][k]['rmse']:8.3f}" for k in keys))  # fmt: skip
-    d = s["same_cost"]["largest_difference_to_ours"]
-    print(f"  same cost as our last round: {label}'s optimum within {d['eo_position_m'] * 1e3:.4f} mm, "
-          f"{d['eo_angle_deg'] * 3600:.5f} arcsec (EO) and {d['ground_m'] * 1e3:.4f} mm (ground) of ours")  # fmt: skip
 
 
 def _peer_gtsam_at(args) -> int:
     from .peers.gtsam_at import run_gtsam_at
 
-    _at_peer_lines(run_gtsam_at(args.dir, progress=lambda m: print(m, file=sys.stderr)), "GTSAM")
+    _say(typed.PeerATRun.of(run_gtsam_at(args.dir, progress=lambda m: print(m, file=sys.stderr))).lines("GTSAM"))
     print(f"results: {args.dir}/peers/gtsam-at/report.md, summary.json")
     return 0
 
@@ -364,23 +264,7 @@ def _peer_colmap_ba(args) -> int:
     from .peers.colmap_ba import run_colmap_ba
 
     s = run_colmap_ba(args.dir, progress=lambda m: print(m, file=sys.stderr))
-    cols = [("COLMAP", s["peer"]), ("ours", s["ours"])]
-    if "failed" not in s["ours_positions_only"]:
-        cols.insert(1, ("ours, positions only", s["ours_positions_only"]))
-    for label, keys, part in (
-        ("EO X Y Z (m)", ("X", "Y", "Z"), "eo"),
-        ("EO omega phi kappa (deg)", ("omega", "phi", "kappa"), "eo"),
-        ("GP X Y Z (m)", ("GP_X", "GP_Y", "GP_Z"), "gp"),
-    ):
-        print(f"  {label:26s}" + "   ".join(f" {n} " + " ".join(f"{r[part][k]['rmse']:8.3f}" for k in keys)
-                                           for n, r in cols))  # fmt: skip
-    if s["same_cost"] is not None:
-        d = s["same_cost"]["largest_difference_to_ours"]
-        print(f"  same cost as our positions-only last round: COLMAP's optimum within "
-              f"{d['eo_position_m'] * 1e3:.4f} mm, {d['eo_angle_deg'] * 3600:.5f} arcsec (EO) and "
-              f"{d['ground_m'] * 1e3:.4f} mm (ground) of ours")  # fmt: skip
-    else:
-        print(f"  no same-cost comparison: {s['ours_positions_only']['failed']}")
+    _say(typed.PeerATRun.of(s).lines("COLMAP"))
     print(f"results: {args.dir}/peers/colmap-ba/report.md, summary.json")
     return 0
 
@@ -388,7 +272,7 @@ def _peer_colmap_ba(args) -> int:
 def _peer_theia_at(args) -> int:
     from .peers.theia_at import run_theia_at
 
-    _at_peer_lines(run_theia_at(args.dir, progress=lambda m: print(m, file=sys.stderr)), "Theia")
+    _say(typed.PeerATRun.of(run_theia_at(args.dir, progress=lambda m: print(m, file=sys.stderr))).lines("Theia"))
     print(f"results: {args.dir}/peers/theia-at/report.md, summary.json")
     return 0
 
@@ -397,7 +281,7 @@ def _peer_pyins(args) -> int:
     from .peers.pyins_nav import LABELS, run_pyins
 
     s = run_pyins(args.dir, progress=lambda m: print(m, file=sys.stderr))
-    _nav_rows(s, LABELS)
+    _say(r.line() for r in typed.peer_nav_rows(s, LABELS))
     print(f"results: {args.dir}/peers/pyins/report.md, summary.json")
     return 0
 
@@ -406,17 +290,9 @@ def _peer_gtsam_nav(args) -> int:
     from .peers.gtsam_nav import LABELS, run_gtsam_nav
 
     s = run_gtsam_nav(args.dir, progress=lambda m: print(m, file=sys.stderr))
-    _nav_rows(s, LABELS)
+    _say(r.line() for r in typed.peer_nav_rows(s, LABELS))
     print(f"results: {args.dir}/peers/gtsam-nav/report.md, summary.json")
     return 0
-
-
-def _nav_rows(s: dict, labels: dict) -> None:
-    for key, label in labels.items():
-        r = s["rows"][key]
-        print(f"  {label:36s} position RMSE {r['position_rmse_m']:9.4f} m, attitude RMSE "
-              + " ".join(f"{r['stats'][a]['rmse']:.4f}" for a in ("roll", "pitch", "yaw"))
-              + f" deg, {r['us_per_imu_sample']:8.1f} us per IMU sample")  # fmt: skip
 
 
 def _peer_evo(args) -> int:
@@ -528,14 +404,7 @@ def _cmd_score(args) -> int:
 
         check_output_file(args.json, "--json")
     s = score_file(args.dir, kind, kinds[0][1], args.align)
-    if kind == "tum-body":
-        print(f"{s['input']}: {s['epochs']} of {s['epochs_total']} poses matched to the truth, absolute")
-        print(f"  {'':9s} " + " ".join(f"{a:>9s}" for a in s["navigation"]))
-        for stat in ("mean", "variance", "rmse"):
-            print(f"  {stat:9s} " + " ".join(f"{v[stat]:9.3g}" for v in s["navigation"].values()))
-        print(f"  position RMSE {s['position_rmse_m']:.3f} m")
-    else:
-        _print_scores(s)
+    _say((typed.TrajectoryScore if kind == "tum-body" else typed.FileScore).of(s).lines())
     if args.json:
         from pathlib import Path
 
@@ -570,15 +439,6 @@ def _cmd_score_checkpoints(args) -> int:
 
         ds.atomic_write_text(Path(args.json), ds.json_text(s.to_dict()))
     return 0
-
-
-def _print_scores(s: dict) -> None:
-    print(f"{s['input']}: {s['images_registered']} of {s['images_total']} images, {s['alignment']}")
-    for keys, unit in ((("X", "Y", "Z"), "m"), (("omega", "phi", "kappa"), "deg")):
-        print(f"  EO {' '.join(keys):16s} RMSE " + " ".join(f"{s['eo'][k]['rmse']:8.3f}" for k in keys) + f" {unit}")
-    if s.get("points_with_truth"):
-        print(f"  GP X Y Z{'':9s} RMSE " + " ".join(f"{s['gp'][k]['rmse']:8.3f}" for k in ("GP_X", "GP_Y", "GP_Z"))
-              + f" m ({s['points_with_truth']} points)")  # fmt: skip
 
 
 def _cmd_scenarios(args) -> int:

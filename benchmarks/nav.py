@@ -35,6 +35,7 @@ from scenegen.scenario import of_dataset as scenario_of_dataset
 
 from .cache import cached_draw, draw_record
 from .papers import PAPER_B
+from .results import time_offsets
 from .spec import check_seeds
 
 OUT = "nav"
@@ -394,26 +395,6 @@ def _true_time_offset_ms(d: ds.Dataset) -> float:
     return float(np.mean(t_true - t_stamp) * 1e3)
 
 
-def time_offset_lines(s: dict) -> list[str]:
-    """One line per filter run that estimated the camera-IMU time offset: its estimate at the last
-    image, sigma and error (seed 0; mean and spread over the seeds)."""
-    if "time_offset_truth_ms" not in s:
-        return []
-    truth = s["time_offset_truth_ms"]
-    out = []
-    for name, m in s["modes"].items():
-        if "time_offset_ms_over_seeds" not in m:
-            continue
-        v, sd = m["time_offset_ms_over_seeds"], m["time_offset_sigma_ms_over_seeds"]
-        err = np.array(v) - truth
-        out.append(
-            f"Camera-IMU time offset ({name.replace('_', ' ')}): {v[0]:.2f} +- {sd[0]:.2f} ms against the true "
-            f"{truth:.2f} ms (the stamps to the exposures); error over {len(v)} seed(s): mean {err.mean():+.2f} ms, "
-            f"RMS {np.sqrt(np.mean(err**2)):.2f} ms."
-        )
-    return out
-
-
 def _sigma_line(sig: dict | None) -> str:
     if not sig:
         return ""
@@ -453,7 +434,7 @@ def _report(s: dict) -> str:
         f"Images: {s['epochs']['images']}, with a vision fix {s['epochs']['with_fix']}, "
         f"without {s['epochs']['without_fix']}.",
         _sigma_line(s.get("landmark_sigma")),
-        *time_offset_lines(s),
+        *(t.line() for t in time_offsets(s)),
         "Cost per IMU sample (us): " + ", ".join(f"{k} {v:.1f}" for k, v in s["cost_per_imu_sample_us"].items()),
         "Speed over real time: " + ", ".join(f"{k} {v:.0f}x" for k, v in s["speed_over_real_time"].items()),
         "",

@@ -34,6 +34,12 @@ AT_DRAW = {
     "after": {"*": STATS},
     "posterior_sigma_rms": {"*": NUM},
     "counts": {"images": int, "ground_points": int},
+    "?dome_m": {"before": NUMBER, "after": NUMBER},
+    "?motion": {"time_offset_s": NUMBER, "time_offset_sigma_s": NUMBER, "rolling_shutter_correction_rms_px": NUMBER},
+    "?calibration": {
+        "unknowns": {"*": {"estimate": NUM, "sigma": NUM, "unit": str, "truth": NUM, "error": NUM}},
+        "warnings": [str, None],
+    },
 }
 AT = {
     "modes": {
@@ -50,7 +56,15 @@ NAV_STATS = {"*": {"mean": NUM, "variance": NUM, "rmse": NUM}}
 NAV = {
     "scenario": (str, None),
     "epochs": {"images": int, "with_fix": int},
-    "modes": {"*": {"seed0": {"stats": NAV_STATS, "position_rmse_m": NUM}, "position_rmse_m_over_seeds": [NUM, None]}},
+    "modes": {
+        "*": {
+            "seed0": {"stats": NAV_STATS, "position_rmse_m": NUM},
+            "position_rmse_m_over_seeds": [NUM, None],
+            "?time_offset_ms_over_seeds": [NUM, None],
+            "?time_offset_sigma_ms_over_seeds": [NUM, None],
+        }
+    },
+    "?time_offset_truth_ms": NUM,
     "with_dop_better_in_position": {"of": int, "mean_rmse_with_m": NUM, "mean_rmse_without_m": NUM},
 }
 
