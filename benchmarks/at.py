@@ -299,7 +299,7 @@ def true_point_seen(obs_track, obs_outlier, track_ids) -> np.ndarray:
 
 def _mode_b_block(d: ds.Dataset, eo_true, prior, sig, seed: int, draw: int, cfg: ATConfig):
     from scenegen.plan import make_plan
-    from scenegen.world.terrain import height_points
+    from scenegen.world.relief import height_points
 
     plan = make_plan(scenario_of_dataset(d))
     cam = d.camera()

@@ -8,8 +8,8 @@ uint8 for the binary ORB and AKAZE).
 from __future__ import annotations
 
 import io
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np

@@ -148,9 +148,10 @@ class FrameRenderer:
 
     def mask(self, k: int) -> np.ndarray:
         """The cause mask of frame k (:mod:`scenegen.world.masks`, uint8, the sensor's pixels), of the
-        world as :meth:`render` drew it for k (call it right after)."""
+        world as :meth:`render` draws it for k. Right after ``render(k)`` it reads that frame's
+        labels; otherwise frame k is rendered first (its image is dropped)."""
         if self._last != k:
-            raise RuntimeError(f"mask({k}): render({k}) must come first (last rendered: {self._last})")
+            self.render(k)
         lab = self.renderer.labels() if self._labels is None else self._labels.copy()
         flat = lab.reshape(-1)
         if self._water is not None:

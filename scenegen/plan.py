@@ -27,7 +27,7 @@ from .scenario import Scenario, local_datetime
 from .scene import Lighting, SceneModel
 from .world import markers, water
 from .world.light import Sun, solar_position
-from .world.terrain import TerrainSpec, _salt
+from .world.terrain import TerrainSpec, salt
 from .world.traffic import Traffic, traffic
 from .world.water import Waves
 from .world.wind import Wind
@@ -93,7 +93,7 @@ class Plan:
         w = self.scenario.wind
         if not w.enabled or w.speed_mps <= 0:
             return None
-        return Wind(w.speed_mps, np.radians((w.from_deg + 180.0) % 360.0), _salt(self.terrain, 401))
+        return Wind(w.speed_mps, np.radians((w.from_deg + 180.0) % 360.0), salt(self.terrain, 401))
 
     @property
     def traffic(self) -> Traffic | None:
@@ -170,25 +170,16 @@ def make_plan(s: Scenario) -> Plan:
     wob = Wobble(tuple(np.radians(f.wobble_deg)), f.wobble_hz)
     if f.kind == "strips":
         fl = flights.strips(
-            cam,
-            f.altitude_m,
-            f.strip_count,
-            f.strip_length_m,
-            f.sidelap,
-            f.speed_mps,
-            f.frame_rate_hz,
-            np.radians(f.azimuth_deg),
-            f.turn_radius_m,
-            f.ramp_m,
-            f.run_in_m,
-            wob,
-            cross_strip=f.cross_strip,
-            oblique_deg=f.oblique_strip_deg,
-        )
+            cam, altitude_m=f.altitude_m, strip_count=f.strip_count, strip_length_m=f.strip_length_m,
+            sidelap=f.sidelap, speed_mps=f.speed_mps, frame_rate_hz=f.frame_rate_hz,
+            azimuth_rad=np.radians(f.azimuth_deg), turn_radius_m=f.turn_radius_m, ramp_m=f.ramp_m,
+            run_in_m=f.run_in_m, wobble=wob, cross_strip=f.cross_strip, oblique_deg=f.oblique_strip_deg,
+        )  # fmt: skip
     else:
         fl = flights.figure_eight(
-            f.altitude_m, f.radius_m, f.laps, f.speed_mps, f.frame_rate_hz, np.radians(f.azimuth_deg), f.ramp_m, wob
-        )
+            altitude_m=f.altitude_m, radius_m=f.radius_m, laps=f.laps, speed_mps=f.speed_mps,
+            frame_rate_hz=f.frame_rate_hz, azimuth_rad=np.radians(f.azimuth_deg), ramp_m=f.ramp_m, wobble=wob,
+        )  # fmt: skip
     st = fl.trajectory.at(fl.exposure_t)
     C_bc = rg.C_bc
     C_wc = st.C_wb @ C_bc
@@ -218,7 +209,7 @@ MIN_CLEARANCE_M = 10.0  # the camera's least height above the terrain surface (d
 def _check_clearance(pos_w, t_s, spec: TerrainSpec) -> None:
     """Refuse a flight whose camera comes closer to the terrain than :data:`MIN_CLEARANCE_M` at
     an exposure (under it, the frames render black: the renderer sees the ground from below)."""
-    from .world.terrain import surface_height
+    from .world.relief import surface_height
 
     clear = pos_w[:, 2] - surface_height(spec, pos_w[:, 0], pos_w[:, 1])
     k = int(np.argmin(clear))

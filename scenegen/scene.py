@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .geometry.camera import Camera, rays_c
-from .world import objects, terrain
+from .world import objects, relief, terrain, texture
 from .world.fbm import fbm_grid
 from .world.light import Sun, display_multiplier, irradiance_ratio
 from .world.markers import Survey, marker_parts
@@ -111,7 +111,7 @@ class SceneModel:
     def tile_parts(self, i: int, j: int, texels: int | None = None) -> tuple[list[MeshPart], np.ndarray]:
         """The terrain part of tile (i, j), its objects, and the tile's texture; ``texels``
         (< ``spec.tile_texels``) gives a coarser texture of the same ground (overviews)."""
-        v, f, uv = terrain.tile_mesh(self.spec, i, j)
+        v, f, uv = relief.tile_mesh(self.spec, i, j)
         parts = [MeshPart(f"terrain_{i}_{j}", v, f, uv, f"tile_{i}_{j}")]
         shading = self.shading(i, j) if self.lighting is not None else None
         parts += objects.buildings(self.spec, i, j, self.exclusions, shading=shading and self._vertex_shading(shading))
@@ -123,7 +123,7 @@ class SceneModel:
         if texels is not None and texels < spec.tile_texels:
             spec = dataclasses.replace(spec, tile_texels=int(texels), texel_m=spec.tile_m / int(texels))
         if self.tile_cache is None:
-            return parts, terrain.tile_texture(spec, i, j, shading=shading)
+            return parts, texture.tile_texture(spec, i, j, shading=shading)
         tex = self._ready.pop((i, j, spec.tile_texels), None)
         if tex is None:
             tex = self.tile_cache.get(f"{i}_{j}_{spec.tile_texels}", self._texture_maker(spec, i, j, shading))
@@ -131,7 +131,7 @@ class SceneModel:
 
     @staticmethod
     def _texture_maker(spec, i, j, shading):
-        return lambda: terrain.tile_texture(spec, i, j, shading=shading)
+        return lambda: texture.tile_texture(spec, i, j, shading=shading)
 
     def prefetch_textures(self, tiles) -> None:
         """With a shared tile cache, fetch (read or make) the full-resolution textures of
@@ -189,9 +189,7 @@ class SceneModel:
         crz = np.concatenate([c.rz for c in crowns])
         relief_reach = min(MAX_SHADOW_M, (2 * self.spec.relief_m + 2.0) * cot)
         cell = self.spec.tile_m / self.spec.dem_cells
-        horizon = Horizon(
-            lambda xs, ys: terrain.height_grid(self.spec, xs, ys), x0, x1, y0, y1, sun, cell, relief_reach
-        )
+        horizon = Horizon(lambda xs, ys: relief.height_grid(self.spec, xs, ys), x0, x1, y0, y1, sun, cell, relief_reach)
 
         def fn(pts, nrm):
             blocked = horizon.blocks(pts)

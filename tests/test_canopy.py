@@ -9,7 +9,7 @@ import pytest
 
 from scenegen import plan, scenario
 from scenegen.geometry.camera import Camera
-from scenegen.world import canopy, terrain
+from scenegen.world import canopy, parcels, terrain, texture
 
 ROW_M, TALL_M = 0.7, 0.8  # rows 0.7 m apart, 0.8 m tall (the module's crops)
 
@@ -138,16 +138,16 @@ def spec():
 
 def test_the_canopy_stands_on_the_crop_texels_the_texture_paints_as_plants(spec):
     for i, j in ((0, 0), (1, 0), (-1, 1), (2, -1)):
-        h = terrain.crop_canopy(spec, i, j)
-        xs, ys = terrain.texel_centres(spec, i, j)
-        _, _, cls, edge = terrain.parcel_texels(spec, xs, ys)
-        road, _ = terrain.road_distance(spec, *np.meshgrid(xs, ys))
-        flat = (cls != terrain.CROP) | (edge < terrain.HEDGE_HALF_WIDTH_M) | (road < terrain.ROAD_HALF_WIDTH_M)
+        h = texture.crop_canopy(spec, i, j)
+        xs, ys = texture.texel_centres(spec, i, j)
+        _, _, cls, edge = parcels.parcel_texels(spec, xs, ys)
+        road, _ = parcels.road_distance(spec, *np.meshgrid(xs, ys))
+        flat = (cls != terrain.CROP) | (edge < texture.HEDGE_HALF_WIDTH_M) | (road < parcels.ROAD_HALF_WIDTH_M)
         assert (h[flat] == 0).all()  # other land cover, the hedges and the roads lie on the ground
-        assert h.max() <= terrain.CANOPY_MAX_M
+        assert h.max() <= texture.CANOPY_MAX_M
         if (h > 0).sum() < 1000:
             continue
-        tex = terrain.tile_texture(spec, i, j).astype(float)
+        tex = texture.tile_texture(spec, i, j).astype(float)
         green = tex[..., 1] - tex[..., 0]  # plants green, soil brown
         on = h > 0
         # the tall texels are the green ones: rows stand, the soil between them lies
@@ -168,7 +168,7 @@ def test_the_heights_are_made_once_and_shared_through_the_tile_cache(spec, tmp_p
     for k in range(len(x)):  # the texel each point falls in, from the tile computed afresh
         i, j = int(np.floor(x[k] / S)), int(np.floor(y[k] / S))
         col, row = int((x[k] - i * S) / t), int((j * S + S - y[k]) / t)
-        assert got[k] == terrain.crop_canopy(spec, i, j)[row, col]
+        assert got[k] == texture.crop_canopy(spec, i, j)[row, col]
 
 
 def test_a_far_reaching_view_looks_its_heights_up_tile_by_tile(spec, monkeypatch):

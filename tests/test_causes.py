@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 
 from matching import causes
-from scenegen.world import masks, terrain
+from scenegen.world import masks, terrain, texture
 
 
 def test_look_alike_places_are_repetitive_and_the_rest_other():
@@ -45,7 +45,7 @@ def test_chance_look_alikes_in_our_textures_are_rare():
     correlate at 0.8 (what the module docstring claims)."""
     spec = terrain.TerrainSpec(seed=7, texel_m=0.03, tile_texels=512, class_weights=(0.0, 0.0, 1.0, 0.0, 0.0, 0.0),
                                road_count=0)  # fmt: skip
-    g = cv2.cvtColor(terrain.tile_texture(spec, 0, 0), cv2.COLOR_RGB2GRAY)
+    g = cv2.cvtColor(texture.tile_texture(spec, 0, 0), cv2.COLOR_RGB2GRAY)
     g = cv2.GaussianBlur(g, (0, 0), 0.8)
     rng = np.random.default_rng(2)
     a = rng.uniform(20, 490, (20000, 2))

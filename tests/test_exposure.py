@@ -74,6 +74,6 @@ def test_the_meter_ignores_rays_that_miss_the_ground():
     assert math.isnan(meter.reflectance(np.eye(3), p.pos_w[0]))
     # looking down, every ray meets the relief at its height
     P = exposure.ground_hits(p.terrain, p.C_wc[0], p.pos_w[0], meter.rays)
-    from scenegen.world.terrain import height_points
+    from scenegen.world.relief import height_points
 
     np.testing.assert_allclose(P[:, 2], height_points(p.terrain, P[:, 0], P[:, 1]), atol=1e-3)

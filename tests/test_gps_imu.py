@@ -77,7 +77,16 @@ def _strapdown_ecef(anchor, t, f_b, w_b, r0, v0, C0):
 
 def test_error_free_imu_reproduces_the_trajectory():
     anchor = earth.Anchor(np.radians(37.5), np.radians(127.0), 40.0)
-    tr = figure_eight(150.0, 60.0, 2, 12.0, 10.0, 0.4, 12.0, Wobble((0.02, 0.015, 0.01))).trajectory
+    tr = figure_eight(
+        altitude_m=150.0,
+        radius_m=60.0,
+        laps=2,
+        speed_mps=12.0,
+        frame_rate_hz=10.0,
+        azimuth_rad=0.4,
+        ramp_m=12.0,
+        wobble=Wobble((0.02, 0.015, 0.01)),
+    ).trajectory
     t = np.arange(0, 6001) * 0.01  # 60 s at 100 Hz
     st = tr.at(t)
     f_b, w_b = true_imu(anchor, st)

@@ -12,7 +12,7 @@ from benchmarks.studies.texture_stats import linear_luminance, radial_spectrum, 
 from scenegen import scenario
 from scenegen.plan import make_plan
 from scenegen.run.tile_cache import TileCache, world_key
-from scenegen.world import land_cover, terrain
+from scenegen.world import land_cover, parcels, terrain, texture
 
 T = 0.03  # the paper blocks' texel (m)
 N = 1024
@@ -53,12 +53,12 @@ def _class_windows(spec, i, j, k):
     clear of the hedges along the parcels' edges, in the clean look and with the photographs'
     land cover: ``(clean (m, 64, 64), photo (m, 64, 64))``."""
     flat = lambda p, n: np.ones(len(p), np.float32)  # noqa: E731
-    clean = terrain.tile_texture(spec, i, j, shading=flat)
-    photo = terrain.tile_texture(dataclasses.replace(spec, land_cover=True), i, j, shading=flat)
+    clean = texture.tile_texture(spec, i, j, shading=flat)
+    photo = texture.tile_texture(dataclasses.replace(spec, land_cover=True), i, j, shading=flat)
     X, Y = np.meshgrid(*_grid(i, j))
-    cls = terrain.landcover_points(spec, X.ravel(), Y.ravel()).reshape(N, N)
-    road = terrain.on_road(spec, X.ravel(), Y.ravel()).reshape(N, N)
-    hedge = terrain.parcel_texels(spec, *_grid(i, j))[3] < terrain.HEDGE_HALF_WIDTH_M
+    cls = parcels.landcover_points(spec, X.ravel(), Y.ravel()).reshape(N, N)
+    road = parcels.on_road(spec, X.ravel(), Y.ravel()).reshape(N, N)
+    hedge = parcels.parcel_texels(spec, *_grid(i, j))[3] < texture.HEDGE_HALF_WIDTH_M
     keep = (_windows(cls) == k).all(axis=(1, 2)) & ~_windows(road | hedge).any(axis=(1, 2))
     return _windows(linear_luminance(clean))[keep], _windows(linear_luminance(photo))[keep]
 
@@ -82,10 +82,10 @@ def test_the_repainted_classes_have_the_photographs_contrast(paper_spec, i, j, k
 def test_every_texel_of_the_classes_the_photographs_do_not_show_is_the_clean_looks(paper_spec):
     i, j = -2, 2  # crop, meadow and soil
     X, Y = np.meshgrid(*_grid(i, j))
-    cls = terrain.landcover_points(paper_spec, X.ravel(), Y.ravel()).reshape(N, N)
-    road = terrain.on_road(paper_spec, X.ravel(), Y.ravel()).reshape(N, N)
-    tex = terrain.tile_texture(dataclasses.replace(paper_spec, land_cover=True), i, j)
-    tex0 = terrain.tile_texture(paper_spec, i, j)
+    cls = parcels.landcover_points(paper_spec, X.ravel(), Y.ravel()).reshape(N, N)
+    road = parcels.on_road(paper_spec, X.ravel(), Y.ravel()).reshape(N, N)
+    tex = texture.tile_texture(dataclasses.replace(paper_spec, land_cover=True), i, j)
+    tex0 = texture.tile_texture(paper_spec, i, j)
     other = ~np.isin(cls, [terrain.MEADOW, terrain.SOIL]) & ~road
     assert other.mean() > 0.3
     np.testing.assert_array_equal(tex[other], tex0[other])
@@ -116,20 +116,20 @@ def test_the_roads_asphalt_carries_the_photographs_contrast_and_keeps_its_lines(
     field's ``exp(c F / F_WINDOW_STD)``, so its log has the std of ``F`` scaled by c; the white
     lines are the clean look's."""
     photo = dataclasses.replace(paper_spec, land_cover=True)
-    x, y, _ = terrain.roads(paper_spec)[0]  # a point on the first road
+    x, y, _ = parcels.roads(paper_spec)[0]  # a point on the first road
     i, j = int(np.floor(x / (N * T))), int(np.floor(y / (N * T)))
     X, Y = np.meshgrid(*_grid(i, j))
-    rd, _ = terrain.road_distance(paper_spec, X, Y)
-    tex = linear_luminance(terrain.tile_texture(photo, i, j, shading=lambda p, n: np.ones(len(p), np.float32)))
-    tex0 = terrain.tile_texture(paper_spec, i, j)
-    lines = (rd > terrain.EDGE_LINE_M[0]) & (rd < terrain.EDGE_LINE_M[1])
-    asphalt = (rd < terrain.ROAD_HALF_WIDTH_M) & ~lines & (rd > terrain.CENTRE_LINE_HALF_WIDTH_M)
+    rd, _ = parcels.road_distance(paper_spec, X, Y)
+    tex = linear_luminance(texture.tile_texture(photo, i, j, shading=lambda p, n: np.ones(len(p), np.float32)))
+    tex0 = texture.tile_texture(paper_spec, i, j)
+    lines = (rd > parcels.EDGE_LINE_M[0]) & (rd < parcels.EDGE_LINE_M[1])
+    asphalt = (rd < parcels.ROAD_HALF_WIDTH_M) & ~lines & (rd > parcels.CENTRE_LINE_HALF_WIDTH_M)
     assert asphalt.sum() > 50_000 and lines.sum() > 1_000
-    salt = terrain._salt(paper_spec, 97) + 13
+    salt = terrain.salt(paper_spec, 97) + 13
     F = land_cover.scale_free(*_grid(i, j), T, salt)
     spread = np.log(tex[asphalt]).std() / F[asphalt].std()
     assert spread == pytest.approx(land_cover.ASPHALT_CONTRAST / land_cover.F_WINDOW_STD, rel=0.1)
-    np.testing.assert_array_equal(terrain.tile_texture(photo, i, j)[lines], tex0[lines])
+    np.testing.assert_array_equal(texture.tile_texture(photo, i, j)[lines], tex0[lines])
 
 
 def test_ties_by_cover_counts_each_class_and_its_true_error(tmp_path):
@@ -143,8 +143,8 @@ def test_ties_by_cover_counts_each_class_and_its_true_error(tmp_path):
     s = scenario.load("ci-at-clean")
     spec = make_plan(s).terrain
     X, Y = np.meshgrid(np.arange(-300.0, 300.0, 7.0), np.arange(-300.0, 300.0, 7.0))
-    cls = terrain.landcover_points(spec, X.ravel(), Y.ravel())
-    road = terrain.on_road(spec, X.ravel(), Y.ravel())
+    cls = parcels.landcover_points(spec, X.ravel(), Y.ravel())
+    road = parcels.on_road(spec, X.ravel(), Y.ravel())
     pick = {k: np.flatnonzero((cls == k) & ~road)[:2] for k in (terrain.CROP, terrain.MEADOW)}
     pts = np.concatenate(list(pick.values()))
     (tmp_path / "matching").mkdir()
@@ -167,12 +167,12 @@ def test_a_tile_with_nothing_to_repaint_skips_the_field_and_is_the_clean_tile(pa
     """The field is made only for a tile that holds meadow, soil or road; a tile of crops alone
     is the clean look's, byte for byte, and never computes it."""
     calls = []
-    field = terrain.scale_free
-    monkeypatch.setattr(terrain, "scale_free", lambda *a: calls.append(a) or field(*a))
+    field = texture.scale_free
+    monkeypatch.setattr(texture, "scale_free", lambda *a: calls.append(a) or field(*a))
     photo_spec = dataclasses.replace(paper_spec, land_cover=True)
     flat = lambda p, n: np.ones(len(p), np.float32)  # noqa: E731
-    bare = terrain.tile_texture(photo_spec, 0, 1, shading=flat)  # crops only (paper-a-200m-1x800)
+    bare = texture.tile_texture(photo_spec, 0, 1, shading=flat)  # crops only (paper-a-200m-1x800)
     assert calls == []
-    assert np.array_equal(bare, terrain.tile_texture(paper_spec, 0, 1, shading=flat))
-    terrain.tile_texture(photo_spec, 2, 1, shading=flat)  # with meadow or soil
+    assert np.array_equal(bare, texture.tile_texture(paper_spec, 0, 1, shading=flat))
+    texture.tile_texture(photo_spec, 2, 1, shading=flat)  # with meadow or soil
     assert len(calls) == 1

@@ -6,7 +6,7 @@ from datetime import datetime, timedelta, timezone
 import numpy as np
 import pytest
 
-from scenegen.world import light, terrain
+from scenegen.world import light, terrain, texture
 from scenegen.world.light import Sun
 
 
@@ -60,8 +60,8 @@ def test_lambert_ratio_of_slopes_facing_towards_and_away():
 
 def test_texture_shading_multiplies_linear_light():
     spec = terrain.TerrainSpec(3, 0.1, tile_texels=64)
-    base = terrain.tile_texture(spec, 0, 0, shading=lambda p, n: np.ones(len(p), np.float32))
-    half = terrain.tile_texture(spec, 0, 0, shading=lambda p, n: np.full(len(p), 0.25, np.float32))
+    base = texture.tile_texture(spec, 0, 0, shading=lambda p, n: np.ones(len(p), np.float32))
+    half = texture.tile_texture(spec, 0, 0, shading=lambda p, n: np.full(len(p), 0.25, np.float32))
     lin = lambda a: (a.astype(float) / 255) ** 2.2  # noqa: E731
     bright = base > 60
     assert np.median(lin(half)[bright] / lin(base)[bright]) == pytest.approx(0.25, rel=0.05)

@@ -242,7 +242,9 @@ def test_features_are_cached_and_outputs_consistent(matched):
 
 
 def test_a_features_archive_damaged_after_its_check_is_one_line_naming_it(tmp_path, rng):
-    f = Features(rng.uniform(0, 100, (5, 2)), np.ones(5), np.zeros(5), np.ones(5), rng.uniform(0, 1, (5, 128)).astype(np.float32))
+    f = Features(
+        rng.uniform(0, 100, (5, 2)), np.ones(5), np.zeros(5), np.ones(5), rng.uniform(0, 1, (5, 128)).astype(np.float32)
+    )
     path = tmp_path / "000000.npz"
     path.write_bytes(to_bytes(f, "k"))
     assert np.array_equal(read_checked(path).xy, f.xy)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from scenegen import colour
-from scenegen.world import masks, shadows, terrain, traffic
+from scenegen.world import masks, relief, shadows, terrain, traffic
 from scenegen.world.light import Sun
 from scenegen.world.objects import Building
 
@@ -87,7 +87,7 @@ def lit_street():
     t0 = float(plan.flight.exposure_t[0])
     xy, _, _ = plan.traffic.cars_at(t0)
     k = int(np.argsort(np.linalg.norm(xy, axis=1))[0])
-    g = float(terrain.surface_height(plan.terrain, xy[k : k + 1, 0], xy[k : k + 1, 1])[0])
+    g = float(relief.surface_height(plan.terrain, xy[k : k + 1, 0], xy[k : k + 1, 1])[0])
     plan.C_wc[0] = np.diag([1.0, -1.0, -1.0])  # camera x east, y south, z down
     plan.pos_w[0] = [xy[k, 0], xy[k, 1], g + 60.0]
     fr = FrameRenderer(plan)

@@ -153,7 +153,7 @@ def test_paper_b_at_10_hz_stores_jpeg_and_the_flights_extending_it_keep_png():
 def test_every_named_scenario_plans_within_the_physical_limits():
     """docs/scenario-limits.md: each named scenario loads and its flight keeps its clearance."""
     from scenegen.plan import MIN_CLEARANCE_M, make_plan
-    from scenegen.world.terrain import surface_height
+    from scenegen.world.relief import surface_height
 
     for name in scenario.names():
         p = make_plan(scenario.load(name))

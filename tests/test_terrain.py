@@ -3,7 +3,7 @@
 import cv2
 import numpy as np
 
-from scenegen.world import terrain
+from scenegen.world import parcels, relief, terrain, texture
 from scenegen.world.fbm import fbm_grid, fbm_points, hash_unit
 
 SPEC = terrain.TerrainSpec(seed=5, texel_m=0.04, tile_texels=256, dem_cells=16)
@@ -19,8 +19,8 @@ def test_noise_is_position_only():
 
 
 def test_neighbouring_tiles_share_their_edge():
-    va, _, _ = terrain.tile_mesh(SPEC, 0, 0)
-    vb, _, _ = terrain.tile_mesh(SPEC, 1, 0)
+    va, _, _ = relief.tile_mesh(SPEC, 0, 0)
+    vb, _, _ = relief.tile_mesh(SPEC, 1, 0)
     n = SPEC.dem_cells + 1
     east = va.reshape(n, n, 3)[:, -1]
     west = vb.reshape(n, n, 3)[:, 0]
@@ -28,12 +28,12 @@ def test_neighbouring_tiles_share_their_edge():
 
 
 def test_surface_height_is_the_triangulated_mesh():
-    v, f, _ = terrain.tile_mesh(SPEC, 2, -1)
+    v, f, _ = relief.tile_mesh(SPEC, 2, -1)
     rng = np.random.default_rng(0)
     for t in rng.integers(0, len(f), 50):
         w = rng.dirichlet([1, 1, 1])
         p = w @ v[f[t]]
-        assert np.isclose(terrain.surface_height(SPEC, p[0], p[1]), p[2], atol=1e-9)
+        assert np.isclose(relief.surface_height(SPEC, p[0], p[1]), p[2], atol=1e-9)
     # triangles are counter-clockwise from above (normals up)
     tri = v[f]
     nz = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])[:, 2]
@@ -43,7 +43,7 @@ def test_surface_height_is_the_triangulated_mesh():
 def test_relief_is_tens_of_metres():
     spec = terrain.TerrainSpec(seed=1, texel_m=0.03)
     xs = np.linspace(-500, 500, 201)
-    h = terrain.height_grid(spec, xs, xs)
+    h = relief.height_grid(spec, xs, xs)
     assert 15 < np.ptp(h) < 80
 
 
@@ -52,12 +52,12 @@ def test_texture_has_features_except_on_water():
     sift = cv2.SIFT_create()
     counts = {}
     for ij in [(0, 0), (3, 1), (-2, 4), (5, -3), (-6, -6), (8, 2)]:
-        tex = terrain.tile_texture(spec, *ij)
+        tex = texture.tile_texture(spec, *ij)
         S = spec.tile_m
         xs = ij[0] * S + (np.arange(0, spec.tile_texels, 32) + 0.5) * spec.texel_m
         ys = ij[1] * S + S - (np.arange(0, spec.tile_texels, 32) + 0.5) * spec.texel_m
         X, Y = np.meshgrid(xs, ys)
-        cls = terrain.landcover_points(spec, X.ravel(), Y.ravel())
+        cls = parcels.landcover_points(spec, X.ravel(), Y.ravel())
         n = len(sift.detect(cv2.cvtColor(tex, cv2.COLOR_RGB2GRAY), None))
         counts[ij] = (n, np.mean(cls == terrain.WATER))
     for ij, (n, water) in counts.items():

@@ -4,7 +4,7 @@ rendered car where and when the model puts it."""
 import numpy as np
 import pytest
 
-from scenegen.world import masks, terrain, traffic
+from scenegen.world import masks, parcels, relief, terrain, traffic
 from scenegen.world.traffic import LANE_M
 
 SPEC = terrain.TerrainSpec(3, 0.05)
@@ -29,7 +29,7 @@ def test_the_flow_is_a_poisson_stream_at_the_given_rate_per_lane():
 
 def test_cars_keep_right_in_their_lane_and_drive_at_their_speed():
     tr = traffic.traffic(SPEC, 400.0, 13.9, np.random.default_rng(5))
-    rd = terrain.roads(SPEC)
+    rd = parcels.roads(SPEC)
     for t in (0.0, 7.3):
         xy, head, _ = tr.cars_at(t)
         k = 0
@@ -71,7 +71,7 @@ def test_a_rendered_car_is_where_and_when_the_model_puts_it():
     roof = traffic.CLEARANCE_M + traffic.BODY[2] + traffic.CABIN[2]
     checked = 0
     for k in np.argsort(np.linalg.norm(xy, axis=1))[:8]:  # cars near the block
-        g = float(terrain.surface_height(plan.terrain, xy[k : k + 1, 0], xy[k : k + 1, 1])[0])
+        g = float(relief.surface_height(plan.terrain, xy[k : k + 1, 0], xy[k : k + 1, 1])[0])
         pos = np.array([xy[k, 0], xy[k, 1], g + H])
         _, dn = r.render(C_nadir, pos, None)
         du, dv = head[k] * speeds[k] * cam.f_px / H * np.array([1.0, -1.0])  # 1 s on; east: +u, north: -v

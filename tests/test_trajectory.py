@@ -12,7 +12,16 @@ WOB = Wobble((0.01, 0.012, 0.008), (0.13, 0.11, 0.07), (0.0, 1.0, 2.0))
 
 
 def traj():
-    return figure_eight(120.0, 40.0, 1, 8.0, 5.0, 0.3, 8.0, WOB).trajectory
+    return figure_eight(
+        altitude_m=120.0,
+        radius_m=40.0,
+        laps=1,
+        speed_mps=8.0,
+        frame_rate_hz=5.0,
+        azimuth_rad=0.3,
+        ramp_m=8.0,
+        wobble=WOB,
+    ).trajectory
 
 
 def test_velocity_and_acceleration_are_derivatives():

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from scenegen import scenario
-from scenegen.world import masks, terrain, water
+from scenegen.world import masks, parcels, relief, terrain, texture, water
 
 WET = (0.5, 0.1, 0.1, 0.1, 0.1, 0.1)
 
@@ -18,11 +18,11 @@ def test_water_points_are_the_texels_the_texture_paints_as_water():
                                road_extent_m=20.0)  # fmt: skip
     seen = 0
     for i, j in [(0, 0), (1, 0), (-1, 1), (2, -1), (0, -2), (3, 3)]:
-        tex = terrain.tile_texture(spec, i, j).astype(int)
+        tex = texture.tile_texture(spec, i, j).astype(int)
         N, t, S = spec.tile_texels, spec.texel_m, spec.tile_m
         X, Y = np.meshgrid(i * S + (np.arange(N) + 0.5) * t, j * S + S - (np.arange(N) + 0.5) * t)
         blue = (tex[..., 2] - tex[..., 0]) > 20  # only water is bluer than red (every other colour is not)
-        got = terrain.water_points(spec, X, Y)
+        got = parcels.water_points(spec, X, Y)
         assert np.array_equal(got, blue), (i, j, int((got != blue).sum()))
         seen += blue.sum()
     assert seen > 1000  # some water, some not: the test saw both
@@ -30,9 +30,9 @@ def test_water_points_are_the_texels_the_texture_paints_as_water():
     rng = np.random.default_rng(1)
     x, y = rng.uniform(-40, 60, 50_000), rng.uniform(-40, 60, 50_000)
     ponds = water.PondMap(spec)
-    assert np.array_equal(ponds.water_parcel(x, y), terrain.water_parcel_points(spec, x, y))
+    assert np.array_equal(ponds.water_parcel(x, y), parcels.water_parcel_points(spec, x, y))
     # the quick test never misses a parcel
-    assert terrain.water_near(spec, 0.0, spec.tile_m, 0.0, spec.tile_m)
+    assert parcels.water_near(spec, 0.0, spec.tile_m, 0.0, spec.tile_m)
 
 
 def test_fresnel_reflectance_of_water_matches_published_values():
@@ -153,6 +153,7 @@ def test_a_rendered_pond_glints_only_on_its_water_pixels_and_the_mask_says_water
         ref, _ = b.render(1)
         again, _ = a.render(1)
         img2, _ = a.render(2)
+        m_later = a.mask(1)  # asked for after another frame: frame 1 drawn again for it
     finally:
         a.close()
         b.close()
@@ -164,6 +165,7 @@ def test_a_rendered_pond_glints_only_on_its_water_pixels_and_the_mask_says_water
     assert diff[on].mean() > 0.5 and np.all(img[on].astype(int).sum(1) >= ref[on].astype(int).sum(1))  # glint adds
     assert np.array_equal(img, again)  # a frame depends on its time only
     assert not np.array_equal(img, img2)
+    assert np.array_equal(m_later, m)
     assert masks.moving_codes(False, False, True) == (masks.WATER,)
 
 
@@ -183,10 +185,10 @@ def test_the_glint_is_shaded_where_the_scene_casts_shadows_on_the_water():
     wet = np.flatnonzero(wet)[::40]
     got = got[::40]
     # the same, point by point: the scene's irradiance at the centre of each point's parcel block
-    q, t = terrain.parcel_grid(spec), spec.texel_m
+    q, t = parcels.parcel_grid(spec), spec.texel_m
     xb = (q * np.floor(x[wet] / (q * t)) + q // 2 + 0.5) * t
     yb = (q * np.ceil(y[wet] / (q * t)) - q // 2 - 0.5) * t
-    pts = np.column_stack([xb, yb, terrain.surface_height(spec, xb, yb)])
+    pts = np.column_stack([xb, yb, relief.surface_height(spec, xb, yb)])
     S = spec.tile_m
     want = np.empty(len(xb))
     ti, tj = np.floor(xb / S).astype(int), np.floor(yb / S).astype(int)
@@ -214,11 +216,11 @@ def in_view_vectorised(ponds, cam, C_wc, pos_w, depth, exclusions=()):
     x = c[0] + d * (R[0, 0] * rx + R[0, 1] * ry + R[0, 2])
     y = c[1] + d * (R[1, 0] * rx + R[1, 1] * ry + R[1, 2])
     idx = np.flatnonzero(ponds.water_parcel(x, y))
-    road = terrain.on_road(spec, x[idx], y[idx])
+    road = parcels.on_road(spec, x[idx], y[idx])
     in_view_vectorised.roads = int(road.sum())  # water parcels' pixels on a road's asphalt
     idx = idx[~road]
     p = camera.points_w(cam, R, c, np.column_stack([uu[idx], vv[idx]]), d[idx])
-    keep = np.abs(p[:, 2] - terrain.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
+    keep = np.abs(p[:, 2] - relief.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
     for mx, my, r in exclusions:
         keep &= (p[:, 0] - mx) ** 2 + (p[:, 1] - my) ** 2 > r * r
     return flat[idx[keep]], p[keep]

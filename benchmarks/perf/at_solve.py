@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     from scenegen.io.dataset import Dataset
     from scenegen.plan import make_plan
     from scenegen.scenario import with_overrides
-    from scenegen.world.terrain import height_points
+    from scenegen.world.relief import height_points
 
     out = {}
     d = Dataset(args.dir, verify=False)

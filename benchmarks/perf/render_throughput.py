@@ -104,7 +104,8 @@ def _attribute_sparse_cells(s, d, counts, sparse: int = 20):
     (back-projected through the rendered depth and the true pose) that is water; returns
     ((sparse cells mostly water, sparse cells), min keypoints over cells under half water)."""
     from scenegen.plan import make_plan
-    from scenegen.world.terrain import WATER, landcover_points
+    from scenegen.world.parcels import landcover_points
+    from scenegen.world.terrain import WATER
 
     plan = make_plan(s)
     cam = plan.camera

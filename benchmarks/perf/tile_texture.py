@@ -26,7 +26,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from scenegen import scenario
     from scenegen.plan import make_plan
-    from scenegen.world import terrain
+    from scenegen.world import texture
 
     tables = {"light": {"enabled": True}} if a.lit else {}
     if a.look:
@@ -39,7 +39,7 @@ def main(argv=None) -> int:
         if a.look:
             scene.tile_parts(i, j)
         else:
-            terrain.tile_texture(spec, i, j, shading=scene.shading(i, j) if a.lit else None)
+            texture.tile_texture(spec, i, j, shading=scene.shading(i, j) if a.lit else None)
 
     print(f"load average before: {os.getloadavg()}")
     make(0, 0)

@@ -61,7 +61,7 @@ def draws(name: str, n: int, progress=None) -> dict:
     from scenegen.flight.gps_imu import eo_errors, sensor_rng
     from scenegen.geometry.axes import opk_from_C_wc
     from scenegen.plan import make_plan
-    from scenegen.world.terrain import height_points
+    from scenegen.world.relief import height_points
 
     s = scenario.load(name)
     plan = make_plan(s)

@@ -3,7 +3,7 @@ renderer paints, to set against those of photographs.
 
     python -m benchmarks.studies.texture_stats [SCENARIO] [--tiles 6] [--patch 64] [--land-cover]
 
-Reads the clean look's tile textures (``scenegen.world.terrain.tile_texture``, no shading: the
+Reads the clean look's tile textures (``scenegen.world.texture.tile_texture``, no shading: the
 albedo pattern alone; ``--land-cover``: the meadow, soil and roads painted to the
 photographs' statistics, :mod:`scenegen.world.land_cover`, as survey and hard have them) of a
 ``tiles x tiles`` block of the scenario's world, cuts ``patch x patch`` texel windows that
@@ -31,7 +31,9 @@ import numpy as np
 from scenegen import scenario
 from scenegen.colour import linear_from_srgb
 from scenegen.plan import make_plan
-from scenegen.world.terrain import CLASS_NAMES, landcover_points, on_road, texel_centres, tile_texture
+from scenegen.world.parcels import landcover_points, on_road
+from scenegen.world.terrain import CLASS_NAMES
+from scenegen.world.texture import texel_centres, tile_texture
 
 
 def linear_luminance(srgb_u8: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ true error, in finished runs.
 
 Reads a run's ``scenario.json``, ``matching/tracks_truth.csv`` (the tracks' true points) and
 ``matching/tiepoints_truth.csv`` (every observation's true error and cause), puts each
-track's true point in its land-cover class (``scenegen.world.terrain.landcover_points``; a point on
+track's true point in its land-cover class (``scenegen.world.parcels.landcover_points``; a point on
 a road's asphalt is ``road``) and prints per class the observations on the ground (cause
 "ground", or every observation in a run without cause masks) and the median and 95th
 percentile of their true error (px). Classes with fewer than 50 observations are left out.
@@ -23,7 +23,7 @@ from scenegen import scenario
 from scenegen.io import dataset as ds
 from scenegen.io.records import read_json
 from scenegen.plan import make_plan
-from scenegen.world import terrain
+from scenegen.world import parcels, terrain
 
 GROUND = 1  # matching.causes' code of the static ground
 
@@ -38,8 +38,8 @@ def by_cover(run: Path) -> list[tuple[str, int, float, float]]:
     track = O.col("track").astype(int)
     err = np.hypot(O.col("err_u_px"), O.col("err_v_px"))
     X, Y = T.col("X_m"), T.col("Y_m")
-    cls = terrain.landcover_points(spec, X, Y)
-    cls = np.where(terrain.on_road(spec, X, Y), len(terrain.CLASS_NAMES), cls)[track]
+    cls = parcels.landcover_points(spec, X, Y)
+    cls = np.where(parcels.on_road(spec, X, Y), len(terrain.CLASS_NAMES), cls)[track]
     ground = O.col("cause").astype(int) <= GROUND  # 0: no masks (the clean look), every observation
     out = []
     for k, name in enumerate((*terrain.CLASS_NAMES, "road")):

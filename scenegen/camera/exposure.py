@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import colour
 from ..geometry.camera import Camera, rays_c
-from ..world import terrain
+from ..world import relief, terrain, texture
 
 METER_GRID = (24, 20)  # metering points across and down the frame
 METER_TEXELS = 64  # texels per tile of the meter's coarse texture
@@ -56,7 +56,7 @@ def ground_hits(spec: terrain.TerrainSpec, C_wc, pos_w, rays_c_: np.ndarray, ite
     for _ in range(iterations):
         s = np.where(down, (z - pos_w[2]) / np.where(down, d[:, 2], -1.0), np.nan)
         xy = pos_w[:2] + s[:, None] * d[:, :2]
-        z = np.where(down, terrain.height_points(spec, np.nan_to_num(xy[:, 0]), np.nan_to_num(xy[:, 1])), 0.0)
+        z = np.where(down, relief.height_points(spec, np.nan_to_num(xy[:, 0]), np.nan_to_num(xy[:, 1])), 0.0)
     return np.where(down[:, None], pos_w + s[:, None] * d, np.nan)
 
 
@@ -74,7 +74,7 @@ class Meter:
             spec = sc.spec
             coarse = dataclasses.replace(spec, tile_texels=METER_TEXELS, texel_m=spec.tile_m / METER_TEXELS)
             shading = sc.shading(i, j) if sc.lighting is not None else None
-            tex = terrain.tile_texture(coarse, i, j, shading=shading)
+            tex = texture.tile_texture(coarse, i, j, shading=shading)
             self._tiles[(i, j)] = colour.linear_from_srgb(tex[..., 1:2])[..., 0]
         return self._tiles[(i, j)]
 

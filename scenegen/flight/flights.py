@@ -56,6 +56,7 @@ def _rotate(path_heading_east: float, azimuth_rad: float) -> float:
 
 def strips(
     camera: Camera,
+    *,
     altitude_m: float,
     strip_count: int,
     strip_length_m: float,
@@ -67,7 +68,6 @@ def strips(
     ramp_m: float,
     run_in_m: float,
     wobble: Wobble,
-    *,
     cross_strip: bool = False,
     oblique_deg: float = 0.0,
 ) -> Flight:
@@ -202,6 +202,7 @@ def _cross_leg(geo: StripGeometry, strip_count: int, span: float, run_in_m: floa
 
 
 def figure_eight(
+    *,
     altitude_m: float,
     radius_m: float,
     laps: int,

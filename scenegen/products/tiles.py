@@ -8,7 +8,7 @@ Per cell of the window (:mod:`.grid`):
   is crop ground: the point found there, lifted by the canopy's height of its texel. Its height is
   the point's ellipsoidal height (exact, not through the window's similarity) minus ``[anchor]
   geoid_undulation_m``: the datum of the images' EXIF and of the pipelines' side files.
-- **DTM**: the terrain's surface (:func:`scenegen.world.terrain.surface_height`, the mesh the
+- **DTM**: the terrain's surface (:func:`scenegen.world.relief.surface_height`, the mesh the
   renderer draws) under the cell, found along the same normal: bare earth under roofs and crowns.
 - **orthophoto**: the pass's colour: the world's textures and baked light (the survey's sun at
   the flight's middle in a lit scenario, the clean look's fixed shading otherwise), before the
@@ -28,7 +28,7 @@ import numpy as np
 
 from ..geometry.camera import project_c
 from ..scene import OBJECT_MARGIN_M
-from ..world import masks, terrain
+from ..world import masks, parcels, relief
 from . import classes
 from .grid import ProductGrid, projected_from_w, window_frame
 
@@ -116,10 +116,10 @@ def scene_tiles(spec, corners_w: np.ndarray) -> list[tuple[int, int]]:
 
 def terrain_below(spec, q: np.ndarray, up: np.ndarray, iterations: int = 4) -> np.ndarray:
     """The terrain surface's points ``(..., 3)`` below points ``q`` along ``-up``."""
-    s = (q[..., 2] - terrain.surface_height(spec, q[..., 0], q[..., 1])) / up[2]
+    s = (q[..., 2] - relief.surface_height(spec, q[..., 0], q[..., 1])) / up[2]
     for _ in range(iterations):
         p = q - s[..., None] * up
-        s = s + (p[..., 2] - terrain.surface_height(spec, p[..., 0], p[..., 1])) / up[2]
+        s = s + (p[..., 2] - relief.surface_height(spec, p[..., 0], p[..., 1])) / up[2]
     return q - s[..., None] * up
 
 
@@ -142,10 +142,10 @@ def window_products(ctx, row0: int, col0: int, rows: int, cols: int) -> WindowPr
     on_ground = labels == masks.GROUND
     gx, gy = p[..., 0][on_ground], p[..., 1][on_ground]
     g = np.full(len(gx), classes.GROUND, np.uint8)
-    if terrain.water_near(spec, float(gx.min(initial=0)), float(gx.max(initial=0)), float(gy.min(initial=0)),
+    if parcels.water_near(spec, float(gx.min(initial=0)), float(gx.max(initial=0)), float(gy.min(initial=0)),
                           float(gy.max(initial=0))):  # fmt: skip
-        g[terrain.water_points(spec, gx, gy)] = classes.WATER
-    g[terrain.on_road(spec, gx, gy)] = classes.ROAD
+        g[parcels.water_points(spec, gx, gy)] = classes.WATER
+    g[parcels.on_road(spec, gx, gy)] = classes.ROAD
     lift_canopy = np.zeros((rows, cols))
     if ctx.canopy is not None and len(gx):
         hc = ctx.canopy.heights(gx, gy).astype(np.float64)
@@ -162,7 +162,7 @@ def window_products(ctx, row0: int, col0: int, rows: int, cols: int) -> WindowPr
     und = ctx.undulation_m
     dsm = np.where(cov, h - und, np.nan).astype(np.float32)
     dtm = np.where(cov, h_dtm - und, np.nan).astype(np.float32)
-    lc = terrain.landcover_points(spec, ground[..., 0], ground[..., 1]).astype(np.uint8)
+    lc = parcels.landcover_points(spec, ground[..., 0], ground[..., 1]).astype(np.uint8)
     lc[~cov] = classes.LAND_COVER_NODATA
     cls[~cov] = classes.NEVER_CLASSIFIED
     rgb = np.where(cov[..., None], rgb, 0).astype(np.uint8)

@@ -300,7 +300,7 @@ def _write_window(wr: dict, las: LasWriter, grid: ProductGrid, wp, k: int) -> No
 def wall_points_w(spec, exclusions, tiles, spacing_m: float) -> np.ndarray:
     """Points ``(n, 3)`` of w on the buildings' vertical faces (walls and gable ends) of scene
     ``tiles``, about ``spacing_m`` apart, above the terrain."""
-    from ..world import objects, terrain
+    from ..world import objects, relief
 
     out = []
     for i, j in tiles:
@@ -320,7 +320,7 @@ def wall_points_w(spec, exclusions, tiles, spacing_m: float) -> np.ndarray:
     if not out:
         return np.zeros((0, 3))
     p = np.concatenate(out)
-    return p[p[:, 2] > terrain.surface_height(spec, p[:, 0], p[:, 1]) + 0.01]
+    return p[p[:, 2] > relief.surface_height(spec, p[:, 0], p[:, 1]) + 0.01]
 
 
 def _walls(ctx: Context, las: LasWriter, grid: ProductGrid, dsm_path: Path, spacing: float) -> int:

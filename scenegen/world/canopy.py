@@ -13,7 +13,7 @@ track of one strip spans.
 
 The model (a 2.5-D height field over the terrain, drawn by relief mapping in the image):
 
-- **The height.** :func:`scenegen.world.terrain.crop_canopy` gives each crop texel the height of its
+- **The height.** :func:`scenegen.world.texture.crop_canopy` gives each crop texel the height of its
   parcel's canopy, times the plants' cover that the texture paints there: 0 on the soil between
   rows, the parcel's full height on a row's crest. Each parcel draws its height uniformly
   between ``CANOPY_MIN_M`` = 0.3 m and ``CANOPY_MAX_M`` = 1.0 m: row crops at the survey
@@ -47,7 +47,8 @@ import cv2
 import numba
 import numpy as np
 
-from . import terrain
+from . import terrain, texture
+from .relief import surface_height
 
 STEPS = 12  # steps of the ray from the tallest canopy's height down to the ground
 SURFACE_TOLERANCE_M = 0.3  # a pixel is on the ground when its depth puts it this near the surface
@@ -58,7 +59,7 @@ _MOSAIC_TILES = 36  # a view over more tiles than this looks its heights up tile
 
 class CanopyField:
     """The crops' canopy heights over the terrain ``spec``, one tile at a time
-    (:func:`scenegen.world.terrain.crop_canopy`), flat within ``exclusions``; kept in ``cache``
+    (:func:`scenegen.world.texture.crop_canopy`), flat within ``exclusions``; kept in ``cache``
     (a :class:`scenegen.run.tile_cache.TileCache`, shared by the workers) when one is given."""
 
     def __init__(self, spec: terrain.TerrainSpec, exclusions=(), cache=None):
@@ -76,7 +77,7 @@ class CanopyField:
                     and j * S - e[2] <= e[1] <= (j + 1) * S + e[2]]  # fmt: skip
 
             def make():
-                return terrain.crop_canopy(spec, i, j, near)
+                return texture.crop_canopy(spec, i, j, near)
 
             if self.cache is None:
                 heights = make()
@@ -89,7 +90,7 @@ class CanopyField:
 
     def surface(self, x, y) -> np.ndarray:
         """The ground's height (m) at map points: the terrain's surface, the canopy's base."""
-        return terrain.surface_height(self.spec, x, y)
+        return surface_height(self.spec, x, y)
 
     def heights(self, x, y) -> np.ndarray:
         """The canopy height (m, float32) at map points (x, y): the texel they fall in."""

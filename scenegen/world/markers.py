@@ -17,7 +17,9 @@ import numpy as np
 from ..errors import ScenarioError
 from .fbm import hash_unit
 from .objects import MeshPart
-from .terrain import FOREST, URBAN, WATER, TerrainSpec, landcover_points, road_distance, surface_height
+from .parcels import landcover_points, road_distance
+from .relief import surface_height
+from .terrain import FOREST, URBAN, WATER, TerrainSpec
 
 PX_PER_MODULE = 16
 # linear reflectance of a printed matte target's black and white (the lit world; the clean

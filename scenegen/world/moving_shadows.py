@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from ..geometry.camera import points_w, project_c, view_box_w
-from . import masks, terrain
+from . import masks, relief
 from .light import irradiance_ratio
 from .shadows import boxes_block
 from .traffic import BODY, ROOF_M, car_solids, cars_in
@@ -108,9 +108,9 @@ class CarShadows:
         """``ratio(n, 1) / ratio(n, static)`` (module docstring) at ground points (n, 3)."""
         x, y = points_w[:, 0], points_w[:, 1]
         t = self.spec.texel_m
-        z = terrain.height_points(self.spec, x, y)
-        dzdx = (terrain.height_points(self.spec, x + t, y) - terrain.height_points(self.spec, x - t, y)) / (2 * t)
-        dzdy = (terrain.height_points(self.spec, x, y + t) - terrain.height_points(self.spec, x, y - t)) / (2 * t)
+        z = relief.height_points(self.spec, x, y)
+        dzdx = (relief.height_points(self.spec, x + t, y) - relief.height_points(self.spec, x - t, y)) / (2 * t)
+        dzdy = (relief.height_points(self.spec, x, y + t) - relief.height_points(self.spec, x, y - t)) / (2 * t)
         nrm = np.column_stack([-dzdx, -dzdy, np.ones_like(x)])
         nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
         pts = np.column_stack([x, y, z])

@@ -15,7 +15,9 @@ import numpy as np
 from .fbm import hash_unit
 from .foliage import Clumps
 from .foliage import clumps as leaf_clumps
-from .terrain import FOREST, MEADOW, URBAN, TerrainSpec, _salt, landcover_points, surface_height
+from .parcels import landcover_points
+from .relief import surface_height
+from .terrain import FOREST, MEADOW, URBAN, TerrainSpec, salt
 from .wind import SwayingPart, crown_sway, deflection_shape
 
 SUN_W = np.array([-0.5, -0.5, np.sqrt(0.5)])  # direction to the sun in w (unit)
@@ -81,7 +83,7 @@ class Building:
 
 def building_solids(spec: TerrainSpec, i: int, j: int, exclusions=()) -> list[Building]:
     """The buildings whose lot lies in tile (i, j)."""
-    s = _salt(spec, 211)
+    s = salt(spec, 211)
     A, B, px, py = _lattice(spec, i, j, LOT_M, s)
     if len(px) == 0:
         return []
@@ -189,7 +191,7 @@ class Crowns:
 
 def tree_crowns(spec: TerrainSpec, i: int, j: int, exclusions=()) -> Crowns:
     """The tree crowns whose base lies in tile (i, j)."""
-    s = _salt(spec, 307)
+    s = salt(spec, 307)
     A, B, px, py = _lattice(spec, i, j, TREE_M, s)
     if len(px):
         cls = landcover_points(spec, px, py)
@@ -210,7 +212,7 @@ def crown_clumps(spec: TerrainSpec, i: int, j: int, exclusions=()) -> Clumps:
 
 
 def _clumps_of(spec: TerrainSpec, cr: Crowns) -> Clumps:
-    return leaf_clumps(cr, _salt(spec, 311))
+    return leaf_clumps(cr, salt(spec, 311))
 
 
 def trees(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None, wind=None, clumps=False) -> list[MeshPart]:
@@ -222,7 +224,7 @@ def trees(spec: TerrainSpec, i: int, j: int, exclusions=(), shading=None, wind=N
     if _TEMPLATE is None:
         _TEMPLATE = _ellipsoid_template()
     tv, tf = _TEMPLATE
-    s = _salt(spec, 307)
+    s = salt(spec, 307)
     cr = tree_crowns(spec, i, j, exclusions)
     if len(cr) == 0:
         return []

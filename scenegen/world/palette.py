@@ -1,5 +1,5 @@
 """The terrain's colours as data: each surface's base sRGB colour (0-255, before the light) and how
-much its texture's noise layers modulate it (:func:`scenegen.world.terrain.tile_texture`).
+much its texture's noise layers modulate it (:func:`scenegen.world.texture.tile_texture`).
 
 ``big``, ``mid`` and ``det`` weight the coarse (9 m), middle (1.2 m) and fine (2-10 texel)
 noise layers of a texel: its colour is ``rgb * (1 + big * n_big + mid * n_mid + det * detail)``,

@@ -1,6 +1,6 @@
 """Traffic: cars driving along the roads between exposures, seeded, the truth following.
 
-Every road of the terrain (:func:`scenegen.world.terrain.roads`, straight centre lines) carries two
+Every road of the terrain (:func:`scenegen.world.parcels.roads`, straight centre lines) carries two
 lanes, one per direction, their centres ``LANE_M`` = 1.75 m either side of the centre line
 (a 3.5 m lane, right-hand traffic: a car has the centre line on its left). Cars arrive as a
 Poisson process: along a lane the gaps between them are exponential with mean ``v / q``
@@ -29,7 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .objects import MeshPart
-from .terrain import TerrainSpec, roads, surface_height
+from .parcels import roads
+from .relief import surface_height
+from .terrain import TerrainSpec
 
 LANE_M = 1.75  # lane centre from the road's centre line (m)
 EXTENT_FACTOR = 3.0  # cars drive over +- this many times the roads' extent, wrapped

@@ -63,7 +63,7 @@ import numba
 import numpy as np
 
 from ..geometry import camera
-from . import terrain
+from . import parcels, relief
 
 G = 9.81  # m/s^2
 SURFACE_TENSION = 0.0728  # N/m, water at 20 C
@@ -334,13 +334,13 @@ def _water_pixels(depth, f, cx, cy, R, c, qt, nb, i0, j0, nj, which, tabs):
 
 class PondMap:
     """Which blocks of the texture's parcel grid are water, per tile (the land cover as
-    :func:`scenegen.world.terrain.water_parcel_points` evaluates it at the blocks' centres, so exactly
+    :func:`scenegen.world.parcels.water_parcel_points` evaluates it at the blocks' centres, so exactly
     the texture's), made once per tile and kept: a frame's pixels look theirs up."""
 
     def __init__(self, spec, scene=None):
         self.spec = spec
         self.scene = scene  # a SceneModel whose sun and cast shadows light the glint (None: unshadowed)
-        self.q = terrain.parcel_grid(spec)
+        self.q = parcels.parcel_grid(spec)
         self.nb = spec.tile_texels // self.q  # blocks along a tile side
         self._tiles: dict = {}
         self._sun: dict = {}
@@ -357,11 +357,11 @@ class PondMap:
             spec, q, nb, t = self.spec, self.q, self.nb, self.spec.texel_m
             S = spec.tile_m
             m = None
-            if terrain.water_near(spec, i * S, (i + 1) * S, j * S, (j + 1) * S):
+            if parcels.water_near(spec, i * S, (i + 1) * S, j * S, (j + 1) * S):
                 cols = i * nb + np.arange(nb)
                 rows = j * nb + 1 + np.arange(nb)
                 X, Y = np.meshgrid((q * cols + q // 2 + 0.5) * t, (q * rows - q // 2 - 0.5) * t)
-                m = terrain.water_parcel_points(spec, X, Y)
+                m = parcels.water_parcel_points(spec, X, Y)
                 if not m.any():
                     m = None
             self._tiles[key] = m
@@ -424,7 +424,7 @@ class PondMap:
                 r, c = np.nonzero(m)
                 x = (q * (i * nb + c) + q // 2 + 0.5) * t
                 y = (q * (j * nb + 1 + r) - q // 2 - 0.5) * t
-                pts = np.column_stack([x, y, terrain.surface_height(self.spec, x, y)])
+                pts = np.column_stack([x, y, relief.surface_height(self.spec, x, y)])
                 up = np.zeros_like(pts)
                 up[:, 2] = 1.0
                 ratio = self.scene.shading(i, j)(pts, up)
@@ -446,7 +446,7 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
 
     A pixel shows water when its depth puts it on the terrain surface (not on a crown, a roof or
     a car above it; within 0.3 m, the depth buffer's resolution at these ranges), the texture
-    there is water (:func:`scenegen.world.terrain.water_points`, through ``ponds``) and no marker lies
+    there is water (:func:`scenegen.world.parcels.water_points`, through ``ponds``) and no marker lies
     on it."""
     spec = ponds.spec
     w = depth.shape[1]
@@ -471,13 +471,13 @@ def in_view(ponds: PondMap, cam, C_wc, pos_w, depth, exclusions=()) -> tuple[np.
     if win is None:
         return None
     flat, x, y = _water_pixels(dep, float(f), float(cx), float(cy), R, c, ponds.q * spec.texel_m, ponds.nb, *win)
-    dry = terrain.on_road(spec, x, y)
+    dry = parcels.on_road(spec, x, y)
     flat = flat[~dry]
     if not len(flat):
         return None
     vv, uu = np.divmod(flat, w)
     p = camera.points_w(cam, R, c, np.column_stack([uu, vv]), depth.ravel()[flat].astype(np.float64))
-    keep = np.abs(p[:, 2] - terrain.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
+    keep = np.abs(p[:, 2] - relief.surface_height(spec, p[:, 0], p[:, 1])) < 0.3
     x0, x1, y0, y1 = p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()
     for mx, my, r in exclusions:
         if x0 - r <= mx <= x1 + r and y0 - r <= my <= y1 + r:
