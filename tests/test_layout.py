@@ -6,6 +6,7 @@ nothing above it; arrows between scenegen's rooms point down."""
 from __future__ import annotations
 
 import ast
+import re
 import sys
 from pathlib import Path
 
@@ -107,3 +108,25 @@ def test_the_rules_can_fail(tmp_path, monkeypatch):
     (tmp_path / "scenegen" / "world" / "terrain.py").write_text("")
     monkeypatch.setattr(sys.modules[__name__], "REPO", tmp_path)
     assert _violations("estimators", ESTIMATORS_MAY_USE) == ["estimators.x.m imports scenegen.world.terrain"]
+
+
+def _readme_row(package: str) -> str:
+    text = (REPO / "README.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith(f"| `{package}/` |")]
+    assert len(rows) == 1, f"README's layout table has no single row for {package}/"
+    return rows[0]
+
+
+@pytest.mark.parametrize("package, recursive", [("scenegen", True), ("matching", False), ("benchmarks", False)])
+def test_readme_layout_names_every_module_and_room(package, recursive):
+    """README's layout table is how a newcomer finds a module: every module (and every room, a
+    sub-package) of ``package`` is named in its row, so a module added or renamed shows there."""
+    named = set(re.findall(r"`([\w/]+)`", _readme_row(package)))
+    root = REPO / package
+    files = root.rglob("*.py") if recursive else root.glob("*.py")
+    missing = sorted(
+        str(p.relative_to(root)) for p in files if p.name != "__init__.py" and p.stem not in named
+    )
+    rooms = [p.name for p in root.iterdir() if (p / "__init__.py").exists()]
+    missing += sorted(f"{r}/" for r in rooms if f"{r}/" not in named)
+    assert missing == []
