@@ -14,7 +14,7 @@ motion blur and noise grow, JPEG at 80 %, strong vignetting. The signal chain th
 these fields is :mod:`scenegen.frame`; each effect has its own module (optics,
 motion_blur, image_sensor, colour, storage) and can be switched alone (the ablation).
 
-Sources of the numbers (docs/realism.md has the table with the reasoning):
+Sources of the numbers (docs/realism/ has the tables with the reasoning):
 
 - sensor of ``gd155000c-17mm`` (3.45 um pixels, 2456 x 2058, the Sony IMX250/IMX264
   class): EMVA 1288 sheets of cameras with these sensors give QE about 64 % (green, 525

@@ -639,6 +639,35 @@ def test_no_output_file_lands_inside_a_managed_folder(work, tmp_path, capsys):
     assert_refused(capsys, ["render", "ci-at-clean", "--out", work / "images" / "x"], "inside the dataset")
 
 
+def test_another_programs_file_that_is_binary_or_names_a_stranger_is_refused_naming_it(work, tmp_path, capsys):
+    """Found by a fresh probe: a binary OPK file got UTF-8's own message (no file named), an OPK
+    line for an image the dataset lacks named the dataset instead of the file, and a COLMAP image
+    of a camera the model lacks named neither the image nor the files."""
+    code, err, _ = cli(capsys, "export", work, "--format", "opk", "--out", tmp_path / "opk")
+    assert code == 0, err
+    opk = tmp_path / "opk" / "eo_true.opk"
+    junk = tmp_path / "junk.opk"
+    junk.write_bytes(bytes(range(128, 256)) * 8)
+    assert_refused(capsys, ["score", work, "--opk", junk], "junk.opk", "not an OPK file", "not UTF-8")
+    stranger = tmp_path / "stranger.opk"
+    stranger.write_text(opk.read_text() + "nosuch.jpg 0 0 0 0 0 0\n")
+    assert_refused(capsys, ["score", work, "--opk", stranger], "stranger.opk", "names image nosuch.jpg")
+    model = tmp_path / "model"
+    model.mkdir()
+    code, err, _ = cli(capsys, "export", work, "--format", "colmap", "--out", tmp_path / "cm")
+    assert code == 0, err
+    src = next((tmp_path / "cm").rglob("images.txt")).parent
+    for f in ("cameras.txt", "images.txt", "points3D.txt"):
+        (model / f).write_text((src / f).read_text())
+    rows = (model / "images.txt").read_text().splitlines()
+    k = next(i for i, r in enumerate(rows) if r and not r.startswith("#"))
+    f = rows[k].split()
+    f[8] = "99"
+    rows[k] = " ".join(f)
+    (model / "images.txt").write_text("\n".join(rows) + "\n")
+    assert_refused(capsys, ["score", work, "--colmap", model], "model", f"image {f[9]}", "uses camera 99")
+
+
 def test_export_removes_only_what_it_wrote(work, tmp_path, capsys):
     out = tmp_path / "exp"
     code, err, _ = cli(capsys, "export", work, "--format", "colmap", "--out", out)

@@ -124,9 +124,7 @@ def test_readme_layout_names_every_module_and_room(package, recursive):
     named = set(re.findall(r"`([\w/]+)`", _readme_row(package)))
     root = REPO / package
     files = root.rglob("*.py") if recursive else root.glob("*.py")
-    missing = sorted(
-        str(p.relative_to(root)) for p in files if p.name != "__init__.py" and p.stem not in named
-    )
+    missing = sorted(str(p.relative_to(root)) for p in files if p.name != "__init__.py" and p.stem not in named)
     rooms = [p.name for p in root.iterdir() if (p / "__init__.py").exists()]
     missing += sorted(f"{r}/" for r in rooms if f"{r}/" not in named)
     assert missing == []

@@ -63,9 +63,7 @@ def _stages(pc, d: ds.Dataset, out: Path, cfg: ColmapConfig, threads: int, say) 
         db.unlink(missing_ok=True)
         say(f"colmap (images only): SIFT features of {len(names)} images, camera and priors from their EXIF")
         ext = sift_options(pc, cfg, threads)
-        pc.extract_features(
-            db, d.root / "images", image_names=list(names), extraction_options=ext, device=pc.Device.cpu
-        )
+        pc.extract_features(db, d.images_dir, image_names=list(names), extraction_options=ext, device=pc.Device.cpu)
         _mark(out, "features", {"key": key, "wall_s": time.perf_counter() - t0})
     wall["features"] = _done(out, "features", key)["wall_s"]
     wall["matches"] = matches_stage(
@@ -119,7 +117,7 @@ def run_colmap_images(root, cfg: ColmapConfig = ColmapConfig(), progress=None, h
         opts.random_seed = cfg.seed
         if hold_camera:
             opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
-        recs = pc.incremental_mapping(db, d.root / "images", out / "mapper", opts)
+        recs = pc.incremental_mapping(db, d.images_dir, out / "mapper", opts)
         if not recs:
             raise UavBenchError(f"{d.root}: COLMAP registered no model from the images alone")
         best = max(recs.values(), key=lambda r: r.num_reg_images())

@@ -22,6 +22,7 @@ import numpy as np
 from scenegen.errors import DatasetError
 from scenegen.geometry.axes import cv_from_colmap
 from scenegen.geometry.rotations import matrix_from_q_wxyz
+from scenegen.io.records import read_text
 
 #: COLMAP camera models: id -> (name, number of parameters)
 CAMERA_MODELS = {
@@ -69,13 +70,13 @@ def _poses(q, t):
 
 
 def _lines(path: Path) -> list[str]:
-    return [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    return [ln for ln in read_text(path, f"a COLMAP {path.name}").splitlines() if not ln.startswith("#")]
 
 
 def _read_text(folder: Path) -> ColmapModel:
     cams = {}
     path = folder / "cameras.txt"
-    for no, ln in enumerate(path.read_text().splitlines(), 1):
+    for no, ln in enumerate(read_text(path, "a COLMAP cameras.txt").splitlines(), 1):
         f = ln.split()
         if not f or ln.startswith("#"):
             continue

@@ -179,7 +179,7 @@ def _database(pc, d: ds.Dataset, cfg: ColmapConfig, threads: int, say) -> tuple[
         reader.camera_model, reader.camera_params = model, params
         ext = sift_options(pc, cfg, threads)
         pc.extract_features(
-            db_path, d.root / "images", image_names=list(names), camera_mode=pc.CameraMode.SINGLE,
+            db_path, d.images_dir, image_names=list(names), camera_mode=pc.CameraMode.SINGLE,
             reader_options=reader, extraction_options=ext, device=pc.Device.cpu,
         )  # fmt: skip
         at = {n: k for k, n in enumerate(names)}
@@ -233,7 +233,7 @@ def _map_incremental(pc, d: ds.Dataset, db_path: Path, key: str, cfg: ColmapConf
         opts.ba_refine_extra_params = False
         opts.num_threads = threads
         opts.random_seed = cfg.seed
-        recs = pc.incremental_mapping(db_path, d.root / "images", out / "mapper", opts)
+        recs = pc.incremental_mapping(db_path, d.images_dir, out / "mapper", opts)
         if not recs:
             raise UavBenchError(f"{d.root}: COLMAP registered no model")
         _write_model(max(recs.values(), key=lambda r: r.num_reg_images()), out)
@@ -272,7 +272,7 @@ def _map_global(pc, d: ds.Dataset, db_src: Path, key: str, cfg: ColmapConfig, th
         o.mapper.rotation_averaging.use_gravity = True
         ba = o.mapper.bundle_adjustment
         ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
-        recs = pc.global_mapping(out / "database.db", d.root / "images", out / "mapper", o)
+        recs = pc.global_mapping(out / "database.db", d.images_dir, out / "mapper", o)
         if not recs:
             raise UavBenchError(f"{d.root}: COLMAP's global mapper registered no model")
         best = max(recs.values(), key=lambda r: r.num_reg_images())

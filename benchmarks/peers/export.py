@@ -67,7 +67,7 @@ def export_colmap(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     cam = d.camera()
     names, _, eo, sig = d.eo("eo/measured.csv")
     C_wc = C_wc_from_opk(eo[:, 3:])
-    _link(d.root / "images", out / "images", copy)
+    _link(d.images_dir, out / "images", copy)
     sp = out / "sparse_prior"
     ds.atomic_write_text(sp / "cameras.txt", colmap_cameras_text(cam))
     ds.atomic_write_text(sp / "images.txt", colmap_images_text(names, C_wc, eo[:, :3]))
@@ -117,7 +117,7 @@ def export_euroc(d: ds.Dataset, out: Path, copy: bool = False) -> list[str]:
     for n, t in zip(names, t_s):
         ns = int(round(t * 1e9))
         ext = Path(n).suffix
-        _link(d.root / "images" / n, mav / "cam0" / "data" / f"{ns}{ext}", copy)
+        _link(d.image_path(n), mav / "cam0" / "data" / f"{ns}{ext}", copy)
         rows.append(f"{ns},{ns}{ext}")
     ds.atomic_write_text(mav / "cam0" / "data.csv", "\n".join(rows) + "\n")
     T_bs = np.eye(4)

@@ -19,6 +19,7 @@ import numpy as np
 
 from scenegen.errors import DatasetError
 from scenegen.io import dataset as ds
+from scenegen.io.records import read_text
 
 HEADER = (
     "# image X_m Y_m Z_m omega_deg phi_deg kappa_deg "
@@ -53,7 +54,7 @@ def read_opk(path) -> tuple[list[str], np.ndarray, np.ndarray | None]:
         raise DatasetError(f"{path}: missing")
     names, rows, sig = [], [], []
     line_of: dict[str, int] = {}
-    for no, ln in enumerate(path.read_text().splitlines(), 1):
+    for no, ln in enumerate(read_text(path, "an OPK file").splitlines(), 1):
         s = ln.strip()
         if not s or s.startswith("#"):
             continue

@@ -72,7 +72,11 @@ def check_model_size(m: ColmapModel, size: tuple[int, int], path) -> None:
     for cid in sorted(set(int(c) for c in m.camera_ids)):
         cam = m.cameras.get(cid)
         if cam is None:
-            raise DatasetError(f"{path}: images use camera {cid}, which the model's cameras do not hold")
+            first = m.names[int(np.flatnonzero(np.asarray(m.camera_ids) == cid)[0])]
+            raise DatasetError(
+                f"{path}: image {first} (images.txt or images.bin) uses camera {cid}, which the model's cameras "
+                f"(cameras.txt or cameras.bin) do not hold"
+            )
         if (cam.width_px, cam.height_px) != (w, h):
             raise DatasetError(
                 f"{path}: camera {cid} is {cam.width_px} x {cam.height_px} px, the dataset's images are {w} x {h} px"
@@ -114,13 +118,16 @@ def _truth(d: ds.Dataset):
     return names, eo
 
 
-def score_poses(d: ds.Dataset, est: Poses, align: str = "none") -> tuple[dict, Similarity | None]:
-    """EO errors of the images ``est`` holds (matched by name) against the dataset's truth."""
+def score_poses(d: ds.Dataset, est: Poses, align: str = "none", source=None) -> tuple[dict, Similarity | None]:
+    """EO errors of the images ``est`` holds (matched by name) against the dataset's truth;
+    ``source``: the file the estimate was read from, named when it names an image the dataset lacks."""
     names, eo_true = _truth(d)
     try:
         return score_against(names, eo_true, est, align)
     except KeyError as e:
-        raise DatasetError(f"{d.root}: the estimate names images the dataset lacks: {e.args[0]}") from None
+        raise DatasetError(
+            f"{source or d.root}: names image {e.args[0]}, which is not one of the images of {d.root}"
+        ) from None
 
 
 def score_against(names, eo_true, est: Poses, align: str = "none") -> tuple[dict, Similarity | None]:
@@ -270,7 +277,7 @@ def score_file(root, kind: str, path, align: str = "none") -> dict:
     if kind == "colmap":
         m = read_model(path)
         check_model_size(m, d.image_size(), path)
-        out, sim = score_poses(d, poses_from_colmap(m), align)
+        out, sim = score_poses(d, poses_from_colmap(m), align, path)
         return out | score_points(d, m, sim) | {"input": f"COLMAP model {path}"}
     if kind == "tum-body":
         if align != "none":
@@ -278,5 +285,5 @@ def score_file(root, kind: str, path, align: str = "none") -> dict:
         return score_tum_body(d, path) | {"input": f"TUM body trajectory {path}"}
     if kind == "opk":
         names, eo, _ = read_opk(path)
-        return score_poses(d, poses_from_opk(names, eo), align)[0] | {"input": f"OPK {path}"}
-    return score_poses(d, poses_from_tum(d, path), align)[0] | {"input": f"TUM {path}"}
+        return score_poses(d, poses_from_opk(names, eo), align, path)[0] | {"input": f"OPK {path}"}
+    return score_poses(d, poses_from_tum(d, path), align, path)[0] | {"input": f"TUM {path}"}

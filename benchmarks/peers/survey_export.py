@@ -47,7 +47,7 @@ def odm_camera_id(d: ds.Dataset) -> str:
 
 def export_odm(d: ds.Dataset, out: Path, link) -> list[str]:
     crs, gcps, obs = _gcps(d)
-    link(d.root / "images", out / "images")
+    link(d.images_dir, out / "images")
     ds.atomic_write_text(out / "geo.txt", odm.geo_txt(crs.code, image_references(d)))
     ds.atomic_write_text(out / "gcp_list.txt", odm.gcp_list_txt(crs.code, gcps, obs))
     ds.atomic_write_text(out / "cameras.json", odm.cameras_json(odm_camera_id(d), d.camera()))
@@ -62,7 +62,7 @@ bundle_use_gcp: yes
 
 def export_opensfm(d: ds.Dataset, out: Path, link) -> list[str]:
     crs, gcps, obs = _gcps(d)
-    link(d.root / "images", out / "images")
+    link(d.images_dir, out / "images")
     ds.atomic_write_text(out / "gcp_list.txt", odm.gcp_list_txt(crs.code, gcps, obs))
     ds.atomic_write_text(out / "camera_models_overrides.json", odm.cameras_json(odm_camera_id(d), d.camera()))
     ds.atomic_write_text(out / "config.yaml", OPENSFM_CONFIG)
@@ -71,7 +71,7 @@ def export_opensfm(d: ds.Dataset, out: Path, link) -> list[str]:
 
 def export_metashape(d: ds.Dataset, out: Path, link) -> list[str]:
     crs, gcps, _ = _gcps(d)
-    link(d.root / "images", out / "images")
+    link(d.images_dir, out / "images")
     ds.atomic_write_text(
         out / "reference_cameras.csv", metashape.reference_cameras_csv(crs.code, crs.name, image_references(d))
     )
@@ -82,7 +82,7 @@ def export_metashape(d: ds.Dataset, out: Path, link) -> list[str]:
 
 def export_pix4d(d: ds.Dataset, out: Path, link) -> list[str]:
     crs, gcps, _ = _gcps(d)
-    link(d.root / "images", out / "images")
+    link(d.images_dir, out / "images")
     geo, gcp = pix4d.file_name("image_geolocation", crs.epsg), pix4d.file_name("gcp", crs.epsg)
     ds.atomic_write_text(out / geo, pix4d.geolocation_csv(image_references(d)))
     ds.atomic_write_text(out / gcp, pix4d.gcp_csv(gcps))

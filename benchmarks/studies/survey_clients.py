@@ -37,7 +37,7 @@ OURS = ("IFD0", "ExifIFD", "GPS", "XMP-Camera", "XMP-tiff")
 
 
 def exiftool_section(d: ds.Dataset, name: str) -> list[str]:
-    path = d.root / "images" / name
+    path = d.image_path(name)
     out = subprocess.run(["exiftool", "-a", "-G1", str(path)], capture_output=True, text=True, check=True).stdout
     tags = [ln for ln in out.splitlines() if ln.split("]")[0].strip("[ ") in OURS]
     return [f"### `exiftool -a -G1 {path.name}` ({len(tags)} of our tags)", "", "```", out.rstrip(), "```", ""]
@@ -51,7 +51,7 @@ def pycolmap_section(d: ds.Dataset) -> list[str]:
         folder = Path(tmp) / "images"
         folder.mkdir()
         for n in names:
-            shutil.copy(d.root / "images" / n, folder)
+            shutil.copy(d.image_path(n), folder)
         db = Path(tmp) / "db.db"
         pycolmap.extract_features(str(db), str(folder))
         con = sqlite3.connect(db)
@@ -62,7 +62,7 @@ def pycolmap_section(d: ds.Dataset) -> list[str]:
     cam = d.camera()
     worst = 0.0
     for data_id, pos, _ in rows:
-        t = read_tags((d.root / "images" / by_id[data_id]).read_bytes(), by_id[data_id])
+        t = read_tags((d.image_path(by_id[data_id])).read_bytes(), by_id[data_id])
         p = np.frombuffer(pos, np.float64)
         worst = max(worst, abs(p[0] - t.lat_deg), abs(p[1] - t.lon_deg))
     return [

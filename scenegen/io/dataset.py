@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import DatasetError
 from . import storage
-from .records import NUM, read_json
+from .records import NUM, read_json, read_text
 
 FORMAT = "uavbench-dataset"
 FORMAT_VERSION = 1
@@ -240,12 +240,7 @@ def read_csv(path: Path, finite: bool = True, rows: int | None = None) -> Table:
     NaN or inf are refused with the file, line and column named; ``rows`` checks the count.
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except UnicodeDecodeError:
-        raise DatasetError(f"{path}: not a text (UTF-8) CSV file") from None
-    except OSError as e:
-        raise DatasetError(f"{path}: cannot read ({e.strerror})") from None
+    lines = read_text(path, "a CSV file").splitlines()
     if not lines or not lines[0].strip():
         raise DatasetError(f"{path}: empty; expected a CSV header")
     header = lines[0].split(",")
@@ -496,6 +491,15 @@ class Dataset:
     @property
     def frames(self) -> int:
         return self.manifest["frames"]
+
+    @property
+    def images_dir(self) -> Path:
+        """The folder of the images, for a program that takes a folder (COLMAP, ODM, a copy)."""
+        return safe_path(self.root, "images")
+
+    def image_path(self, name: str) -> Path:
+        """The file of the image ``name`` (``000007.jpg``), one the manifest lists."""
+        return self.path(f"images/{name}")
 
     def image_names(self) -> list[str]:
         """The image file name of every frame, frame k's at index k (``000007.png``), from the

@@ -20,6 +20,7 @@ from ..errors import DatasetError
 from ..geometry.axes import colmap_from_cv, cv_from_colmap
 from ..geometry.camera import Camera
 from ..geometry.rotations import matrix_from_q_wxyz, q_wxyz_from_matrix
+from .records import read_text
 
 EUROC_IMU_HEADER = (
     "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
@@ -82,7 +83,7 @@ class ColmapImages:
 def read_colmap_images(path: Path) -> ColmapImages:
     """Poses from a COLMAP ``images.txt`` (in file order of IMAGE_ID)."""
     rows = []
-    lines = [ln for ln in Path(path).read_text().splitlines() if not ln.startswith("#")]
+    lines = [ln for ln in read_text(path, "a COLMAP images.txt").splitlines() if not ln.startswith("#")]
     for k in range(0, len(lines), 2):
         if not lines[k].strip():
             continue
@@ -98,7 +99,7 @@ def read_colmap_images(path: Path) -> ColmapImages:
 
 
 def read_colmap_camera(path: Path) -> Camera:
-    for no, ln in enumerate(Path(path).read_text().splitlines(), 1):
+    for no, ln in enumerate(read_text(path, "a COLMAP cameras.txt").splitlines(), 1):
         if ln.startswith("#") or not ln.strip():
             continue
         f = ln.split()
@@ -137,12 +138,7 @@ def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     numbers, a quaternion not of unit norm (to 1e-3: the digits other programs write) and a time
     not after the one before are refused naming the file and the line."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise DatasetError(f"{path}: not a text (UTF-8) TUM trajectory") from None
-    except OSError as e:
-        raise DatasetError(f"{path}: cannot read ({e.strerror})") from None
+    text = read_text(path, "a TUM trajectory")
     rows, lines = [], []
     for no, ln in enumerate(text.splitlines(), 1):
         f = ln.split("#", 1)[0].split()
@@ -190,10 +186,7 @@ def read_euroc_imu(path: Path, period_ns: int | None = None) -> tuple[np.ndarray
     Refuses (file, line and column named) a cell that is not a number, NaN or inf, timestamps
     that do not increase, a file without two samples and (``period_ns``: the sampling period the
     dataset states) a missing or extra sample: a step other than the period (1 ns of rounding)."""
-    try:
-        lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{path}: cannot read as text ({e})") from None
+    lines = read_text(path, "an EuRoC IMU file").splitlines()
     if not lines or lines[0].strip() != EUROC_IMU_HEADER:
         raise DatasetError(f"{path}: expected the EuRoC IMU header {EUROC_IMU_HEADER!r}")
     cols = EUROC_IMU_HEADER.lstrip("#").split(",")

@@ -84,8 +84,7 @@ def check_output_file(path, option: str) -> Path:
     inside = managing_folder(p)
     if inside is not None:
         raise DatasetError(
-            f"{option}: {path} is inside the {inside[1]} {inside[0]}, which uavbench manages; "
-            "choose a path outside it"
+            f"{option}: {path} is inside the {inside[1]} {inside[0]}, which uavbench manages; choose a path outside it"
         )
     if p.is_dir():
         raise DatasetError(f"{option}: {path} is a folder, not a file")
@@ -96,9 +95,7 @@ def check_not_inside(folder, option: str, kinds=("dataset", "export")) -> None:
     """Refuse a folder to be written inside a dataset or an export (``render --out DATA/images``)."""
     inside = managing_folder(folder, kinds)
     if inside is not None:
-        raise DatasetError(
-            f"{option}: {folder} is inside the {inside[1]} {inside[0]}; choose a folder outside it"
-        )
+        raise DatasetError(f"{option}: {folder} is inside the {inside[1]} {inside[0]}; choose a folder outside it")
 
 
 def _a(kind: str) -> str:

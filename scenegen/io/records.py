@@ -154,6 +154,22 @@ def parse_json(text: str | bytes, where: str, schema=object, error: type[Excepti
     return obj
 
 
+def read_text(path, what: str = "a text file", error: type[Exception] = DatasetError) -> str:
+    """The text of the UTF-8 file ``path`` (``what`` it should be, with its article, for the message); a missing,
+    unreadable or binary file is one line naming it."""
+    path = Path(path)
+    try:
+        return path.read_text()
+    except UnicodeDecodeError as e:
+        raise error(f"{path}: not {what} (not UTF-8 text: byte {e.start})") from None
+    except IsADirectoryError:
+        raise error(f"{path}: a folder, expected {what}") from None
+    except FileNotFoundError:
+        raise error(f"{path}: missing") from None
+    except OSError as e:
+        raise error(f"{path}: cannot read ({e.strerror})") from None
+
+
 def read_json(path, schema=object, error: type[Exception] = DatasetError, missing=_MISSING):
     """The JSON file ``path`` parsed by :func:`parse_json` and checked against ``schema``;
     ``missing``: what to return when there is no such file (else that is an ``error`` too)."""

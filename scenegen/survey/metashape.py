@@ -17,10 +17,10 @@ Metashape is proprietary: these files are tested against its documented equation
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 from ..errors import DatasetError
 from ..geometry.camera import Camera
+from ..io.records import read_text
 from .reference import ControlPoint, ImageReference, label_rows
 
 CAMERA_COLUMNS = ("label", "easting", "northing", "height", "yaw", "pitch", "roll",
@@ -55,10 +55,7 @@ def reference_markers_csv(crs_code: str, crs_name: str, points: list[ControlPoin
 def read_reference_csv(path, columns=CAMERA_COLUMNS) -> tuple[str, list[list]]:
     """The CRS code and the rows (label, then numbers) of a file :func:`reference_cameras_csv` or
     :func:`reference_markers_csv` (``columns=MARKER_COLUMNS``) wrote."""
-    try:
-        lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{path}: not readable ({e})") from None
+    lines = read_text(path, "a Metashape reference file").splitlines()
     if len(lines) < 2 or not lines[0].startswith("# CRS: EPSG:"):
         raise DatasetError(f"{path}:1: expected '# CRS: EPSG:NNNNN ...'")
     crs = lines[0].split()[2]

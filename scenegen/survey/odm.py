@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import DatasetError
 from ..geometry.camera import Camera
-from ..io.records import NUM, read_json
+from ..io.records import NUM, read_json, read_text
 from .reference import ControlObservation, ControlPoint, ImageReference
 
 
@@ -64,10 +64,7 @@ def gcp_list_txt(crs_code: str, points: list[ControlPoint], obs: list[ControlObs
 
 
 def _lines(path: Path) -> list[tuple[int, list[str]]]:
-    try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{path}: not readable ({e})") from None
+    text = read_text(path, "an ODM text file")
     out = []
     for no, line in enumerate(text.splitlines(), 1):
         line = line.split("#", 1)[0].strip()

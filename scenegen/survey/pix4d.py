@@ -12,9 +12,8 @@ the GCPs in the program (or takes ODM's ``gcp_list.txt``).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..errors import DatasetError
+from ..io.records import read_text
 from .reference import ControlPoint, ImageReference, label_rows
 
 
@@ -41,10 +40,7 @@ def gcp_csv(points: list[ControlPoint]) -> str:
 
 def read_csv(path, columns: int) -> list[list]:
     """Rows (label, then numbers) of a file of ``columns`` comma-separated fields."""
-    try:
-        lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{path}: not readable ({e})") from None
+    lines = read_text(path, "a Pix4D CSV file").splitlines()
     rows = label_rows(path, enumerate(lines, 1), columns)
     if not rows:
         raise DatasetError(f"{path}: empty")

@@ -1,7 +1,7 @@
 """The land cover painted to the statistics of aerial photographs (``[land_cover]``: survey, hard).
 
 The clean look's textures (:func:`scenegen.world.texture.tile_texture`) are procedural patterns
-with more contrast at SIFT's scales than a photograph has (docs/realism.md "The land cover").
+with more contrast at SIFT's scales than a photograph has (docs/realism/world.md "The land cover").
 With ``[land_cover] enabled``, the classes that a set of real UAV photographs shows are
 painted again to the statistics measured on those photographs
 (``python -m benchmarks.studies.aerial_stats``; regions in
