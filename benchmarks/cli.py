@@ -116,8 +116,9 @@ def _cmd_at(args) -> int:
         args.dir, modes, args.seeds, ATConfig(**over), progress=lambda m: print(m, file=sys.stderr),
         verify=not args.no_verify,
     )  # fmt: skip
-    _say(typed.ATRun.of(s).lines())
-    print(f"results: {args.dir}/at/report.md, summary.json ({s['wall_s']:.1f} s)")
+    run = typed.ATRun.of(s)
+    _say(run.lines())
+    print(f"results: {args.dir}/at/report.md, summary.json ({run.wall_s:.1f} s)")
     return 0
 
 
@@ -133,8 +134,9 @@ def _cmd_nav(args) -> int:
         over["rolling_shutter"] = True
     over = over or None
     s = run_nav(args.dir, args.seeds, over, progress=lambda m: print(m, file=sys.stderr), verify=not args.no_verify)
-    _say(typed.NavRun.of(s).lines())
-    print(f"results: {args.dir}/nav/report.md, summary.json ({s['wall_s']:.1f} s)")
+    run = typed.NavRun.of(s)
+    _say(run.lines())
+    print(f"results: {args.dir}/nav/report.md, summary.json ({run.wall_s:.1f} s)")
     return 0
 
 
@@ -147,9 +149,10 @@ def _cmd_run(args) -> int:
         args.scenario, args.out, seeds=args.seeds, scheduler=args.scheduler, workers=args.workers,
         progress=lambda m: print(m, file=sys.stderr),
     )  # fmt: skip
-    summary = read_summary(Path(args.out) / rep["estimator"] / "summary.json", rep["estimator"])
-    _say((typed.ATRun if rep["estimator"] == "at" else typed.NavRun).of(summary).lines())
-    _say(typed.RunReport.of(rep).lines(args.out))
+    report = typed.RunReport.of(rep)
+    summary = read_summary(Path(args.out) / report.estimator / "summary.json", report.estimator)
+    _say((typed.ATRun if report.estimator == "at" else typed.NavRun).of(summary).lines())
+    _say(report.lines(args.out))
     return 0
 
 
@@ -190,11 +193,11 @@ def _peer_colmap_images(args) -> int:
     if args.pipeline != "colmap":
         raise ValueError("peer: --images-only goes with colmap")
     s = run_colmap_images(args.dir, progress=lambda m: print(m, file=sys.stderr), hold_camera=args.hold_camera)
-    run, side = typed.ColmapRun.of(s), (s["side_channel"] or {}).get("none")
+    run = typed.ColmapRun.of(s)
     print(run.head(" from the images alone"))
     _say(
         typed.rmse_rows(
-            [("images only", run.scores), ("side channel", side and typed.Scores.of(side))],
+            [("images only", run.scores), ("side channel", run.side_channel)],
             (typed.ROWS[0], typed.ROWS[2]),
             14,
         )
@@ -247,7 +250,7 @@ def _run_peer(args) -> int:
     s = run_colmap(args.dir, progress=lambda m: print(m, file=sys.stderr), gravity=gravity)
     run = typed.ColmapRun.of(s)
     print(run.head())
-    _say(typed.rmse_rows([("COLMAP", run.scores), ("ours", typed.Scores.of(s["ours"]))]))
+    _say(typed.rmse_rows([("COLMAP", run.scores), ("ours", run.ours)]))
     print(f"results: {args.dir}/{GRAVITY_OUT if gravity else OUT}/report.md, summary.json")
     return 0
 
@@ -299,11 +302,7 @@ def _peer_evo(args) -> int:
     from .peers.evo_score import run_evo
 
     s = run_evo(args.dir)
-    for r in s["rows"]:
-        e, o = r["evo"], r["ours"]
-        print(f"  {r['estimate']:18s} translation RMSE evo {e['translation_m']['rmse']:.6f} m, ours "
-              f"{o['translation_rmse_m']:.6f} m ({r['translation_relative_difference']:+.1e}); rotation evo "
-              f"{e['rotation_deg']['rmse']:.5f} deg, ours {o['rotation_rmse_deg']:.5f} deg")  # fmt: skip
+    _say(typed.EvoRow.of(r).line() for r in s["rows"])
     print(f"results: {args.dir}/peers/evo/report.md, summary.json")
     return 0
 

@@ -212,6 +212,7 @@ class ATRun:
     """The AT stage's result (``at/summary.json``)."""
 
     modes: tuple[ATMode, ...]
+    wall_s: float | None = None  # the stage's time (s), when this run made it
 
     @classmethod
     def of(cls, s: Mapping) -> ATRun:
@@ -224,7 +225,8 @@ class ATRun:
                     dict(r["monte_carlo"]["empirical_over_posterior_groups"]),
                 )  # fmt: skip
                 for mode, r in s["modes"].items()
-            )
+            ),
+            s.get("wall_s"),
         )
 
     def lines(self) -> list[str]:
@@ -274,6 +276,7 @@ class NavRun:
     mean_rmse_with_dop_m: float
     mean_rmse_without_dop_m: float
     time_offsets: tuple[TimeOffset, ...] = ()
+    wall_s: float | None = None  # the stage's time (s), when this run made it
 
     @classmethod
     def of(cls, s: Mapping) -> NavRun:
@@ -282,7 +285,7 @@ class NavRun:
         axes = tuple(next(iter(stats.values()), {}))
         return cls(
             s["scenario"], s["epochs"]["images"], s["epochs"]["with_fix"], axes, stats,
-            b["of"], b["mean_rmse_with_m"], b["mean_rmse_without_m"], time_offsets(s),
+            b["of"], b["mean_rmse_with_m"], b["mean_rmse_without_m"], time_offsets(s), s.get("wall_s"),
         )  # fmt: skip
 
     def lines(self) -> list[str]:
@@ -435,12 +438,17 @@ class ColmapRun:
     points: int | None
     wall_s: float
     scores: Scores
+    ours: Scores | None = None  # our AT on the same observations (COLMAP on our matches)
+    side_channel: Scores | None = None  # COLMAP told the camera and the geotags (from the images alone)
 
     @classmethod
     def of(cls, s: Mapping) -> ColmapRun:
         a = s["scores"]["none"]
-        return cls(s["colmap"], a["images_registered"], a["images_total"], a.get("points"), s["wall_s"]["total"],
-                   Scores.of(a))  # fmt: skip
+        side = (s.get("side_channel") or {}).get("none")
+        return cls(
+            s["colmap"], a["images_registered"], a["images_total"], a.get("points"), s["wall_s"]["total"],
+            Scores.of(a), Scores.of(s["ours"]) if s.get("ours") else None, Scores.of(side) if side else None,
+        )  # fmt: skip
 
     def head(self, how: str = "") -> str:
         pts = "" if self.points is None else f"{self.points} points, "
@@ -497,3 +505,28 @@ class TrajectoryScore:
         for stat in ("mean", "variance", "rmse"):
             out.append(f"  {stat:9s} " + " ".join(f"{v[stat]:9.3g}" for v in self.stats.values()))
         return out + [f"  position RMSE {self.position_rmse_m:.3f} m"]
+
+
+@dataclass(frozen=True)
+class EvoRow:
+    """One estimate scored by evo beside our own figures (``uavbench peer evo``)."""
+
+    estimate: str
+    evo_translation_rmse_m: float
+    ours_translation_rmse_m: float
+    relative_difference: float
+    evo_rotation_rmse_deg: float
+    ours_rotation_rmse_deg: float
+
+    @classmethod
+    def of(cls, r: Mapping) -> EvoRow:
+        e, o = r["evo"], r["ours"]
+        return cls(r["estimate"], e["translation_m"]["rmse"], o["translation_rmse_m"],
+                   r["translation_relative_difference"], e["rotation_deg"]["rmse"], o["rotation_rmse_deg"])  # fmt: skip
+
+    def line(self) -> str:
+        return (
+            f"  {self.estimate:18s} translation RMSE evo {self.evo_translation_rmse_m:.6f} m, ours "
+            f"{self.ours_translation_rmse_m:.6f} m ({self.relative_difference:+.1e}); rotation evo "
+            f"{self.evo_rotation_rmse_deg:.5f} deg, ours {self.ours_rotation_rmse_deg:.5f} deg"
+        )

@@ -92,3 +92,34 @@ def test_a_nav_run_prints_its_time_offset_against_the_truth():
         "  Camera-IMU time offset (with dop): 20.50 +- 0.50 ms against the true 20.00 ms (the stamps to the "
         "exposures); error over 2 seed(s): mean +0.00 ms, RMS 0.50 ms."
     )
+
+
+def test_the_peers_rows_show_their_summaries_numbers():
+    def row(v):
+        return {part: {a: {"rmse": v} for a in axes} for part, axes in
+                (("eo", (*results.EO_POSITION, *results.EO_ATTITUDE)), ("gp", results.GROUND))}  # fmt: skip
+
+    colmap = {"colmap": "3.12", "wall_s": {"total": 12.5}, "ours": row(0.25),
+              "scores": {"none": {**row(0.5), "images_registered": 30, "images_total": 34, "points": 999}}}  # fmt: skip
+    run = results.ColmapRun.of(colmap)
+    assert run.head() == "COLMAP 3.12: 30 of 34 images registered, 999 points, 12.5 s"
+    assert results.rmse_rows([("COLMAP", run.scores), ("ours", run.ours)])[2] == (
+        "  GP X Y Z (m)               COLMAP    0.500    0.500    0.500   ours    0.250    0.250    0.250"
+    )
+    peer = {"peer": row(0.5), "ours": row(0.5), "same_cost": {"largest_difference_to_ours":
+            {"eo_position_m": 2e-6, "eo_angle_deg": 1e-7, "ground_m": 3e-6}}}  # fmt: skip
+    lines = results.PeerATRun.of(peer).lines("GTSAM")
+    assert len(lines) == 4 and lines[3] == (
+        "  same cost as our last round: GTSAM's optimum within 0.0020 mm, 0.00036 arcsec (EO) and 0.0030 mm "
+        "(ground) of ours"
+    )
+    evo = {
+        "estimate": "at",
+        "evo": {"translation_m": {"rmse": 0.5}, "rotation_deg": {"rmse": 0.25}},
+        "ours": {"translation_rmse_m": 0.5, "rotation_rmse_deg": 0.25},
+        "translation_relative_difference": 0.0,
+    }
+    assert results.EvoRow.of(evo).line() == (
+        "  at                 translation RMSE evo 0.500000 m, ours 0.500000 m (+0.0e+00); rotation evo 0.25000 deg, "
+        "ours 0.25000 deg"
+    )
