@@ -5,6 +5,7 @@ named scenario with ``extends = "NAME"`` and override any field; every field not
 keeps its default. Each field's unit is in its comment and in its name.
 """
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -624,24 +625,37 @@ def _refuse_conflicts(data: dict) -> None:
             )
 
 
+@contextlib.contextmanager
+def _naming(name_or_path: str):
+    """A refusal inside names the scenario (file or name) it is about."""
+    try:
+        yield
+    except ScenarioError as e:
+        if str(name_or_path) in str(e):
+            raise
+        raise ScenarioError(f"{name_or_path}: {e}") from None
+
+
 def load(name_or_path: str, seed: int | None = None) -> Scenario:
-    """The resolved, validated scenario; ``seed`` overrides the file's."""
-    raw = _raw(str(name_or_path))
-    _refuse_conflicts(raw)
-    data = _dataset_part(raw)
-    if seed is not None:
-        data["seed"] = seed
-    return from_dict(data)
+    """The resolved, validated scenario; ``seed`` overrides the file's. A refusal names the file."""
+    with _naming(name_or_path):
+        raw = _raw(str(name_or_path))
+        _refuse_conflicts(raw)
+        data = _dataset_part(raw)
+        if seed is not None:
+            data["seed"] = seed
+        return from_dict(data)
 
 
 def with_overrides(name_or_path: str, *overrides: dict) -> Scenario:
     """A scenario with nested overrides merged in, in order (``{"flight": {"strip_count": 1}}``),
     validated like a file: unknown keys are rejected."""
-    data = _raw(str(name_or_path))
-    for over in overrides:
-        data = _merge(data, over)
-    _refuse_conflicts(data)
-    return from_dict(_dataset_part(data))
+    with _naming(name_or_path):
+        data = _raw(str(name_or_path))
+        for over in overrides:
+            data = _merge(data, over)
+        _refuse_conflicts(data)
+        return from_dict(_dataset_part(data))
 
 
 def from_dict(data: dict) -> Scenario:

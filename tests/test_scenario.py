@@ -66,8 +66,9 @@ def test_round_trip_through_dict():
 def test_bad_scenario_files_name_the_field(tmp_path, text, match):
     p = tmp_path / "s.toml"
     p.write_text('extends = "ci-at-clean"\n' + text if not text.startswith("extends") else text)
-    with pytest.raises(ScenarioError, match=match):
+    with pytest.raises(ScenarioError, match=match) as e:
         scenario.load(str(p))
+    assert str(p) in str(e.value)  # the file is named, whatever the field
 
 
 def test_extends_is_read_beside_the_file_that_names_it(tmp_path, monkeypatch):
