@@ -12,7 +12,7 @@ that is stored, wiring the effect modules in the order light takes through a cam
     -> irradiance, vignetting, photons, electrons, noise, ADC   image_sensor (EMVA 1288)
        (through the RGGB filter array when bayer = true)    cfa.mosaic_rggb / demosaic
     -> white balance, tone curve to 8 bits                  colour
-    -> storage (PNG / JPEG)                                 storage (in generate.write_frame)
+    -> storage (PNG / JPEG)                                 storage (in io.frames.write_frame)
 
 With every physical effect off (the ``clean`` preset) the chain is the one before presets
 existed: the pinhole view, remapped through the distortion, then the ``[render]`` table's

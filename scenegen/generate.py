@@ -18,17 +18,16 @@ from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from . import __version__
 from .errors import DatasetError, ScenarioError
 from .frame import FrameRenderer
 from .image_tags import FlightTags
 from .io import dataset as ds
-from .io import ownership, storage
+from .io import frames as frame_files
+from .io import ownership
 from .io.records import read_json
 from .metadata import metadata_files
-from .plan import frame_name, image_name, make_plan
+from .plan import make_plan
 from .realism import WORLD_PRESETS
 from .run import parallel
 from .run.progress import Progress
@@ -51,65 +50,15 @@ def versions() -> dict:
 # ----------------------------------------------------------------------------- frames
 
 
-FRAME_FOLDERS = ("images", "depth", "masks", "frames")  # where write_frame writes
-
-
-def dataset_folders(root: Path, meta) -> list[Path]:
-    """Every folder a render writes files into (the root, the metadata files' folders and
-    :data:`FRAME_FOLDERS`): where its killed writers' temporaries can be."""
-    return [root, *(root / Path(rel).parent for rel in meta), *(root / f for f in FRAME_FOLDERS)]
-
-
-def frame_record_path(root: Path, k: int) -> Path:
-    return root / "frames" / f"{frame_name(k)}.json"
-
-
-FRAME_RECORD = {"files": {"*": str}, "?metadata": bool}  # frames/NNNNNN.json, as write_frame makes it
-
-
-def frame_done(root: Path, k: int, needs: tuple[str, ...] = (), metadata: bool = False) -> dict | None:
-    """The completion record of frame k if it exists, its files match it and it has the
-    files ``needs`` (relative paths: a mask the scenario now asks for) and (``metadata``) an
-    image with its EXIF/XMP (a frame of an older render has none: it is rendered again), else None."""
-    rec = frame_record_path(root, k)
-    if not rec.is_file():
-        return None
-    try:
-        r = read_json(rec, FRAME_RECORD)
-    except DatasetError:
-        return None  # a damaged record: the frame is rendered again
-    ok = all((root / rel).is_file() and ds.sha256_file(root / rel) == h for rel, h in r["files"].items())
-    ok = ok and all(rel in r["files"] for rel in needs) and (r.get("metadata") is True or not metadata)
-    return r if ok else None
+def frame_format(s: Scenario) -> frame_files.FrameFormat:
+    """How scenario ``s`` stores a frame's image and depth."""
+    r = s.realism
+    return frame_files.FrameFormat(r.extension, r.image_format, r.jpeg_quality, s.render.depth_compression)
 
 
 def frame_needs(s: Scenario, k: int) -> tuple[str, ...]:
     """Files frame k's record must hold besides its image: the cause mask when the world moves."""
-    return (f"masks/{frame_name(k)}.png",) if masks_mod.wanted(s) else ()
-
-
-def write_frame(
-    root: Path, s: Scenario, k: int, rgb: np.ndarray, depth: np.ndarray | None, camera: dict | None = None,
-    mask: np.ndarray | None = None, tag=None,
-) -> dict:  # fmt: skip
-    """The frame's image, (unless None) depth and cause mask, then its completion record
-    (with ``camera``: the frame's exposure time and gain, when the sensor is simulated).
-    ``tag(data) -> data``: the image file's bytes with its EXIF/XMP (:class:`FlightTags`)."""
-    img_rel, dep_rel = f"images/{image_name(s, k)}", f"depth/{frame_name(k)}.exr"
-    r = s.realism
-    data = storage.encode(rgb, r.image_format, r.jpeg_quality)
-    ds.atomic_write_bytes(root / img_rel, data if tag is None else tag(data))
-    files = {img_rel: ds.sha256_file(root / img_rel)}
-    if depth is not None:
-        ds.write_depth_exr(root / dep_rel, depth, s.render.depth_compression)
-        files[dep_rel] = ds.sha256_file(root / dep_rel)
-    if mask is not None:
-        mask_rel = f"masks/{frame_name(k)}.png"
-        ds.atomic_write_bytes(root / mask_rel, storage.encode_grey_png(mask))
-        files[mask_rel] = ds.sha256_file(root / mask_rel)
-    rec = {"frame": k, "files": files, **({"camera": camera} if camera else {}), **({"metadata": True} if tag else {})}
-    ds.atomic_write_text(frame_record_path(root, k), ds.json_text(rec))
-    return rec
+    return (f"masks/{frame_files.frame_name(k)}.png",) if masks_mod.wanted(s) else ()
 
 
 _WORKER: dict = {}
@@ -134,14 +83,16 @@ def _render_task(
         _WORKER["tags"] = FlightTags(_WORKER["fr"].plan) if _WORKER["fr"].plan.scenario.camera.metadata else None
     fr, tags = _WORKER["fr"], _WORKER["tags"]
     keep = fr.plan.scenario.render.depth
+    fmt = frame_format(fr.plan.scenario)
     out = []
     for k in frames:
         if parent_pid is not None and os.getppid() != parent_pid:  # the parent was killed: stop writing
             os._exit(1)
         rgb, depth = fr.render(k)
         mask = fr.mask(k) if fr.masks else None
-        tag = None if tags is None else (lambda data, k=k: tags.embed(data, k, *fr.exposure(k)))
-        out.append(write_frame(Path(root), fr.plan.scenario, k, rgb, depth if keep else None, fr.record(k), mask, tag))
+        record, exposure = fr.record(k), fr.exposure(k)
+        tag = None if tags is None else (lambda data, k=k, e=exposure: tags.embed(data, k, *e))
+        out.append(frame_files.write_frame(Path(root), fmt, k, rgb, depth if keep else None, record, mask, tag))
     return out
 
 
@@ -240,7 +191,7 @@ def render_dataset(
     claim_folder(root, s, meta["scenario.json"])
     if (root / ds.MANIFEST).is_file():
         (root / ds.MANIFEST).unlink()  # re-validated and re-written at the end
-    ds.remove_stale_temporaries(*dataset_folders(root, meta))  # left by a killed run
+    ds.remove_stale_temporaries(*frame_files.dataset_folders(root, meta))  # left by a killed run
     for rel, data in meta.items():
         p = root / rel
         if not (p.is_file() and p.read_bytes() == data):
@@ -252,7 +203,7 @@ def render_dataset(
             ds.atomic_write_bytes(p, data)
     records: dict[int, dict] = {}
     for k in want:
-        r = frame_done(root, k, frame_needs(s, k), s.camera.metadata)
+        r = frame_files.frame_done(root, k, frame_needs(s, k), s.camera.metadata)
         if r is not None:
             records[k] = r
     todo = [k for k in want if k not in records]
@@ -284,7 +235,7 @@ def render_dataset(
                         print(warning, file=prog.stream, flush=True)
     for k in range(plan.frames):
         if k not in records:
-            r = frame_done(root, k, frame_needs(s, k), s.camera.metadata)
+            r = frame_files.frame_done(root, k, frame_needs(s, k), s.camera.metadata)
             if r is not None:
                 records[k] = r
     complete = len(records) == plan.frames
@@ -305,7 +256,7 @@ def write_manifest(root: Path, s: Scenario, records: dict[int, dict], meta: list
     for k in sorted(records):
         for rel, h in sorted(records[k]["files"].items()):
             files[rel] = {"sha256": h, "bytes": (root / rel).stat().st_size}
-        rel = frame_record_path(root, k).relative_to(root).as_posix()
+        rel = frame_files.frame_record_path(root, k).relative_to(root).as_posix()
         files[rel] = {"sha256": ds.sha256_file(root / rel), "bytes": (root / rel).stat().st_size}
     files = dict(sorted(files.items()))
     m = {

@@ -23,6 +23,7 @@ from .geometry import camera as camera_mod
 from .geometry.axes import MOUNTS, opk_from_C_wc
 from .geometry.camera import Camera
 from .geometry.earth import Anchor
+from .io.frames import frame_name
 from .scenario import Scenario, local_datetime
 from .scene import Lighting, SceneModel
 from .world import markers, water
@@ -246,10 +247,6 @@ def _survey(s: Scenario, cam: Camera, fl: flights.Flight, spec: TerrainSpec):
             "buildings or roads); change markers.spacing_m or set placement = 'none'"
         )
     return sv
-
-
-def frame_name(k: int) -> str:
-    return f"{k:06d}"
 
 
 def image_name(s: Scenario, k: int) -> str:

@@ -5,7 +5,7 @@
 Renders the same frames of a rolling-shutter scenario through :class:`scenegen.frame.FrameRenderer`
 twice, once with its shutter and once with a global one (the same world, camera and chain),
 alternating frame by frame so that the machine's load falls on both alike, and writes each frame
-as the render stage does (image, depth, record; :func:`scenegen.generate.write_frame`, into a
+as the render stage does (image, depth, record; :func:`scenegen.io.frames.write_frame`, into a
 temporary folder); prints per frame the view's time (the renderer and the camera chain) and the
 whole frame's (with the writing) of each (s), the bands kept and drawn and the largest remaining
 error bound (px), then the medians, their ratios and the load average. The first frame of each
@@ -25,7 +25,8 @@ from pathlib import Path
 
 def main(argv=None) -> int:
     from scenegen.frame import FrameRenderer
-    from scenegen.generate import write_frame
+    from scenegen.generate import frame_format
+    from scenegen.io.frames import write_frame
     from scenegen.plan import make_plan
     from scenegen.scenario import load
 
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 rgb, depth = fr.render(k)
                 t1 = time.perf_counter()
-                write_frame(root, sc, k, rgb, depth)
+                write_frame(root, frame_format(sc), k, rgb, depth)
                 t2 = time.perf_counter()
                 row[tag + "v"], row[tag + "w"] = t1 - t0, t2 - t0
             rf = rs.last_rolling
