@@ -27,7 +27,7 @@ from .io import frames as frame_files
 from .io import ownership
 from .io.records import read_json
 from .metadata import metadata_files
-from .plan import make_plan
+from .plan import frame_format, make_plan
 from .realism import WORLD_PRESETS
 from .run import parallel
 from .run.progress import Progress
@@ -48,12 +48,6 @@ def versions() -> dict:
 
 
 # ----------------------------------------------------------------------------- frames
-
-
-def frame_format(s: Scenario) -> frame_files.FrameFormat:
-    """How scenario ``s`` stores a frame's image and depth."""
-    r = s.realism
-    return frame_files.FrameFormat(r.extension, r.image_format, r.jpeg_quality, s.render.depth_compression)
 
 
 def frame_needs(s: Scenario, k: int) -> tuple[str, ...]:

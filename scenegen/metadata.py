@@ -27,7 +27,7 @@ from .geometry.axes import opk_from_C_wc
 from .geometry.rotations import q_wxyz_from_matrix, rpy_from_C_nb
 from .io import dataset as ds
 from .io import interchange
-from .plan import Plan, image_name
+from .plan import Plan, frame_format
 from .scenario import to_dict
 from .survey import control
 from .survey.projection import HEIGHTS_ELLIPSOIDAL, map_crs
@@ -40,7 +40,8 @@ def metadata_files(plan: Plan) -> dict[str, bytes]:
     s, cam, fl = plan.scenario, plan.camera, plan.flight
     seed = s.seed
     files: dict[str, str] = {}
-    names = [image_name(plan.scenario, k) for k in range(plan.frames)]
+    fmt = frame_format(plan.scenario)
+    names = [fmt.image_name(k) for k in range(plan.frames)]
     crs = map_crs(s.anchor.lat_deg, s.anchor.lon_deg, s.anchor.epsg)
     files["scenario.json"] = ds.json_text(to_dict(s))
     rg = plan.rig

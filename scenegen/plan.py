@@ -23,7 +23,7 @@ from .geometry import camera as camera_mod
 from .geometry.axes import MOUNTS, opk_from_C_wc
 from .geometry.camera import Camera
 from .geometry.earth import Anchor
-from .io.frames import frame_name
+from .io.frames import FrameFormat
 from .scenario import Scenario, local_datetime
 from .scene import Lighting, SceneModel
 from .world import markers, water
@@ -249,6 +249,7 @@ def _survey(s: Scenario, cam: Camera, fl: flights.Flight, spec: TerrainSpec):
     return sv
 
 
-def image_name(s: Scenario, k: int) -> str:
-    """File name of frame k's image (``NNNNNN.png`` or ``.jpg`` by ``realism.image_format``)."""
-    return frame_name(k) + s.realism.extension
+def frame_format(s: Scenario) -> FrameFormat:
+    """How scenario ``s`` stores a frame's image and depth (its image names too)."""
+    r = s.realism
+    return FrameFormat(r.extension, r.image_format, r.jpeg_quality, s.render.depth_compression)

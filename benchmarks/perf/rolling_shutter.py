@@ -25,9 +25,8 @@ from pathlib import Path
 
 def main(argv=None) -> int:
     from scenegen.frame import FrameRenderer
-    from scenegen.generate import frame_format
     from scenegen.io.frames import write_frame
-    from scenegen.plan import make_plan
+    from scenegen.plan import frame_format, make_plan
     from scenegen.scenario import load
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
